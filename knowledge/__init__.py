@@ -1,0 +1,37 @@
+"""Manipulation knowledge: how and where objects are handled, learned from observation.
+
+The domain core: trajectories, extraction of handling properties, classifiers,
+Location Areas, Object Container and Functionality Map. Depends on numpy,
+scikit-learn, hmmlearn and networkx only.
+"""
+
+from knowledge.errors import (
+    ConfigurationError,
+    KnowledgeError,
+    NotFittedError,
+    RecordingError,
+    TrajectoryError,
+    UnknownNameError,
+)
+from knowledge.recording import Recording, RecordingIssue, TrackedBody
+from knowledge.scene import ObjectSpec, Scene, Surface
+from knowledge.segment import Segment
+from knowledge.trajectory import Trajectory, check_trajectory
+
+__all__ = [
+    "ConfigurationError",
+    "KnowledgeError",
+    "NotFittedError",
+    "ObjectSpec",
+    "Recording",
+    "RecordingError",
+    "RecordingIssue",
+    "Scene",
+    "Segment",
+    "Surface",
+    "TrackedBody",
+    "Trajectory",
+    "TrajectoryError",
+    "UnknownNameError",
+    "check_trajectory",
+]
