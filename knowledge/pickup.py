@@ -1,0 +1,81 @@
+"""Velocity constraint during the pick-up phase (paper Section II-C-2-b).
+
+The pick-up phase is the first ``N`` samples of the action (the paper: 50); the
+speed is computed from consecutive samples.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from knowledge.errors import ConfigurationError
+from knowledge.preprocessing import moving_average
+from knowledge.trajectory import Trajectory
+
+
+@dataclass(frozen=True)
+class PickupParams:
+    """Parameters of :func:`pickup_speed`.
+
+    Attributes
+    ----------
+    window : float
+        Length of the pick-up phase.
+    unit : {"samples", "s"}
+        Unit of ``window``: the paper counts 50 samples (1 s at 50 Hz, 1.7 s at
+        30 Hz); the default preset uses seconds so the constraint does not depend
+        on the sensor's rate.
+    smoothing_s : float
+        Moving average over the positions before differencing, seconds (0 = none).
+    """
+
+    window: float = 1.0
+    unit: str = "s"
+    smoothing_s: float = 0.2
+
+    def __post_init__(self):
+        if self.unit not in ("samples", "s"):
+            raise ConfigurationError(f"pickup unit must be 'samples' or 's', got {self.unit!r}")
+        if self.window <= 0:
+            raise ConfigurationError(f"pickup window must be > 0, got {self.window}")
+
+
+def speeds(trajectory: Trajectory, smoothing_s: float = 0.0) -> np.ndarray:
+    """Speed between consecutive samples, m/s, shape (T - 1,)."""
+    p = trajectory.position
+    t = trajectory.t
+    if len(t) < 2:
+        return np.zeros(0)
+    if smoothing_s > 0:
+        w = int(round(smoothing_s / float(np.median(np.diff(t)))))
+        if w > 1:
+            p = moving_average(p, w)
+    d = np.diff(p, axis=0)
+    return np.sqrt(np.einsum("ij,ij->i", d, d)) / np.diff(t)
+
+
+def pickup_speed(trajectory: Trajectory, params: PickupParams) -> float:
+    """Maximal speed during the pick-up phase, m/s.
+
+    Parameters
+    ----------
+    trajectory : Trajectory, shape (T,)
+        The action (grasp .. release).
+    params : PickupParams
+
+    Returns
+    -------
+    float
+        0 for a trajectory of one sample.
+    """
+    t = trajectory.t
+    if params.unit == "samples":
+        n = int(round(params.window))
+    else:
+        n = int(np.searchsorted(t, t[0] + params.window, side="right"))
+    n = max(2, min(n, len(t)))
+    v = speeds(trajectory.slice(0, n) if params.smoothing_s <= 0 else trajectory, params.smoothing_s)
+    v = v[: n - 1]
+    return float(v.max()) if v.size else 0.0

@@ -1,0 +1,173 @@
+"""Basic preprocessing of a trajectory, as the paper describes it (Section III-A/B).
+
+Three steps, each a parameter of :class:`PreprocessingParams`:
+
+1. drop each sample that does not differ from the next one (a tracker repeating
+   its last frame), or moves less than ``min_step_m`` to it;
+2. smooth with a centred moving average over a window given in seconds or samples;
+3. cut ``trim_samples`` samples at both ends.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from knowledge.errors import ConfigurationError
+from knowledge.quaternion import align_signs
+from knowledge.trajectory import Trajectory
+
+
+@dataclass(frozen=True)
+class PreprocessingParams:
+    """Parameters of :func:`preprocess`.
+
+    Attributes
+    ----------
+    drop_repeated : bool
+        Drop samples that do not differ from the next one.
+    min_step_m : float
+        With ``drop_repeated``: a sample whose position moves at most this far (m)
+        to the next one and whose orientation does not change counts as repeated.
+        0 means exactly equal.
+    smoothing_window : float
+        Moving-average window length; 0 disables smoothing.
+    smoothing_unit : {"s", "samples"}
+        Unit of ``smoothing_window``.
+    trim_samples : int
+        Samples cut at both ends after smoothing.
+    """
+
+    drop_repeated: bool = True
+    min_step_m: float = 0.0
+    smoothing_window: float = 0.0
+    smoothing_unit: str = "s"
+    trim_samples: int = 0
+
+    def __post_init__(self):
+        if self.smoothing_unit not in ("s", "samples"):
+            raise ConfigurationError(
+                f"smoothing_unit must be 's' or 'samples', got {self.smoothing_unit!r}"
+            )
+        if self.smoothing_window < 0 or self.min_step_m < 0 or self.trim_samples < 0:
+            raise ConfigurationError("preprocessing windows, steps and trims must be >= 0")
+
+    def window_samples(self, sample_period_s: float) -> int:
+        """The smoothing window in samples (at least 1) for a given sample period."""
+        if self.smoothing_window <= 0:
+            return 1
+        if self.smoothing_unit == "samples":
+            return max(1, int(round(self.smoothing_window)))
+        return max(1, int(round(self.smoothing_window / sample_period_s)))
+
+
+def drop_repeated_samples(trajectory: Trajectory, min_step_m: float = 0.0) -> Trajectory:
+    """Drop each sample that does not differ from the next one.
+
+    Parameters
+    ----------
+    trajectory : Trajectory, shape (T,)
+    min_step_m : float
+        Position change (m) up to which a sample counts as equal to the next one
+        (its orientation must be equal too).
+
+    Returns
+    -------
+    Trajectory, shape (T',), T' <= T
+        The last sample is always kept.
+    """
+    p, q = trajectory.position, trajectory.orientation
+    if len(p) < 2:
+        return trajectory
+    step = np.linalg.norm(np.diff(p, axis=0), axis=1)
+    same_q = (np.diff(q, axis=0) == 0).all(axis=1)
+    repeated = (step <= min_step_m) & same_q if min_step_m > 0 else (step == 0) & same_q
+    keep = np.ones(len(p), dtype=bool)
+    keep[:-1] = ~repeated
+    if keep.all():
+        return trajectory
+    if keep.sum() < 2:
+        keep[0] = True
+    return Trajectory.trusted(trajectory.t[keep], p[keep], q[keep], trajectory.name)
+
+
+def moving_average(values: np.ndarray, window: int) -> np.ndarray:
+    """Centred moving average with a window shrinking at the ends.
+
+    Parameters
+    ----------
+    values : ndarray, shape (T, D)
+    window : int
+        Window length in samples; 1 returns a copy.
+
+    Returns
+    -------
+    ndarray, shape (T, D)
+        Each sample is the mean of the up-to-``window`` samples centred on it
+        (fewer at the ends, so the ends are not pulled towards zero).
+    """
+    values = np.asarray(values, dtype=float)
+    n = len(values)
+    if window <= 1 or n < 2:
+        return values.copy()
+    window = min(window, n)
+    half_lo = (window - 1) // 2
+    half_hi = window - 1 - half_lo
+    csum = np.zeros((n + 1,) + values.shape[1:])
+    np.cumsum(values, axis=0, out=csum[1:])
+    idx = np.arange(n)
+    lo = np.clip(idx - half_lo, 0, n)
+    hi = np.clip(idx + half_hi + 1, 0, n)
+    counts = (hi - lo).reshape((n,) + (1,) * (values.ndim - 1))
+    return (csum[hi] - csum[lo]) / counts
+
+
+def smooth(trajectory: Trajectory, window: int) -> Trajectory:
+    """Moving-average smoothing of positions and orientations.
+
+    Orientations are averaged as sign-aligned quaternions and renormalised,
+    which is accurate for the small rotations inside one window.
+
+    Parameters
+    ----------
+    trajectory : Trajectory, shape (T,)
+    window : int
+        Window length in samples.
+
+    Returns
+    -------
+    Trajectory, shape (T,)
+    """
+    if window <= 1:
+        return trajectory
+    p = moving_average(trajectory.position, window)
+    q = moving_average(align_signs(trajectory.orientation), window)
+    q /= np.linalg.norm(q, axis=1, keepdims=True)
+    return Trajectory.trusted(trajectory.t, p, q, trajectory.name)
+
+
+def preprocess(trajectory: Trajectory, params: PreprocessingParams) -> Trajectory:
+    """Apply the paper's basic preprocessing.
+
+    Parameters
+    ----------
+    trajectory : Trajectory, shape (T,)
+    params : PreprocessingParams
+
+    Returns
+    -------
+    Trajectory, shape (T',)
+        At least 2 samples are kept: trimming never cuts below that.
+    """
+    out = trajectory
+    if params.drop_repeated:
+        out = drop_repeated_samples(out, params.min_step_m)
+    if params.smoothing_window > 0 and len(out) > 1:
+        out = smooth(out, params.window_samples(out.sample_period))
+    k = params.trim_samples
+    if k > 0:
+        k = min(k, max(0, (len(out) - 2) // 2))
+        if k:
+            out = out.slice(k, len(out) - k)
+    return out

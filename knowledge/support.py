@@ -1,0 +1,202 @@
+"""Pushed vs lifted: does the object keep contact with its support (Section II-C-2-b)?
+
+An object is pushed when its distance to the supporting surface, measured along
+the surface normal, stays within ``+- tolerance_m`` (the paper: 5 mm) during the
+whole action. The reference distance is the object's own at rest (the tracked
+point is a marker on the object, not its bottom).
+
+The supporting surface comes from the scene (the one under the object at the
+start of the action); without scene surfaces it is estimated from the rest pose:
+a plane through the resting object, normal opposite to gravity.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from knowledge.errors import ConfigurationError
+from knowledge.preprocessing import moving_average
+from knowledge.scene import Surface
+from knowledge.segment import Segment
+from knowledge.trajectory import Trajectory
+
+
+@dataclass(frozen=True)
+class SupportParams:
+    """Parameters of :func:`classify_support`.
+
+    Attributes
+    ----------
+    tolerance_m : float
+        Allowed change of the distance to the support, metres (paper: 0.005).
+    smoothing_s : float
+        Moving average over the distance signal before the test, seconds (0 = none).
+    noise_factor : float
+        When > 0 the tolerance grows to ``noise_factor * sigma`` where ``sigma``
+        is the sensor noise of the distance signal after smoothing, estimated
+        from the signal itself (a stereo camera's depth noise is far above 5 mm).
+    quantile : float
+        Quantile of ``|distance change|`` compared with the tolerance; 1.0 is the
+        paper's "during the whole manipulation". A lift lasts most of an action,
+        so a lower quantile ignores a few noisy samples without missing lifts.
+    rest_window_s : float
+        Length of the rest before the grasp used as reference distance; 0 uses the
+        first sample of the action.
+    surface_margin_m : float
+        How far outside a scene surface's extent the object may start and still be
+        supported by it, metres.
+    """
+
+    tolerance_m: float = 0.005
+    smoothing_s: float = 0.2
+    noise_factor: float = 4.0
+    quantile: float = 0.9
+    rest_window_s: float = 0.5
+    surface_margin_m: float = 0.05
+
+    def __post_init__(self):
+        if self.tolerance_m <= 0:
+            raise ConfigurationError(f"support tolerance_m must be > 0, got {self.tolerance_m}")
+        if not 0 < self.quantile <= 1:
+            raise ConfigurationError(f"support quantile must be in (0, 1], got {self.quantile}")
+
+
+@dataclass(frozen=True)
+class SupportResult:
+    """Outcome of :func:`classify_support`.
+
+    Attributes
+    ----------
+    mode : {"push", "lift"}
+    max_deviation_m : float
+        Largest ``|distance change|`` to the support during the action, metres.
+    tested_deviation_m : float
+        The quantile of ``|distance change|`` that was compared with the tolerance.
+    tolerance_m : float
+        Tolerance used (after noise adaptation), metres.
+    surface : str or None
+        Name of the scene surface used, ``None`` when estimated from the rest pose.
+    """
+
+    mode: str
+    max_deviation_m: float
+    tested_deviation_m: float
+    tolerance_m: float
+    surface: str | None
+
+
+def find_support(point: np.ndarray, surfaces: Sequence[Surface], margin_m: float = 0.05,
+                 below_tolerance_m: float = 0.03) -> Surface | None:
+    """The scene surface an object resting at ``point`` stands on.
+
+    Parameters
+    ----------
+    point : ndarray, shape (3,)
+        Resting position of the tracked point, metres.
+    surfaces : sequence of Surface
+    margin_m : float
+        Extent margin, metres.
+    below_tolerance_m : float
+        How far below a surface the point may be (tracking error), metres.
+
+    Returns
+    -------
+    Surface or None
+        The closest surface below the point whose extent contains its projection.
+    """
+    best, best_d = None, np.inf
+    p = np.asarray(point, float)[None, :]
+    for s in surfaces:
+        d = float(s.signed_distance(p)[0])
+        if d >= -below_tolerance_m and d < best_d and bool(s.contains_projection(p, margin_m)[0]):
+            best, best_d = s, d
+    return best
+
+
+def _rest_reference(segment: Segment, rest_window_s: float) -> tuple[np.ndarray, np.ndarray]:
+    """Positions used as the resting reference, shape (R, 3), and the action's positions."""
+    action = segment.trajectory.position
+    before = segment.before
+    if rest_window_s > 0 and before is not None:
+        rest = before.between(before.t[-1] - rest_window_s, before.t[-1]).position
+        if len(rest):
+            return rest, action
+    return action[:1], action
+
+
+def noise_sigma(signal: np.ndarray) -> float:
+    """Robust estimate of white noise on a smooth signal, same unit as ``signal``.
+
+    Uses the median absolute second difference, which a smooth motion barely
+    touches: ``sigma = 1.4826 * MAD(d2) / sqrt(6)``.
+
+    Parameters
+    ----------
+    signal : ndarray, shape (T,)
+    """
+    if len(signal) < 5:
+        return 0.0
+    d2 = signal[2:] - 2 * signal[1:-1] + signal[:-2]
+    return float(1.4826 * np.median(np.abs(d2 - np.median(d2))) / np.sqrt(6.0))
+
+
+def classify_support(segment: Segment, params: SupportParams, *,
+                     surfaces: Sequence[Surface] = (), up=(0.0, 0.0, 1.0),
+                     trajectory: Trajectory | None = None) -> SupportResult:
+    """Decide whether an action pushed or lifted the object.
+
+    Parameters
+    ----------
+    segment : Segment
+        The action, with the rest before it when the recording has one.
+    params : SupportParams
+    surfaces : sequence of Surface
+        Scene surfaces; empty to estimate the support from the rest pose.
+    up : array_like, shape (3,)
+        Unit vector opposite to gravity (normal of an estimated support).
+    trajectory : Trajectory, optional
+        The action's samples after preprocessing, if they differ from
+        ``segment.trajectory`` (the reference rest pose still comes from the raw
+        samples before the grasp).
+
+    Returns
+    -------
+    SupportResult
+    """
+    rest, action = _rest_reference(segment, params.rest_window_s)
+    if trajectory is not None:
+        action = trajectory.position
+        if params.rest_window_s <= 0 or segment.before is None:
+            rest = action[:1]
+    rest_point = np.median(rest, axis=0)
+    surface = find_support(rest_point, surfaces, params.surface_margin_m) if surfaces else None
+    normal = surface.normal if surface is not None else np.asarray(up, float)
+    h = action @ normal
+    h_ref = float(rest_point @ normal)
+    dt = float(np.median(np.diff(segment.body.t)))
+    sigma = 0.0
+    if params.noise_factor > 0:
+        sigma = noise_sigma(h)
+    if params.smoothing_s > 0:
+        w = int(round(params.smoothing_s / dt))
+        if w > 1:
+            h = moving_average(h[:, None], w)[:, 0]
+            sigma /= np.sqrt(w)
+    dev = np.abs(h - h_ref)
+    tolerance = max(params.tolerance_m, params.noise_factor * sigma)
+    if surface is not None:
+        # Pushed objects stay on their surface: leaving its extent means lifted.
+        off = ~surface.contains_projection(action, params.surface_margin_m)
+        if off.any():
+            dev = np.where(off, 1e9, dev)
+    tested = float(np.quantile(dev, params.quantile)) if params.quantile < 1 else float(dev.max())
+    return SupportResult(
+        mode="push" if tested <= tolerance else "lift",
+        max_deviation_m=float(dev.max()),
+        tested_deviation_m=tested,
+        tolerance_m=float(tolerance),
+        surface=surface.name if surface is not None else None,
+    )

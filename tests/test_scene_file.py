@@ -1,0 +1,70 @@
+import numpy as np
+import pytest
+
+from integration.scene_file import load_scene, scene_to_dict
+from knowledge.errors import RecordingError
+
+GOOD = """\
+scene: kitchen-1
+gravity: [0, 0, -1]
+surfaces:
+  - {name: table, center: [0, 0, 0.75], normal: [0, 0, 1], size: [1.6, 1.0]}
+objects:
+  cup-7: {class: cup, grasp: handle}
+  spoon: {class: spoon}
+hands: [HandLeft, HandRight]
+"""
+
+
+def test_reads_every_field(tmp_path):
+    f = tmp_path / "scene.yaml"
+    f.write_text(GOOD)
+    s = load_scene(f)
+    assert s.name == "kitchen-1"
+    assert s.surfaces[0].name == "table"
+    np.testing.assert_allclose(s.surfaces[0].size, [1.6, 1.0])
+    assert s.objects["cup-7"].grasp == "handle"
+    assert s.objects["spoon"].class_name == "spoon"
+    assert s.hands == ("HandLeft", "HandRight")
+    assert not s.is_object("HandLeft") and s.is_object("cup-7") and not s.is_object("stranger")
+
+
+@pytest.mark.parametrize(
+    "text, fragment, line",
+    [
+        ("gravity: [0, 0, -1]\n", "scene", None),
+        ("scene: k\nsurfaces:\n  - {name: t, center: [0, 0], normal: [0, 0, 1]}\n", "surfaces[0].center", 3),
+        ("scene: k\nsurfaces:\n  - name: t\n    center: [0, 0, 1]\n    size: [1, -2]\n", "surfaces[0].size", 5),
+        ("scene: k\ngravity: [0, 0, 0]\n", "gravity", 2),
+        ("scene: k\nobjects:\n  cup: {klass: cup}\n", "objects.cup.klass", 3),
+        ("scene: k\nfloor: 3\n", "floor", 2),
+        ("scene: k\nsurfaces: [\n", "invalid YAML", None),
+    ],
+)
+def test_bad_scene_names_file_line_and_key(tmp_path, text, fragment, line):
+    f = tmp_path / "bad.yaml"
+    f.write_text(text)
+    with pytest.raises(RecordingError) as err:
+        load_scene(f)
+    msg = str(err.value)
+    assert "bad.yaml" in msg and fragment in msg
+    if line is not None:
+        assert f"line {line}" in msg
+
+
+def test_round_trip_through_dict(tmp_path):
+    import yaml
+
+    f = tmp_path / "scene.yaml"
+    f.write_text(GOOD)
+    s = load_scene(f)
+    g = tmp_path / "again.yaml"
+    g.write_text(yaml.safe_dump(scene_to_dict(s)))
+    s2 = load_scene(g)
+    assert s2.objects == s.objects and s2.hands == s.hands
+    np.testing.assert_allclose(s2.surfaces[0].center, s.surfaces[0].center)
+
+
+def test_missing_file_is_a_clear_error(tmp_path):
+    with pytest.raises(RecordingError, match="nope.yaml"):
+        load_scene(tmp_path / "nope.yaml")
