@@ -1,0 +1,508 @@
+"""The Functionality Map: Location Areas and the directed connections between them.
+
+Paper Sections II-B and II-C-2, Fig. 3 and 5. One ``networkx.MultiDiGraph``
+per scene; the graph holds all the data and the functions here read and update
+it (so it can be stored, exported and reloaded as plain node-link JSON).
+
+Nodes
+    Location Area ids (``"LA1"``) with attributes ``id``, ``center`` [x, y, z]
+    (m, world frame), ``radius`` (m) and ``count`` (start/end points).
+Edges
+    ``start_area -> end_area`` (self-loops allowed: an arbitrary movement may
+    end where it started), one per object and grasp alternative, key
+    ``f"{object}|{grasp}"`` (``grasp`` ``None`` gives ``"cup-7|None"``). Edge
+    attributes:
+
+    * ``source``, ``target``, ``object``, ``grasp``, ``count`` (actions);
+    * counts of each value of each connection property: ``mode``
+      ``{"lift": n, "push": n}``, ``path`` ``{"constrained": n, "arbitrary": n}``,
+      ``rotation`` ``{"true": n, "false": n}``, and ``kind``
+      ``{"constrained": n, "push": n, "arbitrary": n}`` -- the paper's Fig. 5
+      legend, one value per action: ``push`` when pushed, else ``arbitrary``
+      when the path is arbitrary, else ``constrained``;
+    * ``relevance``: the paper's connection relevance, count of a value divided
+      by the edge's ``count``, as ``{"mode": {"lift": p, ...}, "path": ...,
+      "rotation": ..., "kind": ...}``;
+    * ``pickup_speed``: ``{"n", "mean", "std", "min", "max", "m2"}`` of the
+      actions' pick-up speeds, m/s (population ``std``; ``m2`` is the sum of
+      squared deviations, m^2/s^2, kept for exact incremental updates).
+Graph attributes
+    ``scene``, ``revision`` (``None`` until the Working Memory numbers it),
+    ``actions`` (actions learned from, assigned or not), ``unassigned_actions``
+    (actions whose start or end is in no area: not edges), ``objects`` (object
+    name -> :meth:`ObjectContainer.to_dict`).
+"""
+
+from __future__ import annotations
+
+import copy
+import json
+import logging
+import math
+from collections.abc import Iterable, Mapping, Sequence
+from os import PathLike
+from typing import Any
+
+import networkx as nx
+import numpy as np
+
+from knowledge.action import MODES, PATHS, ActionRecord
+from knowledge.errors import ConfigurationError, UnknownNameError
+from knowledge.location_areas import LocationArea
+from knowledge.object_container import ObjectContainer
+
+logger = logging.getLogger(__name__)
+
+#: Values of the ``rotation`` property as stored (JSON object keys are strings).
+ROTATIONS = ("true", "false")
+#: The Fig. 5 categories of a connection, in tie-break order.
+KINDS = ("constrained", "push", "arbitrary")
+#: Colours of the Fig. 5 legend (red = constrained trajectory, green = pushed, magenta = arbitrary).
+KIND_COLORS = {"constrained": "red", "push": "green", "arbitrary": "magenta"}
+#: The counted connection properties and their values.
+PROPERTIES: dict[str, tuple[str, ...]] = {
+    "mode": MODES, "path": PATHS, "rotation": ROTATIONS, "kind": KINDS,
+}
+
+
+def edge_key(object: str, grasp: str | None) -> str:
+    """Key of the edge of ``object`` handled with ``grasp``: ``f"{object}|{grasp}"``."""
+    return f"{object}|{grasp}"
+
+
+def action_kind(action: ActionRecord) -> str:
+    """Fig. 5 category of one action: ``"push"``, else ``"arbitrary"``, else ``"constrained"``."""
+    if action.mode == "push":
+        return "push"
+    return "arbitrary" if action.path == "arbitrary" else "constrained"
+
+
+def _where(action: ActionRecord) -> str:
+    return f"action on {action.object!r} at t={action.t_start!r} s"
+
+
+def _check_action(action: ActionRecord) -> None:
+    if action.mode not in MODES:
+        raise ConfigurationError(
+            f"{_where(action)}: field 'mode' expected one of {MODES}, got {action.mode!r}"
+        )
+    if action.path not in PATHS:
+        raise ConfigurationError(
+            f"{_where(action)}: field 'path' expected one of {PATHS}, got {action.path!r}"
+        )
+    if not isinstance(action.rotation, (bool, np.bool_)):
+        raise ConfigurationError(
+            f"{_where(action)}: field 'rotation' expected true or false, got {action.rotation!r}"
+        )
+    v = action.pickup_speed
+    if isinstance(v, bool) or not isinstance(v, (int, float, np.number)) \
+            or not math.isfinite(float(v)) or float(v) < 0:
+        raise ConfigurationError(
+            f"{_where(action)}: field 'pickup_speed' expected a finite number >= 0 m/s, got {v!r}"
+        )
+
+
+# ------------------------------------------------------------------- building
+def new_functionality_map(scene_name: str, areas: Sequence[LocationArea] = (),
+                          *, revision: int | None = None) -> nx.MultiDiGraph:
+    """An empty map of a scene with the given Location Areas as nodes."""
+    G = nx.MultiDiGraph(scene=scene_name, revision=revision, actions=0,
+                        unassigned_actions=0, objects={})
+    for a in areas:
+        add_area(G, a)
+    return G
+
+
+def add_area(G: nx.MultiDiGraph, area: LocationArea) -> None:
+    """Add a Location Area as a node, or replace the attributes of the node with its id."""
+    G.add_node(area.id, id=area.id, center=[float(v) for v in area.center],
+               radius=float(area.radius), count=int(area.count))
+
+
+def build_functionality_map(
+    scene_name: str,
+    areas: Sequence[LocationArea],
+    actions: Iterable[ActionRecord],
+    containers: Mapping[str, ObjectContainer] | None = None,
+    *,
+    revision: int | None = None,
+) -> nx.MultiDiGraph:
+    """The Functionality Map of a scene from its Location Areas and actions.
+
+    Parameters
+    ----------
+    scene_name : str
+    areas : sequence of LocationArea
+        The nodes. Every ``start_area`` / ``end_area`` of an action must be one of them.
+    actions : iterable of ActionRecord
+        Actions with ``start_area`` / ``end_area`` set; those with either ``None``
+        are counted in ``unassigned_actions`` and are not edges.
+    containers : mapping of str to ObjectContainer, optional
+        The Object Containers to store under ``objects``. They are taken as they
+        are (already holding the actions). When ``None``, containers are built
+        from ``actions`` (the result then equals :func:`add_action` one by one).
+    revision : int, optional
+        Stored as the graph attribute ``revision``.
+
+    Returns
+    -------
+    networkx.MultiDiGraph
+
+    Raises
+    ------
+    UnknownNameError
+        An action names an area that is not among ``areas``.
+    ConfigurationError
+        An action with a malformed property.
+    """
+    G = new_functionality_map(scene_name, areas, revision=revision)
+    if containers is not None:
+        G.graph["objects"] = {str(name): c.to_dict() for name, c in containers.items()}
+    for a in actions:
+        if containers is None:
+            add_action(G, a)
+        else:
+            _add_to_edges(G, a)
+    logger.debug("Functionality Map %s: %d areas, %d edges, %d actions",
+                 scene_name, G.number_of_nodes(), G.number_of_edges(), G.graph["actions"])
+    return G
+
+
+def _new_edge(source: str, target: str, object: str, grasp: str | None) -> dict[str, Any]:
+    return {
+        "source": source, "target": target, "object": object, "grasp": grasp, "count": 0,
+        **{prop: dict.fromkeys(values, 0) for prop, values in PROPERTIES.items()},
+        "relevance": {prop: dict.fromkeys(values, 0.0) for prop, values in PROPERTIES.items()},
+        "pickup_speed": {"n": 0, "mean": 0.0, "std": 0.0, "min": None, "max": None, "m2": 0.0},
+    }
+
+
+def _add_to_edges(G: nx.MultiDiGraph, action: ActionRecord) -> None:
+    """Count one action in the edges (and ``actions`` / ``unassigned_actions``)."""
+    _check_action(action)
+    s, t = action.start_area, action.end_area
+    for end, name in ((s, "start_area"), (t, "end_area")):
+        if end is not None and end not in G:
+            raise UnknownNameError(
+                f"{_where(action)}: field {name!r} is {end!r}, which is no Location Area of "
+                f"scene {G.graph.get('scene')!r} (known: {', '.join(map(str, G.nodes)) or 'none'})"
+            )
+    G.graph["actions"] = int(G.graph.get("actions", 0)) + 1
+    if s is None or t is None:
+        G.graph["unassigned_actions"] = int(G.graph.get("unassigned_actions", 0)) + 1
+        return
+    key = edge_key(action.object, action.grasp)
+    if not G.has_edge(s, t, key):
+        G.add_edge(s, t, key, **_new_edge(s, t, action.object, action.grasp))
+    e = G.edges[s, t, key]
+    e["count"] += 1
+    e["mode"][action.mode] += 1
+    e["path"][action.path] += 1
+    e["rotation"]["true" if action.rotation else "false"] += 1
+    e["kind"][action_kind(action)] += 1
+    n = e["count"]
+    e["relevance"] = {prop: {v: e[prop][v] / n for v in values}
+                      for prop, values in PROPERTIES.items()}
+    ps = e["pickup_speed"]  # Welford's update
+    x = float(action.pickup_speed)
+    ps["n"] += 1
+    delta = x - ps["mean"]
+    ps["mean"] += delta / ps["n"]
+    ps["m2"] += delta * (x - ps["mean"])
+    ps["std"] = math.sqrt(max(ps["m2"], 0.0) / ps["n"])
+    ps["min"] = x if ps["min"] is None else min(ps["min"], x)
+    ps["max"] = x if ps["max"] is None else max(ps["max"], x)
+
+
+def add_action(G: nx.MultiDiGraph, action: ActionRecord) -> nx.MultiDiGraph:
+    """Learn one more action: update its edge and its object's container in place.
+
+    Applying :func:`add_action` to every action of a list on an empty map gives
+    the same graph as :func:`build_functionality_map` without ``containers``.
+
+    Returns
+    -------
+    G
+        The same graph, for chaining.
+
+    Raises
+    ------
+    UnknownNameError, ConfigurationError
+        As :func:`build_functionality_map`; the graph is left unchanged.
+    """
+    objects = G.graph.setdefault("objects", {})
+    if action.object in objects:
+        container = ObjectContainer.from_dict(objects[action.object])
+    else:
+        container = ObjectContainer(action.object)
+    container.add(action)  # validates the object-centric fields first
+    _add_to_edges(G, action)
+    objects[action.object] = container.to_dict()
+    return G
+
+
+# -------------------------------------------------------------------- queries
+def _select(G: nx.MultiDiGraph, object: str | None = None, source: str | None = None,
+            target: str | None = None, grasp: Any = ...) -> list[dict[str, Any]]:
+    out = []
+    for u, v, d in G.edges(data=True):
+        if object is not None and d["object"] != object:
+            continue
+        if source is not None and u != source:
+            continue
+        if target is not None and v != target:
+            continue
+        if grasp is not ... and d["grasp"] != grasp:
+            continue
+        out.append(d)
+    return out
+
+
+def edges(G: nx.MultiDiGraph, object: str | None = None, *, source: str | None = None,
+          target: str | None = None) -> list[dict[str, Any]]:
+    """Edge attribute dicts (live, do not modify) matching the filters, in graph order."""
+    return _select(G, object, source, target)
+
+
+def object_names(G: nx.MultiDiGraph) -> list[str]:
+    """Objects the map knows (with a container or an edge), sorted."""
+    names = set(G.graph.get("objects", {}))
+    names.update(d["object"] for _, _, d in G.edges(data=True))
+    return sorted(names)
+
+
+def targets(G: nx.MultiDiGraph, object: str, from_area: str,
+            grasp: Any = ...) -> list[tuple[str, float]]:
+    """Where ``object`` went from ``from_area``, with empirical probabilities.
+
+    Parameters
+    ----------
+    G : networkx.MultiDiGraph
+    object : str
+    from_area : str
+        Location Area id.
+    grasp : str or None, optional
+        Only this grasp alternative (default: all).
+
+    Returns
+    -------
+    list of (str, float)
+        ``(area, count / total)`` sorted by decreasing probability, then id;
+        empty when the object never left ``from_area``.
+    """
+    counts: dict[str, int] = {}
+    for d in _select(G, object, from_area, grasp=grasp):
+        counts[d["target"]] = counts.get(d["target"], 0) + int(d["count"])
+    total = sum(counts.values())
+    if not total:
+        return []
+    return sorted(((a, n / total) for a, n in counts.items()), key=lambda x: (-x[1], x[0]))
+
+
+def property_counts(G: nx.MultiDiGraph, object: str, prop: str, *, from_area: str | None = None,
+                    to_area: str | None = None, grasp: Any = ...) -> dict[str, int]:
+    """Counts of each value of a connection property, summed over the matching edges.
+
+    Parameters
+    ----------
+    prop : {"mode", "path", "rotation", "kind"}
+
+    Raises
+    ------
+    UnknownNameError
+        ``prop`` is not a connection property.
+    """
+    if prop not in PROPERTIES:
+        raise UnknownNameError(f"no connection property {prop!r}; known: {', '.join(PROPERTIES)}")
+    counts = dict.fromkeys(PROPERTIES[prop], 0)
+    for d in _select(G, object, from_area, to_area, grasp):
+        for v in counts:
+            counts[v] += int(d[prop][v])
+    return counts
+
+
+def edge_relevance(G: nx.MultiDiGraph, object: str, *, from_area: str | None = None,
+                   to_area: str | None = None, grasp: Any = ...) -> dict[str, dict[str, float]]:
+    """Connection relevance of every property value over the matching edges.
+
+    Returns
+    -------
+    dict
+        ``{"mode": {"lift": p, "push": p}, "path": ..., "rotation": ..., "kind": ...}``,
+        each value's count over the matching actions divided by their number;
+        all zeros when no action matches.
+    """
+    out = {}
+    for prop in PROPERTIES:
+        c = property_counts(G, object, prop, from_area=from_area, to_area=to_area, grasp=grasp)
+        n = sum(c.values())
+        out[prop] = {v: (k / n if n else 0.0) for v, k in c.items()}
+    return out
+
+
+def connection_kind(edge: Mapping[str, Any]) -> tuple[str, float]:
+    """The dominant Fig. 5 category of an edge and its connection relevance.
+
+    Parameters
+    ----------
+    edge : mapping
+        Edge attributes (as stored in the graph or in node-link JSON).
+
+    Returns
+    -------
+    (str, float)
+        ``("constrained" | "push" | "arbitrary", P)``; ties go to the earlier
+        of ``KINDS``.
+    """
+    counts = edge["kind"]
+    kind = max(KINDS, key=lambda k: (int(counts.get(k, 0)), -KINDS.index(k)))
+    n = int(edge["count"])
+    return kind, (int(counts.get(kind, 0)) / n if n else 0.0)
+
+
+def pickup_speed_limit(G: nx.MultiDiGraph, object: str, from_area: str | None = None,
+                       grasp: Any = ...) -> float | None:
+    """Largest pick-up speed observed for ``object`` (from ``from_area``), m/s; ``None`` if none."""
+    vals = [d["pickup_speed"]["max"] for d in _select(G, object, from_area, grasp=grasp)
+            if d["pickup_speed"]["max"] is not None]
+    return max(vals) if vals else None
+
+
+# --------------------------------------------------------------------- export
+def _jsonable(x: Any) -> Any:
+    """Plain JSON types: numpy scalars and arrays, tuples and non-string keys converted."""
+    if isinstance(x, Mapping):
+        return {str(k): _jsonable(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple, np.ndarray)):
+        return [_jsonable(v) for v in x]
+    if isinstance(x, (bool, np.bool_)):
+        return bool(x)
+    if isinstance(x, (int, np.integer)):
+        return int(x)
+    if isinstance(x, (float, np.floating)):
+        return float(x)
+    return x
+
+
+def to_node_link(G: nx.MultiDiGraph) -> dict[str, Any]:
+    """Node-link JSON data of the map (``networkx.node_link_data(G, edges="edges")``).
+
+    JSON-safe (only dict, list, str, int, float, bool, None) and detached from ``G``.
+    """
+    return _jsonable(nx.node_link_data(G, edges="edges"))
+
+
+def from_node_link(data: Mapping[str, Any]) -> nx.MultiDiGraph:
+    """The map from :func:`to_node_link` data (e.g. ``json.load`` of ``show --format json``).
+
+    Raises
+    ------
+    ConfigurationError
+        The data is not node-link data of a directed multigraph map.
+    """
+    if not isinstance(data, Mapping) or not isinstance(data.get("nodes"), list) \
+            or not isinstance(data.get("edges"), list):
+        raise ConfigurationError(
+            "Functionality Map data: expected node-link JSON with lists 'nodes' and 'edges'"
+        )
+    data = copy.deepcopy(dict(data))
+    data["directed"] = True
+    data["multigraph"] = True
+    try:
+        G = nx.node_link_graph(data, directed=True, multigraph=True, edges="edges")
+    except (KeyError, TypeError) as exc:
+        raise ConfigurationError(f"Functionality Map data: malformed node or edge ({exc})") from None
+    if not isinstance(G, nx.MultiDiGraph):
+        raise ConfigurationError("Functionality Map data: expected a directed multigraph")
+    for n, d in G.nodes(data=True):  # node_link_graph drops the attributes named like its keys
+        d["id"] = n
+    for i, (u, v, _, d) in enumerate(G.edges(keys=True, data=True)):
+        d["source"], d["target"] = u, v
+        for name in ("object", "count", "kind"):
+            if name not in d:
+                raise ConfigurationError(f"Functionality Map data: edge {i} ({u} -> {v}) has no {name!r}")
+    for name, default in (("actions", 0), ("unassigned_actions", 0), ("revision", None)):
+        G.graph.setdefault(name, default)
+    G.graph.setdefault("objects", {})
+    return G
+
+
+def flatten_attributes(attrs: Mapping[str, Any], prefix: str = "") -> dict[str, Any]:
+    """Scalar attributes for GraphML: nested dicts become ``parent_child`` keys.
+
+    Lists become JSON strings, ``None`` values are left out (absent = null),
+    numpy scalars become Python ones. ``{"mode": {"lift": 3}}`` -> ``{"mode_lift": 3}``.
+    """
+    out: dict[str, Any] = {}
+    for k, v in attrs.items():
+        name = f"{prefix}{k}"
+        if isinstance(v, Mapping):
+            out.update(flatten_attributes(v, prefix=f"{name}_"))
+        elif v is None:
+            continue
+        elif isinstance(v, (list, tuple, np.ndarray)):
+            out[name] = json.dumps(_jsonable(v))
+        else:
+            out[name] = _jsonable(v)
+    return out
+
+
+def to_graphml_graph(G: nx.MultiDiGraph) -> nx.MultiDiGraph:
+    """A copy of the map with flattened scalar attributes (see :func:`flatten_attributes`)."""
+    H = nx.MultiDiGraph(**flatten_attributes(G.graph))
+    for n, d in G.nodes(data=True):
+        H.add_node(n, **flatten_attributes(d))
+    for u, v, k, d in G.edges(keys=True, data=True):
+        H.add_edge(u, v, k, **flatten_attributes(d))
+    return H
+
+
+def write_graphml(G: nx.MultiDiGraph, path: str | PathLike) -> None:
+    """Write the map as GraphML (attributes flattened; read back with ``nx.read_graphml``)."""
+    nx.write_graphml(to_graphml_graph(G), path)
+
+
+def _dot_str(s: Any) -> str:
+    """A DOT double-quoted string; ``\\n`` in the result are DOT line breaks."""
+    text = str(s).replace("\\", "\\\\").replace('"', '\\"')
+    return '"' + text.replace("\n", "\\n") + '"'
+
+
+def to_dot(G: nx.MultiDiGraph) -> str:
+    """The map as Graphviz DOT text (render with ``dot -Tpng``).
+
+    Nodes are labelled with their id, centre (m) and point count; edges with
+    object, grasp, action count, the dominant Fig. 5 category with its
+    relevance ``P`` and the counts of each property value, and coloured as in
+    Fig. 5 (red = constrained, green = pushed, magenta = arbitrary).
+    """
+    scene = G.graph.get("scene", "scene")
+    title = f"Functionality Map {scene} ({G.graph.get('actions', 0)} actions)"
+    lines = [
+        f"digraph {_dot_str(scene)} {{",
+        f"  label={_dot_str(title)};",
+        "  labelloc=t;",
+        '  node [shape=circle, fontname="Helvetica"];',
+        '  edge [fontname="Helvetica", fontsize=10];',
+    ]
+    for n, d in G.nodes(data=True):
+        c = d.get("center") or [math.nan] * 3
+        label = f"{n}\n({c[0]:.2f}, {c[1]:.2f}, {c[2]:.2f}) m\nn={d.get('count', 0)}"
+        lines.append(f"  {_dot_str(n)} [label={_dot_str(label)}];")
+    for u, v, k, d in G.edges(keys=True, data=True):
+        kind, p = connection_kind(d)
+        grasp = "" if d.get("grasp") is None else f" [{d['grasp']}]"
+        label = "\n".join([
+            f"{d['object']}{grasp}: n={d['count']}",
+            f"{kind} P={p:.2f}",
+            "lift {lift} / push {push}".format(**d["mode"]),
+            "constrained {constrained} / arbitrary {arbitrary}".format(**d["path"]),
+            "rotation {true} / {n}".format(n=d["count"], **d["rotation"]),
+        ])
+        color = KIND_COLORS[kind]
+        lines.append(
+            f"  {_dot_str(u)} -> {_dot_str(v)} [id={_dot_str(k)}, label={_dot_str(label)}, "
+            f"color={color}, fontcolor={color}];"
+        )
+    lines.append("}")
+    return "\n".join(lines) + "\n"

@@ -1,0 +1,360 @@
+"""The Object Container: object-centric handling properties of one object in one state.
+
+Paper Sections II-A and II-C-1, Table III. The container holds what is tied to
+the object itself and not to where it is (those properties live in the
+Functionality Map):
+
+* the number of actions per acceleration class and rotation class (Table III:
+  rows = acceleration classes 1..n, columns = [no rotation, rotation]);
+* the **maximal acceleration**: the largest ``max_acceleration`` observed over
+  all actions (m/s^2, the paper's "maximal acceleration value"), and beside it a
+  robust figure, the ``acceleration_quantile`` quantile (default 0.9) of the
+  per-action maxima, which a single tracking spike cannot inflate;
+* whether rotation (tilting against gravity) is allowed: it is when rotation
+  was observed in at least ``rotation_threshold`` (default 0.25) of the
+  actions. A smaller fraction is read as classifier noise or a rare accident --
+  a filled cup is carried upright and that must not be unlearned by one
+  misclassified action; the fraction itself is kept too;
+* the grasp types used, with counts.
+
+With no actions, ``max_acceleration``, ``allow_rotation`` and
+``rotation_fraction`` are ``None`` (no evidence; the planner falls back on the
+Atlas).
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+from collections import Counter
+from collections.abc import Iterable, Mapping
+from typing import Any
+
+import numpy as np
+
+from knowledge.action import ActionRecord
+from knowledge.errors import ConfigurationError
+
+logger = logging.getLogger(__name__)
+
+#: Column of the acceleration table for actions without / with rotation.
+NO_ROTATION, ROTATION = 0, 1
+
+
+def _where(action: ActionRecord) -> str:
+    return f"action on {action.object!r} at t={action.t_start!r} s"
+
+
+class ObjectContainer:
+    """Handling properties of one object in one state, accumulated action by action.
+
+    Parameters
+    ----------
+    object : str
+        Tracked body name.
+    class_name : str, optional
+        Atlas class; taken from the first action that names one when not given.
+    state : str
+        The object's physical state (e.g. ``"filled"``); ``"default"`` until a
+        state change is known.
+    n_acceleration_classes : int
+        Rows of the acceleration table (the paper uses 3). Grows when an action
+        carries a higher class.
+    rotation_threshold : float
+        Fraction of actions with rotation from which rotation counts as allowed.
+    acceleration_quantile : float
+        Quantile (0..1) of the per-action maxima reported as the robust maximal
+        acceleration.
+
+    Attributes
+    ----------
+    n_actions : int
+    accelerations : list of float
+        Per-action maximal acceleration, m/s^2, in the order added.
+    rotation_count : int
+        Actions with rotation.
+    unclassified_acceleration : int
+        Actions without an acceleration class (not in the table).
+    grasps : collections.Counter
+        Grasp type -> number of actions (actions without grasp are not counted).
+    """
+
+    def __init__(
+        self,
+        object: str,
+        class_name: str | None = None,
+        state: str = "default",
+        *,
+        n_acceleration_classes: int = 3,
+        rotation_threshold: float = 0.25,
+        acceleration_quantile: float = 0.9,
+    ):
+        if not isinstance(object, str) or not object:
+            raise ConfigurationError(f"ObjectContainer: object must be a non-empty name, got {object!r}")
+        if not isinstance(n_acceleration_classes, (int, np.integer)) or n_acceleration_classes < 1:
+            raise ConfigurationError(
+                f"ObjectContainer {object!r}: n_acceleration_classes must be an integer >= 1, "
+                f"got {n_acceleration_classes!r}"
+            )
+        for name, v in (("rotation_threshold", rotation_threshold),
+                        ("acceleration_quantile", acceleration_quantile)):
+            if not isinstance(v, (int, float)) or not 0.0 <= float(v) <= 1.0:
+                raise ConfigurationError(
+                    f"ObjectContainer {object!r}: {name} must be a number in [0, 1], got {v!r}"
+                )
+        self.object = object
+        self.class_name = class_name
+        self.state = state
+        self.rotation_threshold = float(rotation_threshold)
+        self.acceleration_quantile = float(acceleration_quantile)
+        self.n_actions = 0
+        self.accelerations: list[float] = []
+        self.rotation_count = 0
+        self.unclassified_acceleration = 0
+        self.grasps: Counter = Counter()
+        self._table = np.zeros((int(n_acceleration_classes), 2), dtype=int)
+
+    # ---------------------------------------------------------------- updates
+    def add(self, action: ActionRecord) -> ObjectContainer:
+        """Account for one more action on this object.
+
+        Raises
+        ------
+        ConfigurationError
+            The action is on another object, names another class, or carries a
+            malformed ``max_acceleration``, ``acceleration_class`` or ``rotation``.
+        """
+        if action.object != self.object:
+            raise ConfigurationError(
+                f"{_where(action)}: expected an action on {self.object!r} for this container"
+            )
+        if action.class_name is not None:
+            if self.class_name is None:
+                self.class_name = action.class_name
+            elif action.class_name != self.class_name:
+                raise ConfigurationError(
+                    f"{_where(action)}: field 'class' is {action.class_name!r}, but the object "
+                    f"is of class {self.class_name!r}"
+                )
+        acc = action.max_acceleration
+        if isinstance(acc, bool) or not isinstance(acc, (int, float, np.number)) \
+                or not math.isfinite(float(acc)) or float(acc) < 0:
+            raise ConfigurationError(
+                f"{_where(action)}: field 'max_acceleration' expected a finite number >= 0 m/s^2, "
+                f"got {acc!r}"
+            )
+        if not isinstance(action.rotation, (bool, np.bool_)):
+            raise ConfigurationError(
+                f"{_where(action)}: field 'rotation' expected true or false, got {action.rotation!r}"
+            )
+        cls = action.acceleration_class
+        if cls is not None and (isinstance(cls, bool) or not isinstance(cls, (int, np.integer))
+                                or cls < 1):
+            raise ConfigurationError(
+                f"{_where(action)}: field 'acceleration_class' expected an integer >= 1 or null, "
+                f"got {cls!r}"
+            )
+        rotated = bool(action.rotation)
+        self.n_actions += 1
+        self.accelerations.append(float(acc))
+        self.rotation_count += int(rotated)
+        if cls is None:
+            self.unclassified_acceleration += 1
+        else:
+            cls = int(cls)
+            if cls > len(self._table):
+                grown = np.zeros((cls, 2), dtype=int)
+                grown[: len(self._table)] = self._table
+                self._table = grown
+            self._table[cls - 1, ROTATION if rotated else NO_ROTATION] += 1
+        if action.grasp is not None:
+            self.grasps[action.grasp] += 1
+        return self
+
+    def extend(self, actions: Iterable[ActionRecord]) -> ObjectContainer:
+        """:meth:`add` every action; returns self."""
+        for a in actions:
+            self.add(a)
+        return self
+
+    @classmethod
+    def from_actions(cls, actions: Iterable[ActionRecord], object: str | None = None,
+                     **params) -> ObjectContainer:
+        """A container filled with actions on one object.
+
+        Parameters
+        ----------
+        actions : iterable of ActionRecord
+            All on the same object.
+        object : str, optional
+            The object; default: that of the first action.
+        **params
+            ``class_name``, ``state`` and the keyword parameters of the constructor.
+
+        Raises
+        ------
+        ConfigurationError
+            No action and no ``object``, or actions on several objects.
+        """
+        actions = list(actions)
+        if object is None:
+            if not actions:
+                raise ConfigurationError("ObjectContainer.from_actions: no actions and no object named")
+            object = actions[0].object
+        return cls(object, **params).extend(actions)
+
+    # ------------------------------------------------------------- properties
+    @property
+    def n_acceleration_classes(self) -> int:
+        """Rows of the acceleration table."""
+        return int(len(self._table))
+
+    def acceleration_table(self) -> np.ndarray:
+        """Actions per acceleration class and rotation class (Table III).
+
+        Returns
+        -------
+        ndarray of int, shape (n_classes, 2)
+            Row ``c - 1`` is acceleration class ``c``; columns ``[no rotation, rotation]``.
+        """
+        return self._table.copy()
+
+    @property
+    def max_acceleration(self) -> float | None:
+        """Largest observed maximal acceleration, m/s^2 (``None`` without actions)."""
+        return max(self.accelerations) if self.accelerations else None
+
+    @property
+    def max_acceleration_robust(self) -> float | None:
+        """The ``acceleration_quantile`` quantile of the per-action maxima, m/s^2."""
+        if not self.accelerations:
+            return None
+        return float(np.quantile(np.asarray(self.accelerations), self.acceleration_quantile))
+
+    @property
+    def max_acceleration_class(self) -> int | None:
+        """Highest acceleration class with an observation (``None`` if none)."""
+        rows = np.flatnonzero(self._table.sum(axis=1) > 0)
+        return int(rows[-1]) + 1 if len(rows) else None
+
+    @property
+    def rotation_fraction(self) -> float | None:
+        """Fraction of actions with rotation (``None`` without actions)."""
+        return self.rotation_count / self.n_actions if self.n_actions else None
+
+    @property
+    def allow_rotation(self) -> bool | None:
+        """Whether rotation was seen in at least ``rotation_threshold`` of the actions."""
+        f = self.rotation_fraction
+        return None if f is None else bool(f >= self.rotation_threshold)
+
+    @property
+    def grasp(self) -> str | None:
+        """Most used grasp type (ties: alphabetical), ``None`` if none is known."""
+        if not self.grasps:
+            return None
+        return min(self.grasps, key=lambda g: (-self.grasps[g], g))
+
+    # ----------------------------------------------------------------- export
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-safe record: the contract's keys plus what :meth:`from_dict` needs.
+
+        Keys: ``object``, ``class``, ``state``, ``max_acceleration``,
+        ``allow_rotation``, ``acceleration_classes`` (list, one per class, of
+        ``{"class", "no_rotation", "rotation"}``), and ``max_acceleration_robust``,
+        ``acceleration_quantile``, ``max_acceleration_class``, ``rotation_fraction``,
+        ``rotation_threshold``, ``rotation_count``, ``n_actions``,
+        ``unclassified_acceleration``, ``grasps``, ``grasp``, ``accelerations``.
+        """
+        frac = self.rotation_fraction
+        return {
+            "object": self.object,
+            "class": self.class_name,
+            "state": self.state,
+            "max_acceleration": self.max_acceleration,
+            "allow_rotation": self.allow_rotation,
+            "acceleration_classes": [
+                {"class": i + 1, "no_rotation": int(row[NO_ROTATION]), "rotation": int(row[ROTATION])}
+                for i, row in enumerate(self._table)
+            ],
+            "max_acceleration_robust": self.max_acceleration_robust,
+            "acceleration_quantile": self.acceleration_quantile,
+            "max_acceleration_class": self.max_acceleration_class,
+            "rotation_fraction": None if frac is None else float(frac),
+            "rotation_threshold": self.rotation_threshold,
+            "rotation_count": int(self.rotation_count),
+            "n_actions": int(self.n_actions),
+            "unclassified_acceleration": int(self.unclassified_acceleration),
+            "grasps": {str(g): int(n) for g, n in sorted(self.grasps.items())},
+            "grasp": self.grasp,
+            "accelerations": [float(v) for v in self.accelerations],
+        }
+
+    @classmethod
+    def from_dict(cls, d: Mapping[str, Any]) -> ObjectContainer:
+        """Inverse of :meth:`to_dict` (``to_dict(from_dict(d)) == d``).
+
+        Raises
+        ------
+        ConfigurationError
+            A missing or malformed field, or counts that do not add up.
+        """
+        where = f"Object Container record for {d.get('object')!r}"
+        try:
+            rows = d["acceleration_classes"]
+            table = np.zeros((max(len(rows), 1), 2), dtype=int)
+            for r in rows:
+                c = int(r["class"])
+                if not 1 <= c <= len(rows):
+                    raise ValueError(f"acceleration class {c} outside 1..{len(rows)}")
+                table[c - 1] = (int(r["no_rotation"]), int(r["rotation"]))
+            oc = cls(
+                str(d["object"]),
+                d.get("class"),
+                str(d.get("state", "default")),
+                n_acceleration_classes=len(table),
+                rotation_threshold=float(d.get("rotation_threshold", 0.25)),
+                acceleration_quantile=float(d.get("acceleration_quantile", 0.9)),
+            )
+            oc._table = table
+            oc.accelerations = [float(v) for v in d.get("accelerations", [])]
+            oc.n_actions = int(d.get("n_actions", len(oc.accelerations)))
+            oc.rotation_count = int(d.get("rotation_count", table[:, ROTATION].sum()))
+            oc.unclassified_acceleration = int(d.get("unclassified_acceleration", 0))
+            oc.grasps = Counter({str(g): int(n) for g, n in dict(d.get("grasps", {})).items()})
+        except KeyError as exc:
+            raise ConfigurationError(f"{where}: missing field {exc.args[0]!r}") from None
+        except (TypeError, ValueError) as exc:
+            raise ConfigurationError(f"{where}: {exc}") from None
+        if len(oc.accelerations) != oc.n_actions:
+            raise ConfigurationError(
+                f"{where}: expected {oc.n_actions} values in 'accelerations' (n_actions), "
+                f"got {len(oc.accelerations)}"
+            )
+        if int(table.sum()) + oc.unclassified_acceleration != oc.n_actions:
+            raise ConfigurationError(
+                f"{where}: acceleration_classes hold {int(table.sum())} actions plus "
+                f"{oc.unclassified_acceleration} unclassified, expected n_actions={oc.n_actions}"
+            )
+        return oc
+
+    def __repr__(self) -> str:
+        return (f"ObjectContainer(object={self.object!r}, class_name={self.class_name!r}, "
+                f"state={self.state!r}, n_actions={self.n_actions})")
+
+
+def build_containers(actions: Iterable[ActionRecord], **params) -> dict[str, ObjectContainer]:
+    """One container per object, in order of first appearance.
+
+    Parameters
+    ----------
+    actions : iterable of ActionRecord
+    **params
+        Keyword parameters of :class:`ObjectContainer` (``state``, thresholds).
+    """
+    out: dict[str, ObjectContainer] = {}
+    for a in actions:
+        if a.object not in out:
+            out[a.object] = ObjectContainer(a.object, **params)
+        out[a.object].add(a)
+    return out

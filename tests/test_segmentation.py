@@ -1,0 +1,350 @@
+"""Tests of knowledge.segmentation on synthetic rest / min-jerk transport / rest logs."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from knowledge.errors import ConfigurationError, RecordingError
+from knowledge.recording import Recording, TrackedBody
+from knowledge.scene import ObjectSpec, Scene
+from knowledge.segmentation import (
+    SegmentationParams,
+    segment_by_grasp_flag,
+    segment_by_hands,
+    segment_by_motion,
+    segment_recording,
+)
+from knowledge.trajectory import Trajectory
+
+P0 = np.array([0.4, -0.2, 0.75])  # a resting place on a table, metres
+# (rate Hz, position noise per axis m, start / end tolerance s)
+TRACKER = (50.0, (0.001, 0.001, 0.001), 0.2)  # marker tracking: 50 Hz, 1 mm noise
+STEREO = (30.0, (0.008, 0.002, 0.002), 0.25)  # stereo vision: 30 Hz, 8 mm along the depth axis x
+TOL_S = 0.2  # start / end accuracy of clean-ish data, seconds
+
+
+def min_jerk(tau: np.ndarray) -> np.ndarray:
+    """Min-jerk profile 0 -> 1 over tau in [0, 1] (clipped outside)."""
+    tau = np.clip(tau, 0.0, 1.0)
+    return tau**3 * (10.0 - 15.0 * tau + 6.0 * tau**2)
+
+
+def transports(t: np.ndarray, moves, start=P0) -> np.ndarray:
+    """Positions (T, 3) resting at ``start`` and moved by min-jerk ``(t0, duration, displacement)``."""
+    p = np.tile(np.asarray(start, float), (t.size, 1))
+    for t0, dur, d in moves:
+        p += min_jerk((t - t0) / dur)[:, None] * np.asarray(d, float)
+    return p
+
+
+def make_body(t, p, name="cup", noise=(0.0, 0.0, 0.0), seed=0, grasped=None) -> TrackedBody:
+    rng = np.random.default_rng(seed)
+    p = p + rng.normal(size=p.shape) * np.asarray(noise, float)
+    q = np.zeros((t.size, 4))
+    q[:, 3] = 1.0
+    return TrackedBody(name, Trajectory(t, p, q, name=name), grasped)
+
+
+def as_trajectory(t, p, name) -> Trajectory:
+    q = np.zeros((t.size, 4))
+    q[:, 3] = 1.0
+    return Trajectory(t, p, q, name=name)
+
+
+def spans(segments):
+    return [(s.t_start, s.t_end) for s in segments]
+
+
+# ---------------------------------------------------------------------------
+# Parameters
+# ---------------------------------------------------------------------------
+
+
+def test_params_reject_inverted_hysteresis_and_negative_values():
+    with pytest.raises(ConfigurationError, match="speed_off_mps"):
+        SegmentationParams(speed_on_mps=0.02, speed_off_mps=0.05)
+    with pytest.raises(ConfigurationError, match="min_excursion_m"):
+        SegmentationParams(min_excursion_m=-0.1)
+    with pytest.raises(ConfigurationError, match="smooth_window_s"):
+        SegmentationParams(smooth_window_s=0.0)
+
+
+# ---------------------------------------------------------------------------
+# 1. Grasp flag
+# ---------------------------------------------------------------------------
+
+
+def test_grasp_flag_runs_with_flicker_bridged():
+    t = np.arange(0.0, 12.0, 0.02)
+    p = transports(t, [(3.0, 2.0, [0.3, 0.1, 0.0]), (8.0, 1.5, [-0.3, 0.0, 0.0])])
+    g = ((t >= 2.9) & (t <= 5.1)) | ((t >= 7.9) & (t <= 9.6))
+    g[np.flatnonzero(t >= 4.0)[0]] = False  # one dropped flag sample
+    k = np.flatnonzero(t >= 8.5)[0]
+    g[k:k + 3] = False  # three dropped flag samples (0.06 s)
+    body = make_body(t, p, grasped=g, noise=(0.001,) * 3)
+    segs = segment_by_grasp_flag(body)
+    assert [s.method for s in segs] == ["grasped", "grasped"]
+    first_true = [np.flatnonzero(t >= 2.9)[0], np.flatnonzero(t >= 7.9)[0]]
+    last_true = [np.flatnonzero(t <= 5.1)[-1], np.flatnonzero(t <= 9.6)[-1]]
+    assert [s.start for s in segs] == first_true
+    assert [s.stop for s in segs] == [i + 1 for i in last_true]
+    assert all(s.body is body.trajectory for s in segs)
+
+
+def test_grasp_flag_long_gap_splits_and_grasp_in_place_is_dropped():
+    t = np.arange(0.0, 12.0, 0.02)
+    p = transports(t, [(2.0, 4.0, [0.5, 0.0, 0.0])])
+    # Held 1.9 .. 6.1 s with a 0.5 s gap at 3.9 .. 4.4 (longer than max_flag_gap_s);
+    # held again 8 .. 10 s without moving: not an action.
+    g = ((t >= 1.9) & (t < 3.9)) | ((t >= 4.4) & (t <= 6.1)) | ((t >= 8.0) & (t <= 10.0))
+    segs = segment_by_grasp_flag(make_body(t, p, grasped=g))
+    assert len(segs) == 2
+    assert segs[0].t_start == pytest.approx(1.9, abs=0.021)
+    assert segs[0].t_end == pytest.approx(3.88, abs=0.021)
+    assert segs[1].t_start == pytest.approx(4.4, abs=0.021)
+    assert segs[1].t_end == pytest.approx(6.1, abs=0.021)
+
+
+def test_grasp_flag_absent_is_an_error_naming_the_body():
+    t = np.arange(0.0, 2.0, 0.02)
+    with pytest.raises(RecordingError, match="mug"):
+        segment_by_grasp_flag(make_body(t, transports(t, []), name="mug"))
+
+
+# ---------------------------------------------------------------------------
+# 2. Tracked hands
+# ---------------------------------------------------------------------------
+
+
+def _hand_carrying(t_hand, grasp=2.5, t0=3.0, dur=2.0, release=5.3, d=(0.35, 0.15, 0.0)):
+    """A hand that approaches, holds the object 8 cm above its centre, carries it, leaves."""
+    above = np.array([0.0, 0.0, 0.08])
+    far = np.array([0.0, -0.5, 0.3])
+    p = np.tile(P0 + above + far, (t_hand.size, 1))
+    p -= min_jerk((t_hand - (grasp - 1.0)) / 1.0)[:, None] * far  # approach
+    p += min_jerk((t_hand - t0) / dur)[:, None] * np.asarray(d)  # carry
+    p += min_jerk((t_hand - release) / 1.0)[:, None] * far  # leave
+    return p
+
+
+def test_hands_find_the_carrying_hand_and_ignore_a_passing_hand():
+    t = np.arange(0.0, 10.0, 0.02)  # object at 50 Hz
+    obj = make_body(t, transports(t, [(3.0, 2.0, [0.35, 0.15, 0.0])]), noise=(0.001,) * 3)
+    th = np.arange(0.005, 10.0, 0.01)  # hands at 100 Hz, on their own clock
+    rng = np.random.default_rng(3)
+    right = as_trajectory(th, _hand_carrying(th) + rng.normal(size=(th.size, 3)) * 0.002,
+                          "HandRight")
+    # The left hand sweeps past the resting object at 7.5 s, 5 cm from it, at 0.6 m/s.
+    left_p = P0 + np.array([0.0, 0.05, 0.0]) + np.outer(th - 7.5, [0.6, 0.0, 0.0])
+    left = as_trajectory(th, left_p, "HandLeft")
+    segs = segment_by_hands(obj, [left, right])
+    assert len(segs) == 1
+    s = segs[0]
+    assert (s.method, s.hand, s.object) == ("hands", "HandRight", "cup")
+    assert abs(s.t_start - 2.5) < TOL_S
+    assert abs(s.t_end - 5.3) < TOL_S
+    # Alone, the passing hand holds nothing.
+    assert segment_by_hands(obj, [left]) == []
+
+
+def test_hands_holding_and_jiggling_in_place_is_no_action():
+    t = np.arange(0.0, 10.0, 0.02)
+    wobble = np.zeros((t.size, 3))
+    held = (t > 3.0) & (t < 6.0)
+    wobble[:, 0] = held * 0.015 * np.sin(2 * np.pi * 1.0 * (t - 3.0))
+    obj = make_body(t, transports(t, []) + wobble, noise=(0.001,) * 3)
+    th = np.arange(0.0, 10.0, 0.01)
+    wobble_h = np.column_stack([np.interp(th, t, w) for w in wobble.T])
+    hand_p = _hand_carrying(th, grasp=2.5, t0=20.0, release=6.5) + wobble_h
+    hand = as_trajectory(th, hand_p, "HandLeft")
+    assert segment_by_hands(obj, [hand]) == []
+    # The hold itself is found: only the excursion test rejects it.
+    found = segment_by_hands(obj, [hand], SegmentationParams(min_excursion_m=0.005))
+    assert [s.hand for s in found] == ["HandLeft"]
+
+
+def test_hands_do_not_segment_an_object_moved_without_a_hand():
+    t = np.arange(0.0, 10.0, 0.02)
+    p = transports(t, [(3.0, 2.0, [0.35, 0.15, 0.0])])
+    obj = make_body(t, p, noise=(0.001,) * 3)
+    th = np.arange(0.0, 10.0, 0.01)
+    idle = as_trajectory(th, np.tile(P0 + [0.6, 0.4, 0.2], (th.size, 1)), "HandLeft")
+    assert segment_by_hands(obj, [idle]) == []
+    # A hand sweeping past the object (0.8 m/s, 4 cm from it) while something else
+    # moves it is close but does not move with it.
+    at = np.interp(4.0, t, p[:, 0]), np.interp(4.0, t, p[:, 1])
+    sweep_p = np.column_stack((np.full(th.size, at[0] + 0.04), at[1] + 0.8 * (th - 4.0),
+                               np.full(th.size, P0[2])))
+    sweep = as_trajectory(th, sweep_p, "HandRight")
+    assert segment_by_hands(obj, [idle, sweep]) == []
+    # Without the moving-with test the sweep would be taken for a hold.
+    careless = SegmentationParams(hand_comove_ratio=100.0)
+    assert [s.hand for s in segment_by_hands(obj, [idle, sweep], careless)] == ["HandRight"]
+
+
+# ---------------------------------------------------------------------------
+# 3. The object's own motion
+# ---------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("rate, noise, tol", [TRACKER, STEREO], ids=["tracker-50Hz", "stereo-30Hz"])
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_motion_finds_each_transport_within_tolerance(rate, noise, tol, seed):
+    t = np.arange(0.0, 16.0, 1.0 / rate)
+    moves = [(2.5, 1.8, [0.35, 0.1, 0.0]), (8.0, 1.5, [-0.1, 0.3, 0.05]),
+             (12.5, 2.0, [-0.25, -0.4, -0.05])]
+    body = make_body(t, transports(t, moves), noise=noise, seed=seed)
+    segs = segment_by_motion(body)
+    assert len(segs) == 3
+    for s, (t0, dur, _) in zip(segs, moves, strict=True):
+        assert s.method == "motion"
+        assert abs(s.t_start - t0) < tol
+        assert abs(s.t_end - (t0 + dur)) < tol
+
+
+@pytest.mark.parametrize("rate, noise, tol", [TRACKER, STEREO], ids=["tracker-50Hz", "stereo-30Hz"])
+def test_motion_rest_and_jiggle_in_place_are_no_action(rate, noise, tol):
+    t = np.arange(0.0, 12.0, 1.0 / rate)
+    p = transports(t, [])
+    assert segment_by_motion(make_body(t, p, noise=noise, seed=4)) == []
+    # Held and jiggled in place for 4 s, at most 2 cm from where it rests.
+    held = (t > 3.0) & (t < 7.0)
+    tau = t - 3.0
+    p[:, 0] += held * 0.012 * np.sin(2 * np.pi * 1.0 * tau)
+    p[:, 2] += held * 0.008 * (1.0 - np.cos(2 * np.pi * 0.75 * tau))
+    assert np.linalg.norm(p - P0, axis=1).max() <= 0.02
+    body = make_body(t, p, noise=noise, seed=5)
+    assert segment_by_motion(body) == []
+    # With a lower speed threshold the jiggle is a motion bout, and it is the
+    # excursion test that rejects it.
+    sensitive = SegmentationParams(speed_on_mps=0.04)
+    assert segment_by_motion(body, sensitive) == []
+    loose = SegmentationParams(speed_on_mps=0.04, min_excursion_m=0.005)
+    assert len(segment_by_motion(body, loose)) == 1
+
+
+@pytest.mark.parametrize("rate, noise, tol", [TRACKER, STEREO], ids=["tracker-50Hz", "stereo-30Hz"])
+def test_motion_hesitation_mid_transport_does_not_split(rate, noise, tol):
+    t = np.arange(0.0, 10.0, 1.0 / rate)
+    # Lift-and-carry 3.0 .. 4.2 s, hold still in the air 0.5 s, carry on 4.7 .. 5.9 s.
+    moves = [(3.0, 1.2, [0.2, 0.0, 0.1]), (4.7, 1.2, [0.2, 0.05, -0.1])]
+    segs = segment_by_motion(make_body(t, transports(t, moves), noise=noise, seed=6))
+    assert len(segs) == 1
+    assert abs(segs[0].t_start - 3.0) < tol
+    assert abs(segs[0].t_end - 5.9) < tol
+
+
+def test_motion_a_long_rest_does_split():
+    t = np.arange(0.0, 12.0, 0.02)
+    moves = [(3.0, 1.2, [0.2, 0.0, 0.0]), (6.2, 1.2, [0.2, 0.0, 0.0])]  # 2 s apart
+    segs = segment_by_motion(make_body(t, transports(t, moves), noise=(0.001,) * 3))
+    assert len(segs) == 2
+
+
+@pytest.mark.parametrize("rate, noise, tol", [TRACKER, STEREO], ids=["tracker-50Hz", "stereo-30Hz"])
+def test_motion_dropout_mid_action_does_not_split(rate, noise, tol):
+    t_full = np.arange(0.0, 10.0, 1.0 / rate)
+    p_full = transports(t_full, [(3.0, 2.0, [0.4, 0.1, 0.0])])
+    keep = ~((t_full > 3.8) & (t_full < 4.1))  # 0.3 s of missing samples
+    body = make_body(t_full[keep], p_full[keep], noise=noise, seed=7)
+    segs = segment_by_motion(body)
+    assert len(segs) == 1
+    assert abs(segs[0].t_start - 3.0) < tol
+    assert abs(segs[0].t_end - 5.0) < tol
+
+
+def test_motion_no_action_spans_a_gap_longer_than_max_dropout():
+    t_full = np.arange(0.0, 14.0, 0.02)
+    p_full = transports(t_full, [(3.0, 2.0, [0.4, 0.1, 0.0]), (8.0, 3.0, [-0.5, 0.0, 0.0])])
+    keep = ~((t_full > 9.0) & (t_full < 10.0))  # tracker lost for 1 s mid-transport
+    t, p = t_full[keep], p_full[keep]
+    segs = segment_by_motion(make_body(t, p, noise=(0.001,) * 3))
+    assert abs(segs[0].t_start - 3.0) < TOL_S and abs(segs[0].t_end - 5.0) < TOL_S
+    assert len(segs) >= 2
+    for s in segs:
+        assert not (s.t_start < 9.5 < s.t_end)
+
+
+def test_motion_waving_back_to_the_start_is_one_action():
+    t = np.arange(0.0, 10.0, 0.02)
+    p = transports(t, [(2.0, 1.0, [0.0, 0.0, 0.15])])  # lift 15 cm
+    p += transports(t, [(6.0, 1.0, [0.0, 0.0, -0.15])], start=(0, 0, 0))  # put back
+    # Wave around in the air 3 .. 6 s: two loops of 12 cm radius, back where it was.
+    s = min_jerk((t - 3.0) / 3.0) * 4.0 * np.pi
+    p[:, 0] += 0.12 * np.sin(s)
+    p[:, 1] += 0.12 * (1.0 - np.cos(s))
+    assert np.allclose(p[0], p[-1])
+    segs = segment_by_motion(make_body(t, p, noise=(0.001,) * 3))
+    assert len(segs) == 1
+    assert abs(segs[0].t_start - 2.0) < TOL_S
+    assert abs(segs[0].t_end - 7.0) < TOL_S
+
+
+def test_motion_is_independent_of_the_clock_origin():
+    t = np.arange(0.0, 10.0, 0.02)
+    p = transports(t, [(3.0, 2.0, [0.4, 0.1, 0.0])])
+    near = segment_by_motion(make_body(t, p, noise=(0.001,) * 3))
+    far = segment_by_motion(make_body(t + 1.7e9, p, noise=(0.001,) * 3))  # Unix stamps
+    assert [(s.start, s.stop) for s in far] == [(s.start, s.stop) for s in near]
+    assert len(near) == 1
+
+
+# ---------------------------------------------------------------------------
+# 4. Whole recordings
+# ---------------------------------------------------------------------------
+
+
+def _recording():
+    t = np.arange(0.0, 20.0, 0.02)
+    cup = make_body(t, transports(t, [(3.0, 1.5, [0.3, 0.0, 0.0]), (14.0, 1.5, [-0.3, 0.0, 0.0])]),
+                    name="cup-7", noise=(0.001,) * 3, seed=1)
+    milk = make_body(t, transports(t, [(8.0, 2.0, [0.0, 0.3, 0.1])], start=P0 + [0.3, 0, 0]),
+                     name="milk", noise=(0.001,) * 3, seed=2)
+    g = (t >= 10.5) & (t <= 12.5)
+    vase = make_body(t, transports(t, [(10.6, 1.8, [0.2, 0.2, 0.0])], start=P0 - [0.3, 0, 0]),
+                     name="vase", grasped=g, seed=3)
+    # A hand that keeps moving all the time (a waving arm).
+    hand_p = P0 + np.column_stack((0.4 * np.sin(t), 0.3 * np.cos(0.7 * t), 0.2 + 0 * t))
+    hand = make_body(t, hand_p, name="HandRight")
+    bodies = {b.name: b for b in (cup, milk, vase, hand)}
+    return Recording("synthetic", bodies)
+
+
+def test_recording_segments_all_objects_sorted_by_time():
+    rec = _recording()
+    del rec.bodies["HandRight"]
+    segs = segment_recording(rec, Scene(name="kitchen", hands=("HandMissing",)))
+    assert [s.object for s in segs] == ["cup-7", "milk", "vase", "cup-7"]
+    assert [s.t_start for s in segs] == sorted(s.t_start for s in segs)
+    methods = {s.object: s.method for s in segs}
+    # The flag wins for the vase; the named hand is not in the recording: motion.
+    assert methods == {"cup-7": "motion", "milk": "motion", "vase": "grasped"}
+    assert [s.t_start for s in segs] == pytest.approx([3.0, 8.0, 10.5, 14.0], abs=TOL_S)
+
+
+def test_recording_hands_named_in_the_scene_are_never_objects():
+    rec = _recording()
+    without_scene = segment_recording(rec)
+    assert "HandRight" in {s.object for s in without_scene}  # a body like any other
+    segs = segment_recording(rec, Scene(name="kitchen", hands=("HandRight",)))
+    assert "HandRight" not in {s.object for s in segs}
+    # The scene's hand is present, so objects without a flag use the hands method;
+    # this hand never holds anything, so only the flagged vase is left.
+    assert [(s.object, s.method) for s in segs] == [("vase", "grasped")]
+
+
+def test_recording_objects_listed_in_the_scene_only():
+    scene = Scene(name="kitchen", objects={"milk": ObjectSpec("milk")})
+    segs = segment_recording(_recording(), scene)
+    assert [s.object for s in segs] == ["milk"]
+
+
+def test_tiny_bodies_give_no_action():
+    for n in (1, 2, 5):
+        t = np.arange(n) * 0.02
+        q = np.tile([0.0, 0.0, 0.0, 1.0], (n, 1))
+        traj = Trajectory(t, np.outer(t, [1.0, 0.0, 0.0]), q, name="cup", min_samples=1)
+        assert segment_by_motion(TrackedBody("cup", traj)) == []
+        assert segment_by_grasp_flag(TrackedBody("cup", traj, np.ones(n, bool))) == []
+        assert segment_by_hands(TrackedBody("cup", traj), [traj]) == []
