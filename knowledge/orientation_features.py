@@ -1,0 +1,450 @@
+"""Windowed orientation features of one action, the input of the rotation classifier.
+
+Paper, Section II-C-1-b: an overlapping window of 400 ms with 200 ms overlap is
+slid over the action; per window, an angle feature describes how far the body
+has turned since the start of the action. Two features are offered:
+
+* :func:`gravity_tilt_features` (the default): the angle between gravity
+  expressed in the body frame now and at rest, i.e. the *tilt*. A turn about the
+  vertical leaves it at zero, which is what "rotation relative to the
+  gravitational vector" asks for. Values are on a fixed scale (angle / pi, so in
+  [0, 1]) and need no per-object normalisation.
+* :func:`axis_angle_features` (the paper's): per body axis, the angle between
+  the axis now and at the start of the action, in radians. A pure yaw turn
+  moves two of the three axes, so it looks like a rotation. The paper divides it
+  by each object's maximum angle, see :class:`PerObjectAngleScale`.
+
+Windows are in samples of the trajectory, built from its time stamps by
+:func:`window_bounds`. Everything is vectorised over samples and windows.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+from collections.abc import Sequence
+
+import numpy as np
+from sklearn.base import BaseEstimator
+
+from knowledge.errors import ConfigurationError, NotFittedError, TrajectoryError
+from knowledge.trajectory import Trajectory
+
+_log = logging.getLogger(__name__)
+_AXES = np.eye(3)
+
+#: Window length of the paper, seconds.
+WINDOW_S = 0.4
+#: Window step of the paper (400 ms windows overlapping by 200 ms), seconds.
+STEP_S = 0.2
+#: Time tolerance when placing window edges on sample times, seconds.
+TIME_TOLERANCE_S = 1e-6
+#: Tilt angles are divided by this (radians), which maps 0..180 deg onto 0..1.
+TILT_SCALE_RAD = math.pi
+#: Columns of :func:`gravity_tilt_features`.
+TILT_FEATURE_NAMES = ("mean_tilt", "max_tilt", "tilt_range")
+#: Columns of :func:`axis_angle_features`.
+AXIS_FEATURE_NAMES = ("x_axis_angle", "y_axis_angle", "z_axis_angle")
+
+
+def _check_window(window_s: float, step_s: float) -> tuple[float, float]:
+    try:
+        window_s = float(window_s)
+        step_s = float(step_s)
+    except (TypeError, ValueError) as exc:
+        raise ConfigurationError(
+            f"window_s and step_s: expected positive numbers of seconds, got "
+            f"{window_s!r} and {step_s!r}"
+        ) from exc
+    for label, value in (("window_s", window_s), ("step_s", step_s)):
+        if not (math.isfinite(value) and value > 0):
+            raise ConfigurationError(f"{label}: expected a positive number of seconds, got {value!r}")
+    return window_s, step_s
+
+
+def window_bounds(
+    t: np.ndarray, window_s: float = WINDOW_S, step_s: float = STEP_S
+) -> tuple[np.ndarray, np.ndarray]:
+    """Sample-index windows of ``window_s`` seconds every ``step_s`` seconds.
+
+    Window ``k`` covers the samples with
+    ``t[0] + k * step_s <= t <= t[0] + k * step_s + window_s`` (closed, with a
+    1 us tolerance). There are ``floor((t[-1] - t[0] - window_s) / step_s) + 1``
+    windows, so the last one ends at most ``step_s`` before the last sample; a
+    trajectory shorter than one window gives one window over all its samples.
+    Windows that hold no sample (gaps in the recording) are left out.
+
+    Parameters
+    ----------
+    t : array_like, shape (T,)
+        Sample times, seconds, strictly increasing, ``T >= 1``.
+    window_s : float
+        Window length, seconds (paper: 0.4).
+    step_s : float
+        Time between window starts, seconds (paper: 0.2, i.e. 200 ms overlap).
+
+    Returns
+    -------
+    starts, stops : ndarray of int, shape (W,)
+        Window ``k`` is the samples ``starts[k] .. stops[k] - 1``;
+        ``stops > starts`` always.
+
+    Raises
+    ------
+    TrajectoryError
+        ``t`` is not a non-empty 1-D array of finite times.
+    ConfigurationError
+        ``window_s`` or ``step_s`` is not a positive number.
+    """
+    window_s, step_s = _check_window(window_s, step_s)
+    t = np.asarray(t, dtype=float)
+    if t.ndim != 1 or t.shape[0] == 0:
+        raise TrajectoryError(f"window_bounds: expected t of shape (T,) with T >= 1, got {t.shape}")
+    if not (np.isfinite(t[0]) and np.isfinite(t[-1])):
+        raise TrajectoryError("window_bounds: expected finite times, got a non-finite t[0] or t[-1]")
+    n = t.shape[0]
+    duration = float(t[-1] - t[0])
+    if duration <= window_s + TIME_TOLERANCE_S:
+        return np.zeros(1, dtype=np.intp), np.full(1, n, dtype=np.intp)
+    count = int(math.floor((duration - window_s) / step_s + 1e-9)) + 1
+    begin = t[0] + step_s * np.arange(count)
+    starts = np.searchsorted(t, begin - TIME_TOLERANCE_S, side="left")
+    stops = np.searchsorted(t, begin + window_s + TIME_TOLERANCE_S, side="right")
+    keep = stops > starts
+    if not keep.all():
+        _log.debug("window_bounds: %d of %d windows hold no sample", int((~keep).sum()), count)
+        starts, stops = starts[keep], stops[keep]
+    return starts.astype(np.intp), stops.astype(np.intp)
+
+
+def _interleave(starts: np.ndarray, stops: np.ndarray) -> np.ndarray:
+    """``[start_0, stop_0, start_1, stop_1, ...]`` for ``ufunc.reduceat``."""
+    idx = np.empty(2 * len(starts), dtype=np.intp)
+    idx[0::2] = starts
+    idx[1::2] = stops
+    return idx
+
+
+def _window_mean(values: np.ndarray, starts: np.ndarray, stops: np.ndarray) -> np.ndarray:
+    """Mean of ``values`` (T, c) over each window, shape (W, c), via a cumulative sum."""
+    cs = np.zeros((values.shape[0] + 1, values.shape[1]))
+    np.cumsum(values, axis=0, out=cs[1:])
+    return (cs[stops] - cs[starts]) / (stops - starts)[:, None]
+
+
+def _window_max(values: np.ndarray, starts: np.ndarray, stops: np.ndarray) -> np.ndarray:
+    """Maximum of ``values`` (T, c) over each window, shape (W, c).
+
+    ``np.maximum.reduceat`` over interleaved start/stop indices reduces
+    ``values[start:stop]`` at the even positions; one padding row makes
+    ``stop == T`` a valid index.
+    """
+    padded = np.concatenate([values, values[-1:]], axis=0)
+    return np.maximum.reduceat(padded, _interleave(starts, stops), axis=0)[0::2]
+
+
+def _check_trajectory_arg(trajectory) -> tuple[np.ndarray, np.ndarray]:
+    t = getattr(trajectory, "t", None)
+    q = getattr(trajectory, "orientation", None)
+    if t is None or q is None:
+        raise TrajectoryError(
+            f"expected a Trajectory (with t and orientation), got {type(trajectory).__name__}"
+        )
+    t = np.asarray(t, dtype=float)
+    q = np.asarray(q, dtype=float)
+    if t.ndim != 1 or t.shape[0] == 0 or q.shape != (t.shape[0], 4):
+        name = getattr(trajectory, "name", "trajectory")
+        raise TrajectoryError(
+            f"{name}: expected t (T,) with T >= 1 and orientation (T, 4), got t {t.shape} "
+            f"and orientation {q.shape}"
+        )
+    return t, q
+
+
+def _bilinear_rotation_form(g: np.ndarray, h: np.ndarray) -> np.ndarray:
+    """4x4 symmetric ``M`` with ``q^T M q == g . (R(q) h)`` for unit quaternions ``q``.
+
+    With ``q = (u, w)``, ``R(q) = (w^2 - |u|^2) I + 2 u u^T + 2 w [u]_x``, so
+    ``g . R h = (g.h)(w^2 - |u|^2) + 2 (g.u)(h.u) + 2 w u.(h x g)``: a quadratic
+    form in ``q``, evaluated for all samples with one matrix product.
+
+    Parameters
+    ----------
+    g, h : array_like, shape (3,)
+
+    Returns
+    -------
+    ndarray, shape (4, 4)
+    """
+    g0, g1, g2 = (float(v) for v in g)
+    h0, h1, h2 = (float(v) for v in h)
+    gh = g0 * h0 + g1 * h1 + g2 * h2
+    c0, c1, c2 = h1 * g2 - h2 * g1, h2 * g0 - h0 * g2, h0 * g1 - h1 * g0
+    return np.array([
+        [2 * g0 * h0 - gh, g0 * h1 + h0 * g1, g0 * h2 + h0 * g2, c0],
+        [g1 * h0 + h1 * g0, 2 * g1 * h1 - gh, g1 * h2 + h1 * g2, c1],
+        [g2 * h0 + h2 * g0, g2 * h1 + h2 * g1, 2 * g2 * h2 - gh, c2],
+        [c0, c1, c2, gh],
+    ])
+
+
+def _rotation_matrix(q: np.ndarray) -> np.ndarray:
+    """``R(q)`` of one unit quaternion xyzw, shape (3, 3) (scalar code, fast for one)."""
+    x, y, z, w = (float(v) for v in q)
+    return np.array([
+        [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
+        [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
+        [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
+    ])
+
+
+def _unit_quaternion(reference, where: str) -> np.ndarray:
+    ref = np.asarray(reference, dtype=float)
+    norm = float(np.linalg.norm(ref)) if ref.shape == (4,) else 0.0
+    if ref.shape != (4,) or not np.isfinite(ref).all() or norm < 1e-9:
+        raise TrajectoryError(
+            f"{where}: expected a unit quaternion (qx, qy, qz, qw) of shape (4,), got "
+            f"{np.asarray(reference).tolist()!r}"
+        )
+    return ref / norm
+
+
+def axis_angle_features(
+    trajectory: Trajectory,
+    window_s: float = WINDOW_S,
+    step_s: float = STEP_S,
+    *,
+    reference: np.ndarray | None = None,
+) -> np.ndarray:
+    """The paper's feature: per window, the angles of the body axes to their start.
+
+    For each sample the angle between body axis ``i`` (x, y, z) now and the same
+    axis at the start of the action is ``arccos((R_0^T R(t))_ii)``; the feature is
+    its mean over the window's samples. A turn about the vertical changes the x
+    and y angles, so this feature does not separate a yaw from a tilt.
+
+    Parameters
+    ----------
+    trajectory : Trajectory
+        The action, orientation (T, 4) xyzw body to world.
+    window_s, step_s : float
+        Window length and step, seconds (see :func:`window_bounds`).
+    reference : array_like, shape (4,), optional
+        Orientation (xyzw) the angles are measured from; default: the first sample.
+
+    Returns
+    -------
+    ndarray, shape (W, 3)
+        Mean angle of the x, y and z body axes per window, radians in [0, pi].
+        Not normalised; see :class:`PerObjectAngleScale`.
+    """
+    t, q = _check_trajectory_arg(trajectory)
+    starts, stops = window_bounds(t, window_s, step_s)
+    q0 = q[0] if reference is None else _unit_quaternion(reference, "axis_angle_features: reference")
+    r0 = _rotation_matrix(q0)
+    # cos of axis i's angle: (R0 e_i) . (R(t) e_i), one quadratic form in q(t) per axis.
+    forms = np.concatenate([_bilinear_rotation_form(r0[:, i], _AXES[i]) for i in range(3)], axis=1)
+    cos = np.einsum("tij,tj->ti", (q @ forms).reshape(-1, 3, 4), q)
+    angles = np.arccos(np.clip(cos, -1.0, 1.0))
+    return _window_mean(angles, starts, stops)
+
+
+def gravity_tilt_features(
+    trajectory: Trajectory,
+    gravity: Sequence[float] = (0.0, 0.0, -1.0),
+    window_s: float = WINDOW_S,
+    step_s: float = STEP_S,
+    reference: np.ndarray | None = None,
+) -> np.ndarray:
+    """The default feature: per window, the tilt of the body against gravity.
+
+    Gravity is expressed in the body frame, ``g_b(t) = R(t)^T g``, and the tilt
+    is the angle between ``g_b(t)`` and ``g_b`` of the reference orientation. A
+    rotation about the gravity axis leaves the tilt at zero; tilting by ``a``
+    radians gives ``a``. Per window: the mean tilt, the largest tilt and the
+    tilt's range (max - min), each divided by ``TILT_SCALE_RAD`` (pi), so 0..180
+    deg maps onto 0..1 on the same scale for every object. Sensor orientation
+    noise of a few degrees gives values of a few hundredths.
+
+    Parameters
+    ----------
+    trajectory : Trajectory
+        The action, orientation (T, 4) xyzw body to world.
+    gravity : array_like, shape (3,)
+        Gravity direction in the world frame (any non-zero length).
+    window_s, step_s : float
+        Window length and step, seconds (see :func:`window_bounds`).
+    reference : array_like, shape (4,), optional
+        Rest orientation (xyzw) the tilt is measured from, e.g. the last sample
+        before the grasp; default: the trajectory's first sample.
+
+    Returns
+    -------
+    ndarray, shape (W, 3)
+        Columns ``TILT_FEATURE_NAMES``: mean tilt, max tilt, tilt range per
+        window, radians / pi, in [0, 1].
+
+    Raises
+    ------
+    ConfigurationError
+        ``gravity`` is not a finite non-zero 3-vector, or bad window parameters.
+    TrajectoryError
+        Bad trajectory or ``reference``.
+    """
+    g = np.asarray(gravity, dtype=float)
+    g_norm = math.sqrt(float(g @ g)) if g.shape == (3,) else 0.0
+    if not (math.isfinite(g_norm) and g_norm > 1e-12):
+        raise ConfigurationError(
+            f"gravity: expected a finite non-zero vector of shape (3,), got "
+            f"{np.asarray(gravity).tolist()!r}"
+        )
+    g = g / g_norm
+    t, q = _check_trajectory_arg(trajectory)
+    starts, stops = window_bounds(t, window_s, step_s)
+    q0 = q[0] if reference is None else _unit_quaternion(reference, "gravity_tilt_features: reference")
+    g_ref = _rotation_matrix(q0).T @ g
+    # g_b(t) . g_ref == g . (R(t) g_ref), a quadratic form in q(t).
+    cos = np.einsum("ti,ti->t", q @ _bilinear_rotation_form(g, g_ref), q)
+    tilt = np.arccos(np.clip(cos, -1.0, 1.0))
+    signed = np.stack([tilt, -tilt], axis=1)  # max of -tilt is -min
+    high = _window_max(signed, starts, stops)
+    out = np.empty((len(starts), 3))
+    out[:, 0] = _window_mean(tilt[:, None], starts, stops)[:, 0]
+    out[:, 1] = high[:, 0]
+    out[:, 2] = high[:, 0] + high[:, 1]
+    out *= 1.0 / TILT_SCALE_RAD
+    return out
+
+
+def _check_feature_sequences(feature_sequences, objects, where: str) -> tuple[list, list, int]:
+    seqs = list(feature_sequences)
+    names = list(objects)
+    if len(seqs) != len(names):
+        raise ConfigurationError(
+            f"{where}: expected one object name per feature sequence, got {len(seqs)} sequences "
+            f"and {len(names)} names"
+        )
+    if not seqs:
+        raise ConfigurationError(f"{where}: expected at least one feature sequence, got none")
+    arrays = []
+    d = None
+    for i, (s, name) in enumerate(zip(seqs, names, strict=True)):
+        a = np.asarray(s, dtype=float)
+        if a.ndim != 2 or a.shape[0] == 0 or (d is not None and a.shape[1] != d):
+            want = "(W, d)" if d is None else f"(W, {d})"
+            raise TrajectoryError(f"{where}: sequence {i} ({name}): expected shape {want} with W >= 1, "
+                                  f"got {a.shape}")
+        if not np.isfinite(a).all():
+            row = int(np.argwhere(~np.isfinite(a).all(axis=1))[0, 0])
+            raise TrajectoryError(f"{where}: sequence {i} ({name}): non-finite feature at window {row}")
+        d = a.shape[1]
+        arrays.append(a)
+    return arrays, names, int(d)
+
+
+class PerObjectAngleScale(BaseEstimator):
+    """The paper's normalisation: divide each object's angles by its maximum.
+
+    ``fit`` learns, per object, the largest angle feature over all its
+    movements (all windows, all columns); ``transform`` divides an object's
+    sequences by it. An object not seen in ``fit`` is divided by the maximum over
+    all objects; a maximum of zero is replaced by 1. Meant for
+    :func:`axis_angle_features`; the tilt features are on a fixed scale already.
+
+    Attributes
+    ----------
+    scales_ : dict[str, float]
+        Divisor per object name.
+    overall_scale_ : float
+        Divisor for objects unseen in ``fit``.
+    n_features_in_ : int
+        Columns ``d`` of the feature sequences.
+    """
+
+    def fit(self, feature_sequences: Sequence[np.ndarray], objects: Sequence[str]) -> PerObjectAngleScale:
+        """Learn each object's maximum angle.
+
+        Parameters
+        ----------
+        feature_sequences : sequence of ndarray, shape (W_i, d)
+            Angle features (radians) of each movement.
+        objects : sequence of str, length n
+            The object of each movement.
+
+        Returns
+        -------
+        self
+        """
+        arrays, names, d = _check_feature_sequences(feature_sequences, objects, "PerObjectAngleScale.fit")
+        maxima: dict[str, float] = {}
+        for a, name in zip(arrays, names, strict=True):
+            maxima[name] = max(maxima.get(name, 0.0), float(np.abs(a).max()))
+        overall = max(maxima.values())
+        self.scales_ = {k: (v if v > 0 else 1.0) for k, v in maxima.items()}
+        self.overall_scale_ = overall if overall > 0 else 1.0
+        self.n_features_in_ = d
+        return self
+
+    def _check_fitted(self) -> None:
+        if not hasattr(self, "scales_"):
+            raise NotFittedError("PerObjectAngleScale is not fitted; call fit() first")
+
+    def scale_for(self, obj: str) -> float:
+        """Divisor used for ``obj`` (its learned maximum, or the overall one)."""
+        self._check_fitted()
+        return self.scales_.get(obj, self.overall_scale_)
+
+    def transform(self, feature_sequences: Sequence[np.ndarray], objects: Sequence[str]) -> list[np.ndarray]:
+        """Divide each sequence by its object's maximum angle.
+
+        Parameters
+        ----------
+        feature_sequences : sequence of ndarray, shape (W_i, d)
+        objects : sequence of str, length n
+
+        Returns
+        -------
+        list of ndarray, shape (W_i, d)
+            Relative angles, 1 at the object's largest training angle.
+        """
+        self._check_fitted()
+        arrays, names, d = _check_feature_sequences(
+            feature_sequences, objects, "PerObjectAngleScale.transform")
+        if d != self.n_features_in_:
+            raise TrajectoryError(f"PerObjectAngleScale.transform: expected {self.n_features_in_} "
+                                  f"feature columns as in fit, got {d}")
+        return [a / self.scale_for(name) for a, name in zip(arrays, names, strict=True)]
+
+    def fit_transform(self, feature_sequences, objects) -> list[np.ndarray]:
+        """``fit`` then ``transform`` on the same sequences."""
+        seqs = list(feature_sequences)
+        names = list(objects)
+        return self.fit(seqs, names).transform(seqs, names)
+
+    def to_dict(self) -> dict:
+        """Learned scales as plain JSON values."""
+        self._check_fitted()
+        return {"format": "knowledge.per_object_angle_scale", "version": 1,
+                "scales": dict(self.scales_), "overall_scale": self.overall_scale_,
+                "n_features_in": self.n_features_in_}
+
+    @classmethod
+    def from_dict(cls, d: dict) -> PerObjectAngleScale:
+        """Inverse of :meth:`to_dict`; ConfigurationError naming a bad field."""
+        if not isinstance(d, dict) or d.get("format") != "knowledge.per_object_angle_scale":
+            raise ConfigurationError("format: expected 'knowledge.per_object_angle_scale'")
+        scales = d.get("scales")
+        if not isinstance(scales, dict) or not all(
+                isinstance(v, (int, float)) and math.isfinite(v) and v > 0 for v in scales.values()):
+            raise ConfigurationError("scales: expected a mapping of object name to positive number")
+        overall = d.get("overall_scale")
+        if not isinstance(overall, (int, float)) or not (math.isfinite(overall) and overall > 0):
+            raise ConfigurationError(f"overall_scale: expected a positive number, got {overall!r}")
+        n = d.get("n_features_in")
+        if not isinstance(n, int) or n < 1:
+            raise ConfigurationError(f"n_features_in: expected a positive integer, got {n!r}")
+        self = cls()
+        self.scales_ = {str(k): float(v) for k, v in scales.items()}
+        self.overall_scale_ = float(overall)
+        self.n_features_in_ = n
+        return self
