@@ -255,6 +255,7 @@ def gravity_tilt_features(
     window_s: float = WINDOW_S,
     step_s: float = STEP_S,
     reference: np.ndarray | None = None,
+    deadband_rad: float = 0.0,
 ) -> np.ndarray:
     """The default feature: per window, the tilt of the body against gravity.
 
@@ -277,6 +278,11 @@ def gravity_tilt_features(
     reference : array_like, shape (4,), optional
         Rest orientation (xyzw) the tilt is measured from, e.g. the last sample
         before the grasp; default: the trajectory's first sample.
+    deadband_rad : float
+        Tilts up to this angle count as upright: the tilt used is
+        ``max(0, tilt - deadband_rad)``. Sensor noise and the wobble of an
+        object carried upright then give exactly zero, so the codebook cannot
+        spend symbols on them.
 
     Returns
     -------
@@ -306,6 +312,8 @@ def gravity_tilt_features(
     # g_b(t) . g_ref == g . (R(t) g_ref), a quadratic form in q(t).
     cos = np.einsum("ti,ti->t", q @ _bilinear_rotation_form(g, g_ref), q)
     tilt = np.arccos(np.clip(cos, -1.0, 1.0))
+    if deadband_rad > 0:
+        tilt = np.maximum(tilt - deadband_rad, 0.0)
     signed = np.stack([tilt, -tilt], axis=1)  # max of -tilt is -min
     high = _window_max(signed, starts, stops)
     out = np.empty((len(starts), 3))

@@ -12,15 +12,30 @@ magnitudes by their Euclidean norm. The paper leaves the exact normalisation
 open; with this one its two tests agree (``s3 / |s| > 0.06`` is about
 ``s1 / s3 < 16``), which is what its choice of 15 and 0.06 suggests.
 
-The ``default`` preset adds two guards the paper's relative test lacks, both in
-metres so that sensor noise cannot fake a third dimension: a window counts only
-when its third component exceeds ``min_third_m``, and the action is arbitrary
-only when at least ``min_arbitrary_fraction`` of its windows are.
+The paper's relative test has two weaknesses that the ``default`` preset's
+method (``method="reversals"``) avoids. It reads isotropic sensor noise on a
+slow or paused object as "large in all directions", and a goal-directed curved
+transport that also lifts the object (a bow sideways plus a lift is a genuinely
+three-dimensional path) has a third component of several percent. What makes a
+movement *arbitrary* is that it has no goal direction: the object goes back and
+forth along every direction. So the ``reversals`` method, on the whole action's
+principal axes, declares a movement arbitrary when
+
+* its total variation along the first principal axis is at least
+  ``reversal_ratio`` times the range along that axis (a transport from A to B
+  progresses monotonically: ratio ~1; a movement back and forth: >= 2), and
+* it extends at least ``min_extent_m`` along its third principal axis (a
+  repeated wiping line or a planar figure is constrained, however often it
+  reverses).
+
+Both quantities are in metres or ratios of metres, measured after smoothing,
+so the sensor's noise floor does not enter. The windowed PCA figures are still
+computed and reported for every action.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -47,6 +62,14 @@ class PathParams:
         Share of windows that must be arbitrary; any window (the paper) when 0.
     smoothing_s : float
         Moving average over positions before the PCA, seconds (0 = none).
+    method : {"pca", "reversals"}
+        ``pca``: the paper's windowed test; ``reversals``: see the module notes.
+    reversal_ratio : float
+        ``reversals``: total variation over range along the first principal axis
+        at or above which the movement goes back and forth.
+    min_extent_m : float
+        ``reversals``: range along the third principal axis, metres, below which
+        the movement is confined to a plane and so constrained.
     """
 
     window_s: float = 4.8
@@ -56,10 +79,15 @@ class PathParams:
     min_third_m: float = 0.0
     min_arbitrary_fraction: float = 0.0
     smoothing_s: float = 0.0
+    method: str = "pca"
+    reversal_ratio: float = 1.8
+    min_extent_m: float = 0.04
 
     def __post_init__(self):
         if self.window_s <= 0 or self.step_s <= 0:
             raise ConfigurationError("path window_s and step_s must be > 0")
+        if self.method not in ("pca", "reversals"):
+            raise ConfigurationError(f"path method must be 'pca' or 'reversals', got {self.method!r}")
 
 
 @dataclass(frozen=True)
@@ -72,11 +100,18 @@ class PathResult:
     components : ndarray, shape (W, 3)
         Per window the principal-component magnitudes ``s1 >= s2 >= s3``, metres.
     arbitrary_windows : ndarray of bool, shape (W,)
+        Windows the paper's test calls arbitrary.
+    reversal_ratio : float
+        Total variation over range along the whole action's first principal axis.
+    extents : ndarray, shape (3,)
+        Range along the whole action's principal axes, metres.
     """
 
     path: str
     components: np.ndarray
     arbitrary_windows: np.ndarray
+    reversal_ratio: float = float("nan")
+    extents: np.ndarray = field(default_factory=lambda: np.full(3, np.nan))
 
 
 def window_starts(t: np.ndarray, window_s: float, step_s: float) -> tuple[np.ndarray, np.ndarray]:
@@ -161,8 +196,38 @@ def classify_path(trajectory: Trajectory, params: PathParams) -> PathResult:
         high |= s3 / norm > params.third_threshold
     if params.min_third_m > 0:
         high &= s3 > params.min_third_m
-    if params.min_arbitrary_fraction > 0:
+    ratio, extents = reversal_measures(p)
+    if params.method == "reversals":
+        arbitrary = bool(ratio >= params.reversal_ratio and extents[2] >= params.min_extent_m)
+    elif params.min_arbitrary_fraction > 0:
         arbitrary = bool(high.mean() >= params.min_arbitrary_fraction)
     else:
         arbitrary = bool(high.any())
-    return PathResult("arbitrary" if arbitrary else "constrained", s, high)
+    return PathResult("arbitrary" if arbitrary else "constrained", s, high, ratio, extents)
+
+
+def reversal_measures(position: np.ndarray) -> tuple[float, np.ndarray]:
+    """Back-and-forth ratio and extents of a path on its principal axes.
+
+    Parameters
+    ----------
+    position : ndarray, shape (T, 3)
+        Metres (smoothed by the caller).
+
+    Returns
+    -------
+    ratio : float
+        Total variation along the first principal axis divided by the range along
+        it (1 for a monotonic path; 1 for a path too short to say).
+    extents : ndarray, shape (3,)
+        Range along the three principal axes (descending variance), metres.
+    """
+    if len(position) < 3:
+        return 1.0, np.zeros(3)
+    c = position - position.mean(axis=0)
+    _, vecs = np.linalg.eigh(c.T @ c)
+    proj = c @ vecs[:, ::-1]
+    extents = proj.max(axis=0) - proj.min(axis=0)
+    tv = float(np.abs(np.diff(proj[:, 0])).sum())
+    ratio = tv / extents[0] if extents[0] > 0 else 1.0
+    return ratio, extents

@@ -185,7 +185,8 @@ class RotationClassifier(ClassifierMixin, BaseEstimator):
 
     def __init__(self, n_symbols: int = 64, n_neighbors: int = 3, n_states: int = 10,
                  n_restarts: int = 3, n_iter: int = 100, tol: float = 1e-3,
-                 emission_floor: float = 1e-3, random_state: int | None = 0):
+                 emission_floor: float = 1e-3, random_state: int | None = 0,
+                 resolution: float = 0.0):
         self.n_symbols = n_symbols
         self.n_neighbors = n_neighbors
         self.n_states = n_states
@@ -194,6 +195,7 @@ class RotationClassifier(ClassifierMixin, BaseEstimator):
         self.tol = tol
         self.emission_floor = emission_floor
         self.random_state = random_state
+        self.resolution = resolution
 
     # ------------------------------------------------------------------ checks
     def _check_params(self) -> None:
@@ -210,6 +212,9 @@ class RotationClassifier(ClassifierMixin, BaseEstimator):
         rs = self.random_state
         if rs is not None and (isinstance(rs, bool) or not isinstance(rs, (int, np.integer)) or rs < 0):
             raise ConfigurationError(f"random_state: expected a non-negative integer or None, got {rs!r}")
+        r = self.resolution
+        if isinstance(r, bool) or not (isinstance(r, (int, float)) and math.isfinite(r) and r >= 0):
+            raise ConfigurationError(f"resolution: expected a non-negative number, got {r!r}")
 
     def _check_fitted(self) -> None:
         if not hasattr(self, "models_"):
@@ -259,12 +264,21 @@ class RotationClassifier(ClassifierMixin, BaseEstimator):
         lengths = np.array([len(s) for s in seqs])
         windows = np.round(np.concatenate(seqs, axis=0), WINDOW_DECIMALS)
         d = windows.shape[1]
-        n_distinct = len(np.unique(windows, axis=0))
+        cluster_input = windows
+        if self.resolution > 0:
+            # Cluster the distinct window shapes at the given resolution, not every
+            # window: otherwise K-means spends its symbols on sensor noise around
+            # the pose that most windows share.
+            cluster_input = np.unique(np.round(windows / self.resolution) * self.resolution, axis=0)
+        n_distinct = len(np.unique(cluster_input, axis=0))
         k = min(int(self.n_symbols), n_distinct)
         if k < self.n_symbols:
             _log.info("rotation codebook: %d distinct training windows, using %d symbols instead of %d",
                       n_distinct, k, self.n_symbols)
-        centres, labels = self._kmeans(windows, k)
+        centres, labels = self._kmeans(cluster_input, k)
+        if cluster_input is not windows:
+            d2 = ((windows[:, None, :] - centres[None, :, :]) ** 2).sum(axis=2)
+            labels = np.argmin(d2, axis=1)
 
         self.n_features_in_ = d
         self.n_symbols_ = k
@@ -706,6 +720,9 @@ class RotationClassifier(ClassifierMixin, BaseEstimator):
             with os.fdopen(fd, "w", encoding="utf-8") as fh:
                 json.dump(data, fh, separators=(",", ":"), allow_nan=False)
                 fh.write("\n")
+            umask = os.umask(0)
+            os.umask(umask)
+            os.chmod(tmp, 0o666 & ~umask)  # mkstemp creates 0600; a model file is shared data
             os.replace(tmp, path)
         except BaseException:
             Path(tmp).unlink(missing_ok=True)

@@ -36,23 +36,25 @@ class SupportParams:
         Moving average over the distance signal before the test, seconds (0 = none).
     noise_factor : float
         When > 0 the tolerance grows to ``noise_factor * sigma`` where ``sigma``
-        is the sensor noise of the distance signal after smoothing, estimated
-        from the signal itself (a stereo camera's depth noise is far above 5 mm).
+        is the per-sample sensor noise of the distance signal, estimated from the
+        signal itself (a stereo camera's depth noise is far above 5 mm). Sensor
+        noise is not white (range-dependent bias, slow drift), so smoothing does
+        not shrink it by ``sqrt(window)``; the raw sigma is the honest scale.
     quantile : float
         Quantile of ``|distance change|`` compared with the tolerance; 1.0 is the
         paper's "during the whole manipulation". A lift lasts most of an action,
         so a lower quantile ignores a few noisy samples without missing lifts.
     rest_window_s : float
-        Length of the rest before the grasp used as reference distance; 0 uses the
-        first sample of the action.
+        Length of the rests before the grasp and after the release whose median is
+        the reference distance; 0 uses the first sample of the action.
     surface_margin_m : float
         How far outside a scene surface's extent the object may start and still be
         supported by it, metres.
     """
 
     tolerance_m: float = 0.005
-    smoothing_s: float = 0.2
-    noise_factor: float = 4.0
+    smoothing_s: float = 0.3
+    noise_factor: float = 3.0
     quantile: float = 0.9
     rest_window_s: float = 0.5
     surface_margin_m: float = 0.05
@@ -116,15 +118,24 @@ def find_support(point: np.ndarray, surfaces: Sequence[Surface], margin_m: float
     return best
 
 
-def _rest_reference(segment: Segment, rest_window_s: float) -> tuple[np.ndarray, np.ndarray]:
-    """Positions used as the resting reference, shape (R, 3), and the action's positions."""
-    action = segment.trajectory.position
-    before = segment.before
-    if rest_window_s > 0 and before is not None:
-        rest = before.between(before.t[-1] - rest_window_s, before.t[-1]).position
-        if len(rest):
-            return rest, action
-    return action[:1], action
+def _rest_reference(segment: Segment, rest_window_s: float) -> tuple[np.ndarray, np.ndarray] | None:
+    """Resting positions just before the grasp and just after the release.
+
+    Returns ``(before, both)``, shapes (R1, 3) and (R, 3): the rest before the
+    grasp (or after the release when there is none before) and both rests
+    together; ``None`` when the recording has no samples outside the action or
+    the window is 0.
+    """
+    if rest_window_s <= 0:
+        return None
+    parts = []
+    before, after = segment.before, segment.after
+    if before is not None:
+        parts.append(before.between(before.t[-1] - rest_window_s, before.t[-1]).position)
+    if after is not None:
+        parts.append(after.between(after.t[0], after.t[0] + rest_window_s).position)
+    parts = [p for p in parts if len(p)]
+    return (parts[0], np.vstack(parts)) if parts else None
 
 
 def noise_sigma(signal: np.ndarray) -> float:
@@ -166,25 +177,19 @@ def classify_support(segment: Segment, params: SupportParams, *,
     -------
     SupportResult
     """
-    rest, action = _rest_reference(segment, params.rest_window_s)
-    if trajectory is not None:
-        action = trajectory.position
-        if params.rest_window_s <= 0 or segment.before is None:
-            rest = action[:1]
-    rest_point = np.median(rest, axis=0)
-    surface = find_support(rest_point, surfaces, params.surface_margin_m) if surfaces else None
+    action = (trajectory if trajectory is not None else segment.trajectory).position
+    rests = _rest_reference(segment, params.rest_window_s)
+    start_rest, all_rest = rests if rests is not None else (action[:1], action[:1])
+    start_point = np.median(start_rest, axis=0)
+    surface = find_support(start_point, surfaces, params.surface_margin_m) if surfaces else None
     normal = surface.normal if surface is not None else np.asarray(up, float)
     h = action @ normal
-    h_ref = float(rest_point @ normal)
-    dt = float(np.median(np.diff(segment.body.t)))
-    sigma = 0.0
-    if params.noise_factor > 0:
-        sigma = noise_sigma(h)
+    h_ref = float(np.median(all_rest @ normal))
+    sigma = noise_sigma(h) if params.noise_factor > 0 else 0.0
     if params.smoothing_s > 0:
-        w = int(round(params.smoothing_s / dt))
+        w = int(round(params.smoothing_s / float(np.median(np.diff(segment.body.t)))))
         if w > 1:
             h = moving_average(h[:, None], w)[:, 0]
-            sigma /= np.sqrt(w)
     dev = np.abs(h - h_ref)
     tolerance = max(params.tolerance_m, params.noise_factor * sigma)
     if surface is not None:

@@ -1,0 +1,318 @@
+"""Implementations of the ``knowledge`` sub-commands (argument parsing is in :mod:`integration.cli`)."""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import logging
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from integration.progress import Progress
+from integration.scene_file import load_scene
+from integration.tables import format_table, pct
+from knowledge.analysis import (
+    Analysis,
+    analyze_segments,
+    rotation_sequences,
+    train_rotation_classifier,
+)
+from knowledge.errors import ConfigurationError, RecordingError
+from knowledge.evaluation import PAPER_TABLE_III, EvaluationResult
+from knowledge.extraction import extract_features
+from knowledge.presets import get_preset
+from knowledge.rotation import RotationClassifier
+from knowledge.scene import Scene
+from knowledge.segmentation import segment_recording
+
+logger = logging.getLogger(__name__)
+
+
+def _emit(obj) -> None:
+    sys.stdout.write(json.dumps(obj, allow_nan=False) + "\n")
+
+
+def _rotation_model(args, preset) -> RotationClassifier:
+    if getattr(args, "rotation_model", None):
+        return RotationClassifier.load(args.rotation_model)
+    return RotationClassifier.load_packaged(preset.rotation_model)
+
+
+def _read_all(paths, strict: bool):
+    from integration.readers import read_recording
+
+    recordings = []
+    for path in paths:
+        rec = read_recording(path, strict=strict)
+        for issue in rec.issues:  # the reader already warned with a summary
+            logger.info("skipped %s", issue)
+        recordings.append(rec)
+    return recordings
+
+
+def _segments(recordings, scene: Scene, preset):
+    segments = []
+    for rec in recordings:
+        segments.extend(segment_recording(rec, scene, preset.segmentation))
+    return segments
+
+
+def export_map(analysis: Analysis, out_dir: Path, stem: str) -> list[Path]:
+    """Write the Functionality Map as node-link JSON, GraphML, DOT and PNG; return the paths."""
+    from integration.drawing import draw_functionality_map
+    from knowledge.functionality_map import to_dot, to_node_link, write_graphml
+
+    out_dir.mkdir(parents=True, exist_ok=True)
+    g = analysis.graph
+    paths = [out_dir / f"{stem}.json", out_dir / f"{stem}.graphml", out_dir / f"{stem}.dot",
+             out_dir / f"{stem}.png"]
+    paths[0].write_text(json.dumps(to_node_link(g), indent=1), encoding="utf-8")
+    write_graphml(g, paths[1])
+    paths[2].write_text(to_dot(g), encoding="utf-8")
+    draw_functionality_map(g, paths[3], title=stem)
+    return paths
+
+
+def analyze(args: argparse.Namespace) -> int:
+    """``knowledge analyze``: one line per action."""
+    preset = get_preset(args.preset)
+    scene = load_scene(args.scene) if args.scene else Scene(name="analyze")
+    model = _rotation_model(args, preset)
+    recordings = _read_all(args.recordings, args.strict)
+    segments = _segments(recordings, scene, preset)
+    if not segments:
+        logger.warning("no actions found in %d recording(s)", len(recordings))
+    analysis = analyze_segments(segments, preset, model, scene)
+    if args.json:
+        for r in analysis.records:
+            _emit(r.to_json_dict())
+    else:
+        rows = [(r.object, r.class_name or "-", f"{r.t_start:.2f}", f"{r.t_end:.2f}",
+                 r.start_area or "unknown", r.end_area or "unknown", r.mode, r.path,
+                 "yes" if r.rotation else "no", f"{r.max_acceleration:.2f}", r.acceleration_class,
+                 f"{r.pickup_speed:.3f}", r.grasp or "-") for r in analysis.records]
+        print(format_table(["object", "class", "t_start", "t_end", "from", "to", "mode", "path",
+                            "rotation", "max_acc", "acc_class", "pickup_speed", "grasp"], rows,
+                           title=f"{len(rows)} action(s), preset {preset.name}"))
+    if args.export:
+        for p in export_map(analysis, Path(args.export), scene.name):
+            logger.info("wrote %s", p)
+    return 0
+
+
+def _score_rows(results: list[EvaluationResult]):
+    rows = []
+    for res in results:
+        for row in res.rows():
+            rows.append((res.protocol, res.preset, row["property"], pct(row["accuracy"]),
+                         pct(row["paper_accuracy"]), pct(row["tpr"]), pct(row["paper_tpr"]),
+                         pct(row["tnr"]), pct(row["paper_tnr"]), row["n"]))
+    return rows
+
+
+def print_evaluation(results: list[EvaluationResult]) -> None:
+    """Table II, Table III and the Location Area rate beside the paper's figures."""
+    print(format_table(
+        ["protocol", "preset", "property", "accuracy", "paper", "TPR", "paper", "TNR", "paper", "n"],
+        _score_rows(results), title="Table II: classification (leave-one-out) beside the paper"))
+    for res in results:
+        paper = PAPER_TABLE_III.get(res.protocol, {})
+        rows = []
+        for obj, table in res.acceleration_table.items():
+            ours = " ".join(f"{a:>2}/{b:<2}" for a, b in table)
+            ref = " ".join(f"{a:>2}/{b:<2}" for a, b in paper.get(obj, [])) or "-"
+            rows.append((obj, ours, ref))
+        print()
+        print(format_table(["object", "ours: class 1..3 (no R/R)", "paper"], rows,
+                           title=f"Table III ({res.protocol}, {res.preset}): actions per acceleration class"))
+
+
+def evaluate(args: argparse.Namespace) -> int:
+    """``knowledge evaluate``: the paper's experiment."""
+    from integration.experiment import PROTOCOLS, evaluate_protocol, paper_preset_name
+
+    protocols = args.protocol or list(PROTOCOLS)
+    results = []
+    for protocol_name in protocols:
+        protocol = PROTOCOLS[protocol_name](args.seed)
+        names = args.preset or [paper_preset_name(protocol_name), "default"]
+        names = [paper_preset_name(protocol_name) if n == "paper" else n for n in names]
+        for name in names:
+            preset = get_preset(name)
+            total = 2 * len(protocol.demonstrations)
+            with Progress(total, f"{protocol_name}/{name}", enabled=not args.json) as bar:
+                res = evaluate_protocol(protocol, preset, progress=bar.update)
+            results.append(res)
+            if args.json:
+                for row in res.rows():
+                    _emit(row)
+    if not args.json:
+        print_evaluation(results)
+    return 0
+
+
+def _write_demo_recordings(protocol, out_dir: Path) -> list[Path]:
+    """One CSV log per object of a protocol, its demonstrations one after another in time."""
+    from integration.readers.csv_log import write_csv_log
+    from knowledge.recording import Recording, TrackedBody
+    from knowledge.trajectory import Trajectory
+
+    by_object: dict[str, list] = {}
+    for d in protocol.demonstrations:
+        by_object.setdefault(d.object, []).append(d)
+    paths = []
+    out_dir.mkdir(parents=True, exist_ok=True)
+    for obj, demos in by_object.items():
+        ts, ps, qs, gs = [], [], [], []
+        offset = 0.0
+        for d in demos:
+            tr = d.trajectory
+            t = tr.t - tr.t[0] + offset
+            ts.append(t)
+            ps.append(tr.position)
+            qs.append(tr.orientation)
+            gs.append((tr.t >= d.grasp_start) & (tr.t <= d.grasp_end))
+            offset = float(t[-1]) + 1.0
+        traj = Trajectory(np.concatenate(ts), np.concatenate(ps), np.concatenate(qs), name=obj)
+        rec = Recording(f"demo:{obj}", {obj: TrackedBody(obj, traj, np.concatenate(gs))})
+        path = out_dir / f"{protocol.name}-{obj}.csv"
+        write_csv_log(path, rec)
+        paths.append(path)
+    return paths
+
+
+def demo(args: argparse.Namespace) -> int:
+    """``knowledge demo``: generate, record, read back, learn, show."""
+    import yaml
+
+    from integration.experiment import PROTOCOLS, protocol_scene
+    from integration.scene_file import scene_to_dict
+
+    preset = get_preset(args.preset)
+    out = Path(args.out)
+    protocol = PROTOCOLS["tracking"](args.seed)
+    scene = protocol_scene(protocol)
+    rec_dir = out / "recordings"
+    paths = _write_demo_recordings(protocol, rec_dir)
+    (rec_dir / "scene.yaml").write_text(yaml.safe_dump(scene_to_dict(scene), sort_keys=False))
+    if not args.json:
+        print(f"Generated the paper's tracking protocol ({len(protocol.demonstrations)} demonstrations, "
+              f"{len(paths)} objects) as CSV logs in {rec_dir}")
+    recordings = _read_all(paths, strict=True)
+    model = RotationClassifier.load_packaged(preset.rotation_model)
+    segments = _segments(recordings, scene, preset)
+    with Progress(len(segments), "learning", enabled=not args.json) as bar:
+        features = []
+        for s in segments:
+            features.append(extract_features(s, preset, scene))
+            bar.update()
+    from knowledge.analysis import classify_features
+
+    analysis = classify_features(features, preset, model, scene=scene)
+    pictures = export_map(analysis, out, f"functionality-map-{scene.name}")
+    if args.json:
+        for r in analysis.records:
+            _emit(r.to_json_dict())
+        for obj, c in analysis.containers.items():
+            _emit({"object_container": obj, **c.to_dict()})
+        return 0
+    print(f"Learned from {len(analysis.records)} actions with preset {preset.name}.\n")
+    rows = []
+    for obj, c in analysis.containers.items():
+        d = c.to_dict()
+        rows.append((obj, d.get("class") or "-", d.get("max_acceleration"),
+                     "yes" if d.get("allow_rotation") else "no",
+                     " ".join(f"{a}/{b}" for a, b in c.acceleration_table()),
+                     ", ".join(f"{k}:{v}" for k, v in (d.get("grasps") or {}).items()) or "-"))
+    print(format_table(["object", "class", "max_acc m/s2", "rotation allowed",
+                        "acc classes 1..3 (noR/R)", "grasps"], rows, title="Object Containers"))
+    print()
+    g = analysis.graph
+    print(format_table(["area", "center x,y,z (m)", "radius (m)", "points"],
+                       [(n, ", ".join(f"{v:.3f}" for v in a["center"]), f"{a.get('radius', 0):.3f}",
+                         a.get("count")) for n, a in g.nodes(data=True)],
+                       title=f"Functionality Map {scene.name}: Location Areas"))
+    print()
+    rows = []
+    for u, v, data in g.edges(data=True):
+        rows.append((data["object"], data.get("grasp") or "-", f"{u} -> {v}", data["count"],
+                     "/".join(str(data["mode"].get(k, 0)) for k in ("lift", "push")),
+                     "/".join(str(data["path"].get(k, 0)) for k in ("constrained", "arbitrary")),
+                     "/".join(str(data["rotation"].get(k, 0)) for k in ("true", "false"))))
+    print(format_table(["object", "grasp", "connection", "n", "lift/push", "constr/arbitr", "rot yes/no"],
+                       rows, title="Functionality Map: connections"))
+    print()
+    for p in pictures:
+        print(f"wrote {p}")
+    return 0
+
+
+def _read_labels(path: str) -> list[tuple[str, float, float, bool]]:
+    out = []
+    with open(path, newline="", encoding="utf-8") as fh:
+        reader = csv.DictReader(fh)
+        need = {"object", "t_start", "t_end", "rotation"}
+        if reader.fieldnames is None or not need <= set(reader.fieldnames):
+            raise RecordingError(f"expected columns {', '.join(sorted(need))}", source=path, line=1)
+        for row in reader:
+            line = reader.line_num
+            try:
+                rot = row["rotation"].strip().lower()
+                if rot not in ("0", "1", "true", "false"):
+                    raise ValueError(f"rotation must be 0/1/true/false, got {row['rotation']!r}")
+                out.append((row["object"], float(row["t_start"]), float(row["t_end"]), rot in ("1", "true")))
+            except (ValueError, AttributeError) as exc:
+                raise RecordingError(str(exc), source=path, line=line) from exc
+    return out
+
+
+def train_rotation(args: argparse.Namespace) -> int:
+    """``knowledge train-rotation``: fit and save a rotation model."""
+    preset = get_preset(args.preset)
+    output = Path(args.output or f"rotation_{preset.name}.json")
+    if args.recordings:
+        if not args.labels:
+            raise ConfigurationError("training on recordings needs --labels FILE")
+        scene = load_scene(args.scene) if args.scene else Scene(name="training")
+        labels = _read_labels(args.labels)
+        segments = _segments(_read_all(args.recordings, strict=False), scene, preset)
+        feats, ys = [], []
+        for s in segments:
+            best, overlap = None, 0.0
+            for obj, t0, t1, rot in labels:
+                if obj == s.object:
+                    ov = min(t1, s.t_end) - max(t0, s.t_start)
+                    if ov > overlap:
+                        best, overlap = rot, ov
+            if best is not None:
+                feats.append(extract_features(s, preset, scene))
+                ys.append(best)
+        logger.info("%d of %d actions labelled", len(ys), len(segments))
+    else:
+        from integration.experiment import PROTOCOLS, labelled_actions
+
+        feats, ys = [], []
+        for name, make in PROTOCOLS.items():
+            if preset.name.startswith("paper-") and preset.name != f"paper-{name}":
+                continue  # a paper preset holds the parameters of its own protocol only
+            protocol = make(args.seed)
+            with Progress(len(protocol.demonstrations), f"features {name}", enabled=not args.json) as bar:
+                for e in labelled_actions(protocol, preset, bar.update):
+                    feats.append(e.features)
+                    ys.append(e.rotation)
+    if len(set(ys)) < 2:
+        raise ConfigurationError("training needs labelled actions both with and without rotation")
+    model = train_rotation_classifier(feats, ys, preset)
+    model.save(output)
+    pred = model.predict(rotation_sequences(feats, preset))
+    train_acc = float(np.mean(pred == np.asarray(ys)))
+    if args.json:
+        _emit({"model": str(output), "preset": preset.name, "actions": len(ys),
+               "with_rotation": int(sum(ys)), "training_accuracy": train_acc})
+    else:
+        print(f"wrote {output}: {len(ys)} actions ({sum(ys)} with rotation), preset {preset.name}, "
+              f"training accuracy {pct(train_acc)}")
+    return 0
