@@ -48,13 +48,17 @@ class AccelerationParams:
             raise ConfigurationError(f"n_classes must be >= 1, got {self.n_classes}")
 
 
-def acceleration_magnitudes(trajectory: Trajectory, params: AccelerationParams) -> np.ndarray:
+def acceleration_magnitudes(trajectory: Trajectory, params: AccelerationParams,
+                            smoothed_position: np.ndarray | None = None) -> np.ndarray:
     """Acceleration magnitude per interior sample from second differences.
 
     Parameters
     ----------
     trajectory : Trajectory, shape (T,)
     params : AccelerationParams
+    smoothed_position : ndarray, shape (T, 3), optional
+        The positions already smoothed over ``params.smoothing_s`` (shared
+        between extractors to save work).
 
     Returns
     -------
@@ -68,12 +72,12 @@ def acceleration_magnitudes(trajectory: Trajectory, params: AccelerationParams) 
     n = len(t)
     if n < 3:
         return np.zeros(0)
-    dt = float(np.median(np.diff(t)))
+    dt = trajectory.sample_period
     edge = 0
     if params.smoothing_s > 0:
         w = int(round(params.smoothing_s / dt))
         if w > 1:
-            p = moving_average(p, w)
+            p = moving_average(p, w) if smoothed_position is None else smoothed_position
             edge = w // 2  # the shrinking window at the ends biases curvature there
     k = max(1, int(round(params.window_s / dt)))
     if n <= 2 * k:
@@ -87,9 +91,10 @@ def acceleration_magnitudes(trajectory: Trajectory, params: AccelerationParams) 
     return mag
 
 
-def max_acceleration(trajectory: Trajectory, params: AccelerationParams) -> float:
+def max_acceleration(trajectory: Trajectory, params: AccelerationParams,
+                     smoothed_position: np.ndarray | None = None) -> float:
     """Maximal acceleration magnitude during an action, m/s^2 (0 for < 3 samples)."""
-    a = acceleration_magnitudes(trajectory, params)
+    a = acceleration_magnitudes(trajectory, params, smoothed_position)
     return float(a.max()) if a.size else 0.0
 
 

@@ -18,11 +18,11 @@ from knowledge.acceleration import max_acceleration
 from knowledge.orientation_features import axis_angle_features, gravity_tilt_features
 from knowledge.path_shape import PathResult, classify_path
 from knowledge.pickup import pickup_speed
-from knowledge.preprocessing import preprocess, smooth
+from knowledge.preprocessing import moving_average, preprocess
 from knowledge.presets import Preset
-from knowledge.quaternion import align_signs
 from knowledge.scene import Scene
 from knowledge.segment import Segment
+from knowledge.statistics import median
 from knowledge.support import SupportResult, classify_support, find_support
 from knowledge.trajectory import Trajectory
 
@@ -78,7 +78,7 @@ def _rest_position(part: Trajectory | None, window_s: float, at_end: bool) -> np
         rest = part.between(part.t[-1] - window_s, part.t[-1])
     else:
         rest = part.between(part.t[0], part.t[0] + window_s)
-    return np.median(rest.position, axis=0) if len(rest) else None
+    return median(rest.position) if len(rest) else None
 
 
 def project_to_support(point: np.ndarray, surfaces) -> np.ndarray:
@@ -111,27 +111,24 @@ def _endpoints(segment: Segment, trajectory: Trajectory, preset: Preset) -> tupl
     action = segment.trajectory
     k = max(1, min(3, len(action) // 4))
     if start is None:
-        start = np.median(action.position[:k], axis=0)
+        start = median(action.position[:k])
     if end is None:
-        end = np.median(action.position[-k:], axis=0)
+        end = median(action.position[-k:])
     return start, end
 
 
-def rest_orientation(segment: Segment, window_s: float) -> np.ndarray | None:
-    """Mean orientation over the rest before the grasp, shape (4,), xyzw; ``None`` without rest.
+def rest_orientations(segment: Segment, window_s: float) -> np.ndarray | None:
+    """Orientations of the rest before the grasp, shape (R, 4), xyzw; ``None`` without rest.
 
-    ``window_s`` = 0 gives the last sample before the grasp. The mean of
-    sign-aligned quaternions, renormalised, is accurate for the small spread of
-    sensor noise around one pose.
+    ``window_s`` = 0 gives only the last sample before the grasp.
     """
     before = segment.before
     if before is None:
         return None
     if window_s <= 0:
-        return np.array(before.orientation[-1])
-    rest = align_signs(before.between(before.t[-1] - window_s, before.t[-1]).orientation)
-    mean = rest.mean(axis=0)
-    return mean / np.linalg.norm(mean)
+        return np.array(before.orientation[-1:])
+    i0 = int(np.searchsorted(before.t, before.t[-1] - window_s, side="left"))
+    return np.array(before.orientation[i0:])
 
 
 def orientation_features(segment: Segment, trajectory: Trajectory, preset: Preset,
@@ -140,12 +137,32 @@ def orientation_features(segment: Segment, trajectory: Trajectory, preset: Prese
     params = preset.orientation
     if params.feature == "axis-angles":
         return axis_angle_features(trajectory, window_s=params.window_s, step_s=params.step_s)
+    w = 1
     if params.smoothing_s > 0 and len(trajectory) > 2:
-        trajectory = smooth(trajectory, int(round(params.smoothing_s / trajectory.sample_period)))
+        w = max(1, int(round(params.smoothing_s / trajectory.sample_period)))
     return gravity_tilt_features(trajectory, gravity=gravity, window_s=params.window_s,
                                  step_s=params.step_s,
-                                 reference=rest_orientation(segment, params.rest_window_s),
-                                 deadband_rad=np.radians(params.tilt_deadband_deg))
+                                 reference=rest_orientations(segment, params.rest_window_s),
+                                 deadband_rad=np.radians(params.tilt_deadband_deg),
+                                 smoothing_samples=w)
+
+
+class _SmoothedPositions:
+    """Moving averages of one trajectory's positions, computed once per window length."""
+
+    def __init__(self, trajectory: Trajectory):
+        self.trajectory = trajectory
+        self.dt = trajectory.sample_period if len(trajectory) > 1 else 1.0
+        self.cache: dict[int, np.ndarray] = {}
+
+    def __call__(self, window_s: float) -> np.ndarray | None:
+        """Positions smoothed over ``window_s`` seconds, shape (T, 3); ``None`` when no smoothing applies."""
+        w = int(round(window_s / self.dt)) if window_s > 0 else 1
+        if w <= 1 or len(self.trajectory) < 3:
+            return None
+        if w not in self.cache:
+            self.cache[w] = moving_average(self.trajectory.position, w)
+        return self.cache[w]
 
 
 def extract_features(segment: Segment, preset: Preset, scene: Scene | None = None) -> ActionFeatures:
@@ -167,16 +184,19 @@ def extract_features(segment: Segment, preset: Preset, scene: Scene | None = Non
     traj = preprocess(segment.trajectory, preset.preprocessing)
     spec = scene.objects.get(segment.object)
     start, end = endpoints(segment, traj, preset, scene)
+    smoothed = _SmoothedPositions(traj)
     return ActionFeatures(
         segment=segment,
         trajectory=traj,
         class_name=spec.class_name if spec else None,
         grasp=spec.grasp if spec else None,
-        max_acceleration=max_acceleration(traj, preset.acceleration),
-        pickup_speed=pickup_speed(traj, preset.pickup),
+        max_acceleration=max_acceleration(traj, preset.acceleration,
+                                          smoothed(preset.acceleration.smoothing_s)),
+        pickup_speed=pickup_speed(traj, preset.pickup, smoothed(preset.pickup.smoothing_s)),
         support=classify_support(segment, preset.support, surfaces=scene.surfaces, up=scene.up,
-                                 trajectory=traj),
-        path=classify_path(traj, preset.path),
+                                 trajectory=traj,
+                                 smoothed_position=smoothed(preset.support.smoothing_s)),
+        path=classify_path(traj, preset.path, smoothed(preset.path.smoothing_s)),
         orientation_features=orientation_features(segment, traj, preset, scene.gravity),
         start_position=start,
         end_position=end,

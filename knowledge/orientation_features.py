@@ -28,6 +28,8 @@ import numpy as np
 from sklearn.base import BaseEstimator
 
 from knowledge.errors import ConfigurationError, NotFittedError, TrajectoryError
+from knowledge.preprocessing import moving_average
+from knowledge.quaternion import inverse_rotate
 from knowledge.trajectory import Trajectory
 
 _log = logging.getLogger(__name__)
@@ -256,6 +258,7 @@ def gravity_tilt_features(
     step_s: float = STEP_S,
     reference: np.ndarray | None = None,
     deadband_rad: float = 0.0,
+    smoothing_samples: int = 1,
 ) -> np.ndarray:
     """The default feature: per window, the tilt of the body against gravity.
 
@@ -275,14 +278,18 @@ def gravity_tilt_features(
         Gravity direction in the world frame (any non-zero length).
     window_s, step_s : float
         Window length and step, seconds (see :func:`window_bounds`).
-    reference : array_like, shape (4,), optional
+    reference : array_like, shape (4,) or (R, 4), optional
         Rest orientation (xyzw) the tilt is measured from, e.g. the last sample
-        before the grasp; default: the trajectory's first sample.
+        before the grasp, or several rest samples whose mean gravity direction
+        is the reference; default: the trajectory's first sample.
     deadband_rad : float
         Tilts up to this angle count as upright: the tilt used is
         ``max(0, tilt - deadband_rad)``. Sensor noise and the wobble of an
         object carried upright then give exactly zero, so the codebook cannot
         spend symbols on them.
+    smoothing_samples : int
+        Moving average over the body-frame gravity directions before the tilt is
+        measured (averaging directions, not angles, leaves no noise bias).
 
     Returns
     -------
@@ -307,10 +314,23 @@ def gravity_tilt_features(
     g = g / g_norm
     t, q = _check_trajectory_arg(trajectory)
     starts, stops = window_bounds(t, window_s, step_s)
-    q0 = q[0] if reference is None else _unit_quaternion(reference, "gravity_tilt_features: reference")
-    g_ref = _rotation_matrix(q0).T @ g
-    # g_b(t) . g_ref == g . (R(t) g_ref), a quadratic form in q(t).
-    cos = np.einsum("ti,ti->t", q @ _bilinear_rotation_form(g, g_ref), q)
+    ref = None if reference is None else np.asarray(reference, dtype=float)
+    if ref is not None and ref.ndim == 2 and ref.shape[1] == 4 and len(ref) >= 1:
+        rest = ref / np.linalg.norm(ref, axis=1, keepdims=True)
+        g_ref = inverse_rotate(rest, g).mean(axis=0)
+        g_ref /= np.linalg.norm(g_ref)
+    else:
+        q0 = q[0] if ref is None else _unit_quaternion(ref, "gravity_tilt_features: reference")
+        g_ref = _rotation_matrix(q0).T @ g
+    if smoothing_samples > 1:
+        # g_b(t)_k = g . (R(t) e_k): three quadratic forms in q(t), one matrix product.
+        forms = np.concatenate([_bilinear_rotation_form(g, e) for e in _AXES], axis=1)  # (4, 12)
+        qf = (q @ forms).reshape(len(q), 3, 4)
+        g_body = moving_average(np.einsum("tki,ti->tk", qf, q), int(smoothing_samples))
+        cos = (g_body @ g_ref) / np.linalg.norm(g_body, axis=1)
+    else:
+        # g_b(t) . g_ref == g . (R(t) g_ref), a quadratic form in q(t).
+        cos = np.einsum("ti,ti->t", q @ _bilinear_rotation_form(g, g_ref), q)
     tilt = np.arccos(np.clip(cos, -1.0, 1.0))
     if deadband_rad > 0:
         tilt = np.maximum(tilt - deadband_rad, 0.0)

@@ -98,9 +98,10 @@ class PathResult:
     ----------
     path : {"constrained", "arbitrary"}
     components : ndarray, shape (W, 3)
-        Per window the principal-component magnitudes ``s1 >= s2 >= s3``, metres.
+        Per window the principal-component magnitudes ``s1 >= s2 >= s3``, metres
+        (``reversals``: one row, the whole action).
     arbitrary_windows : ndarray of bool, shape (W,)
-        Windows the paper's test calls arbitrary.
+        Windows the test calls arbitrary (``reversals``: the whole action).
     reversal_ratio : float
         Total variation over range along the whole action's first principal axis.
     extents : ndarray, shape (3,)
@@ -167,23 +168,33 @@ def principal_magnitudes(position: np.ndarray, starts: np.ndarray, stops: np.nda
     return np.sqrt(np.clip(eig, 0.0, None))
 
 
-def classify_path(trajectory: Trajectory, params: PathParams) -> PathResult:
+def classify_path(trajectory: Trajectory, params: PathParams,
+                  smoothed_position: np.ndarray | None = None) -> PathResult:
     """Classify an action's path as constrained or arbitrary.
 
     Parameters
     ----------
     trajectory : Trajectory, shape (T,)
     params : PathParams
+    smoothed_position : ndarray, shape (T, 3), optional
+        Positions already smoothed over ``params.smoothing_s``.
 
     Returns
     -------
     PathResult
     """
     p = trajectory.position
-    if params.smoothing_s > 0 and len(p) > 2:
+    if smoothed_position is not None:
+        p = smoothed_position
+    elif params.smoothing_s > 0 and len(p) > 2:
         w = int(round(params.smoothing_s / trajectory.sample_period))
         if w > 1:
             p = moving_average(p, w)
+    ratio, extents, whole = reversal_measures(p)
+    if params.method == "reversals":
+        arbitrary = bool(ratio >= params.reversal_ratio and extents[2] >= params.min_extent_m)
+        return PathResult("arbitrary" if arbitrary else "constrained", whole[None, :],
+                          np.array([arbitrary]), ratio, extents)
     starts, stops = window_starts(trajectory.t, params.window_s, params.step_s)
     s = principal_magnitudes(p - p.mean(axis=0), starts, stops)
     norm = np.linalg.norm(s, axis=1)
@@ -196,18 +207,15 @@ def classify_path(trajectory: Trajectory, params: PathParams) -> PathResult:
         high |= s3 / norm > params.third_threshold
     if params.min_third_m > 0:
         high &= s3 > params.min_third_m
-    ratio, extents = reversal_measures(p)
-    if params.method == "reversals":
-        arbitrary = bool(ratio >= params.reversal_ratio and extents[2] >= params.min_extent_m)
-    elif params.min_arbitrary_fraction > 0:
+    if params.min_arbitrary_fraction > 0:
         arbitrary = bool(high.mean() >= params.min_arbitrary_fraction)
     else:
         arbitrary = bool(high.any())
     return PathResult("arbitrary" if arbitrary else "constrained", s, high, ratio, extents)
 
 
-def reversal_measures(position: np.ndarray) -> tuple[float, np.ndarray]:
-    """Back-and-forth ratio and extents of a path on its principal axes.
+def reversal_measures(position: np.ndarray) -> tuple[float, np.ndarray, np.ndarray]:
+    """Back-and-forth ratio, extents and spreads of a path on its principal axes.
 
     Parameters
     ----------
@@ -221,13 +229,16 @@ def reversal_measures(position: np.ndarray) -> tuple[float, np.ndarray]:
         it (1 for a monotonic path; 1 for a path too short to say).
     extents : ndarray, shape (3,)
         Range along the three principal axes (descending variance), metres.
+    spreads : ndarray, shape (3,)
+        Standard deviation along them, metres.
     """
     if len(position) < 3:
-        return 1.0, np.zeros(3)
+        return 1.0, np.zeros(3), np.zeros(3)
     c = position - position.mean(axis=0)
-    _, vecs = np.linalg.eigh(c.T @ c)
+    eig, vecs = np.linalg.eigh(c.T @ c)
     proj = c @ vecs[:, ::-1]
     extents = proj.max(axis=0) - proj.min(axis=0)
     tv = float(np.abs(np.diff(proj[:, 0])).sum())
     ratio = tv / extents[0] if extents[0] > 0 else 1.0
-    return ratio, extents
+    spreads = np.sqrt(np.clip(eig[::-1], 0.0, None) / len(position))
+    return ratio, extents, spreads

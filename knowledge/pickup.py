@@ -42,21 +42,28 @@ class PickupParams:
             raise ConfigurationError(f"pickup window must be > 0, got {self.window}")
 
 
-def speeds(trajectory: Trajectory, smoothing_s: float = 0.0) -> np.ndarray:
-    """Speed between consecutive samples, m/s, shape (T - 1,)."""
+def speeds(trajectory: Trajectory, smoothing_s: float = 0.0,
+           smoothed_position: np.ndarray | None = None) -> np.ndarray:
+    """Speed between consecutive samples, m/s, shape (T - 1,).
+
+    ``smoothed_position`` (T, 3): positions already smoothed over ``smoothing_s``.
+    """
     p = trajectory.position
     t = trajectory.t
     if len(t) < 2:
         return np.zeros(0)
-    if smoothing_s > 0:
-        w = int(round(smoothing_s / float(np.median(np.diff(t)))))
+    if smoothed_position is not None:
+        p = smoothed_position
+    elif smoothing_s > 0:
+        w = int(round(smoothing_s / trajectory.sample_period))
         if w > 1:
             p = moving_average(p, w)
     d = np.diff(p, axis=0)
     return np.sqrt(np.einsum("ij,ij->i", d, d)) / np.diff(t)
 
 
-def pickup_speed(trajectory: Trajectory, params: PickupParams) -> float:
+def pickup_speed(trajectory: Trajectory, params: PickupParams,
+                 smoothed_position: np.ndarray | None = None) -> float:
     """Maximal speed during the pick-up phase, m/s.
 
     Parameters
@@ -64,6 +71,8 @@ def pickup_speed(trajectory: Trajectory, params: PickupParams) -> float:
     trajectory : Trajectory, shape (T,)
         The action (grasp .. release).
     params : PickupParams
+    smoothed_position : ndarray, shape (T, 3), optional
+        Positions already smoothed over ``params.smoothing_s``.
 
     Returns
     -------
@@ -76,6 +85,8 @@ def pickup_speed(trajectory: Trajectory, params: PickupParams) -> float:
     else:
         n = int(np.searchsorted(t, t[0] + params.window, side="right"))
     n = max(2, min(n, len(t)))
-    v = speeds(trajectory.slice(0, n) if params.smoothing_s <= 0 else trajectory, params.smoothing_s)
-    v = v[: n - 1]
+    if params.smoothing_s <= 0:
+        v = speeds(trajectory.slice(0, n))
+    else:
+        v = speeds(trajectory, params.smoothing_s, smoothed_position)[: n - 1]
     return float(v.max()) if v.size else 0.0

@@ -112,15 +112,19 @@ def moving_average(values: np.ndarray, window: int) -> np.ndarray:
     if window <= 1 or n < 2:
         return values.copy()
     window = min(window, n)
-    half_lo = (window - 1) // 2
-    half_hi = window - 1 - half_lo
-    csum = np.zeros((n + 1,) + values.shape[1:])
+    a = (window - 1) // 2  # samples before the centre
+    b = window - 1 - a  # samples after
+    csum = np.empty((n + 1,) + values.shape[1:])
+    csum[0] = 0.0
     np.cumsum(values, axis=0, out=csum[1:])
-    idx = np.arange(n)
-    lo = np.clip(idx - half_lo, 0, n)
-    hi = np.clip(idx + half_hi + 1, 0, n)
-    counts = (hi - lo).reshape((n,) + (1,) * (values.ndim - 1))
-    return (csum[hi] - csum[lo]) / counts
+    out = np.empty_like(values)
+    shape = (-1,) + (1,) * (values.ndim - 1)
+    out[a:n - b] = (csum[window:] - csum[:n + 1 - window]) / window
+    if a:
+        out[:a] = csum[b + 1:a + b + 1] / np.arange(b + 1, a + b + 1, dtype=float).reshape(shape)
+    if b:
+        out[n - b:] = (csum[n] - csum[n - b - a:n - a]) / np.arange(a + b, a, -1, dtype=float).reshape(shape)
+    return out
 
 
 def smooth(trajectory: Trajectory, window: int) -> Trajectory:

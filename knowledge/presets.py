@@ -196,14 +196,14 @@ DEFAULT = Preset(
         "metric guards on the PCA path test, rest-pose Location Area endpoints."
     ),
     preprocessing=PreprocessingParams(drop_repeated=True, smoothing_window=0.0),
-    acceleration=AccelerationParams(window_s=0.15, smoothing_s=0.25),
+    acceleration=AccelerationParams(window_s=0.15, smoothing_s=0.3),
     orientation=OrientationParams(feature="gravity-tilt", normalize_per_object=False,
                                   smoothing_s=0.2, rest_window_s=0.5,
                                   codebook_resolution=1 / 90, tilt_deadband_deg=15.0),
     support=SupportParams(),
     path=PathParams(window_s=4.8, step_s=2.4, ratio_factor=15.0, third_threshold=0.06,
                     smoothing_s=0.3, method="reversals", reversal_ratio=1.8, min_extent_m=0.04),
-    pickup=PickupParams(window=1.0, unit="s", smoothing_s=0.2),
+    pickup=PickupParams(window=1.0, unit="s", smoothing_s=0.3),
     location_areas=LocationAreaParams(endpoint="rest"),
     rotation_model="default",
 )

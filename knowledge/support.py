@@ -21,6 +21,7 @@ from knowledge.errors import ConfigurationError
 from knowledge.preprocessing import moving_average
 from knowledge.scene import Surface
 from knowledge.segment import Segment
+from knowledge.statistics import median, quantile_nearest
 from knowledge.trajectory import Trajectory
 
 
@@ -151,12 +152,13 @@ def noise_sigma(signal: np.ndarray) -> float:
     if len(signal) < 5:
         return 0.0
     d2 = signal[2:] - 2 * signal[1:-1] + signal[:-2]
-    return float(1.4826 * np.median(np.abs(d2 - np.median(d2))) / np.sqrt(6.0))
+    return float(1.4826 * median(np.abs(d2 - median(d2))) / np.sqrt(6.0))
 
 
 def classify_support(segment: Segment, params: SupportParams, *,
                      surfaces: Sequence[Surface] = (), up=(0.0, 0.0, 1.0),
-                     trajectory: Trajectory | None = None) -> SupportResult:
+                     trajectory: Trajectory | None = None,
+                     smoothed_position: np.ndarray | None = None) -> SupportResult:
     """Decide whether an action pushed or lifted the object.
 
     Parameters
@@ -172,6 +174,8 @@ def classify_support(segment: Segment, params: SupportParams, *,
         The action's samples after preprocessing, if they differ from
         ``segment.trajectory`` (the reference rest pose still comes from the raw
         samples before the grasp).
+    smoothed_position : ndarray, shape (T, 3), optional
+        The action's positions already smoothed over ``params.smoothing_s``.
 
     Returns
     -------
@@ -180,14 +184,16 @@ def classify_support(segment: Segment, params: SupportParams, *,
     action = (trajectory if trajectory is not None else segment.trajectory).position
     rests = _rest_reference(segment, params.rest_window_s)
     start_rest, all_rest = rests if rests is not None else (action[:1], action[:1])
-    start_point = np.median(start_rest, axis=0)
+    start_point = median(start_rest)
     surface = find_support(start_point, surfaces, params.surface_margin_m) if surfaces else None
     normal = surface.normal if surface is not None else np.asarray(up, float)
     h = action @ normal
-    h_ref = float(np.median(all_rest @ normal))
+    h_ref = median(all_rest @ normal)
     sigma = noise_sigma(h) if params.noise_factor > 0 else 0.0
-    if params.smoothing_s > 0:
-        w = int(round(params.smoothing_s / float(np.median(np.diff(segment.body.t)))))
+    if smoothed_position is not None:
+        h = smoothed_position @ normal
+    elif params.smoothing_s > 0:
+        w = int(round(params.smoothing_s / segment.body.sample_period))
         if w > 1:
             h = moving_average(h[:, None], w)[:, 0]
     dev = np.abs(h - h_ref)
@@ -197,7 +203,7 @@ def classify_support(segment: Segment, params: SupportParams, *,
         off = ~surface.contains_projection(action, params.surface_margin_m)
         if off.any():
             dev = np.where(off, 1e9, dev)
-    tested = float(np.quantile(dev, params.quantile)) if params.quantile < 1 else float(dev.max())
+    tested = quantile_nearest(dev, params.quantile) if params.quantile < 1 else float(dev.max())
     return SupportResult(
         mode="push" if tested <= tolerance else "lift",
         max_deviation_m=float(dev.max()),

@@ -126,7 +126,7 @@ class Trajectory:
     The arrays are read-only; derived trajectories are new objects.
     """
 
-    __slots__ = ("t", "position", "orientation", "name")
+    __slots__ = ("t", "position", "orientation", "name", "_sample_period")
 
     def __init__(self, t, position, orientation, *, name: str = "trajectory", min_samples: int = 2):
         t, position, orientation = check_trajectory(
@@ -141,6 +141,7 @@ class Trajectory:
         object.__setattr__(self, "position", position)
         object.__setattr__(self, "orientation", orientation)
         object.__setattr__(self, "name", name)
+        object.__setattr__(self, "_sample_period", None)
 
     @classmethod
     def trusted(cls, t: np.ndarray, position: np.ndarray, orientation: np.ndarray,
@@ -172,8 +173,11 @@ class Trajectory:
 
     @property
     def sample_period(self) -> float:
-        """Median time between samples, seconds."""
-        return float(np.median(np.diff(self.t)))
+        """Median time between samples, seconds (computed once; 0 for one sample)."""
+        if self._sample_period is None:
+            period = float(np.median(np.diff(self.t))) if len(self.t) > 1 else 0.0
+            object.__setattr__(self, "_sample_period", period)
+        return self._sample_period
 
     def slice(self, start: int, stop: int) -> Trajectory:
         """Samples ``start .. stop - 1`` as a new trajectory (views, no copy)."""
