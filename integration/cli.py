@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import argparse
 import logging
+import os
 import sys
 from collections.abc import Sequence
 
@@ -20,6 +21,39 @@ class CommandError(KnowledgeError, ValueError):
     """Bad command-line usage that argparse cannot catch."""
 
 
+def one_line(text: object) -> str:
+    """``text`` on one line: line breaks and runs of blanks become single spaces."""
+    return " ".join(str(text).split())
+
+
+class _Parser(argparse.ArgumentParser):
+    """An argument parser whose usage errors are one line on stderr (``prog: error: ...``)."""
+
+    def error(self, message: str):
+        self.exit(2, f"{self.prog}: error: {one_line(message)} (see '{self.prog} --help')\n")
+
+
+class _StderrHandler(logging.Handler):
+    """Log records as ``knowledge <cmd>: <level>: <message>`` on the *current* ``sys.stderr``.
+
+    Looked up at every record, so in-process callers that swap ``sys.stderr``
+    (tests) see the messages.
+    """
+
+    def __init__(self, prog: str, verbose: int):
+        super().__init__()
+        self.prog = prog
+        self.verbose = verbose
+
+    def emit(self, record: logging.LogRecord) -> None:
+        try:
+            where = f" [{record.name}]" if self.verbose else ""
+            sys.stderr.write(f"{self.prog}: {record.levelname.lower()}{where}: "
+                             f"{record.getMessage()}\n")
+        except Exception:  # pragma: no cover - logging must never raise
+            self.handleError(record)
+
+
 def _add_common(p: argparse.ArgumentParser) -> None:
     p.add_argument("--json", action="store_true", help="machine output: one JSON object per line")
     p.add_argument("-v", "--verbose", action="count", default=0, help="log more (repeatable)")
@@ -27,7 +61,7 @@ def _add_common(p: argparse.ArgumentParser) -> None:
 
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of every sub-command."""
-    parser = argparse.ArgumentParser(
+    parser = _Parser(
         prog="knowledge",
         description="Learn how and where objects are handled from observed 6-DoF trajectories.",
     )
@@ -71,11 +105,37 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """Entry point of the ``knowledge`` console script."""
+    """Entry point of the ``knowledge`` console script; returns the exit status.
+
+    0 on success, 2 for bad input or usage (one line ``knowledge <cmd>: error:
+    <reason>`` on stderr, no traceback), 1 for an internal error (one line; the
+    traceback with ``-v``), 130 when interrupted.
+    """
     parser = build_parser()
-    args = parser.parse_args(argv)
-    level = logging.WARNING - 10 * min(args.verbose, 2)
-    logging.basicConfig(level=level, format="%(levelname)s %(name)s: %(message)s", stream=sys.stderr)
+    try:
+        args = parser.parse_args(argv)
+    except SystemExit as exc:  # usage error or --help: argparse already wrote the message
+        return exc.code if isinstance(exc.code, int) else (0 if exc.code is None else 2)
+    prog = f"knowledge {args.command}"
+    root = logging.getLogger()
+    handler = _StderrHandler(prog, args.verbose)
+    handler.setLevel(logging.WARNING - 10 * min(args.verbose, 2))
+    old_level = root.level
+    root.addHandler(handler)
+    root.setLevel(min(handler.level, old_level))  # never hide what other handlers want
+    try:
+        return _run(args, prog)
+    finally:
+        root.removeHandler(handler)
+        root.setLevel(old_level)
+
+
+def _fail(prog: str, reason: object) -> int:
+    sys.stderr.write(f"{prog}: error: {one_line(reason)}\n")
+    return 2
+
+
+def _run(args: argparse.Namespace, prog: str) -> int:
     from integration import commands
 
     handler = {
@@ -87,15 +147,29 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         return handler(args)
     except KnowledgeError as exc:
-        sys.stderr.write(f"knowledge {args.command}: error: {exc}\n")
-        return 2
+        return _fail(prog, exc)
+    except BrokenPipeError:  # stdout closed early (``knowledge analyze x.csv | head``)
+        try:
+            devnull = os.open(os.devnull, os.O_WRONLY)
+            os.dup2(devnull, sys.stdout.fileno())
+        except (OSError, ValueError, AttributeError):  # pragma: no cover - no real stdout
+            pass
+        return 1
     except OSError as exc:
-        name = f" {exc.filename}" if getattr(exc, "filename", None) else ""
-        sys.stderr.write(f"knowledge {args.command}: error:{name} {exc.strerror or exc}\n")
-        return 2
+        filename = getattr(exc, "filename", None)
+        reason = exc.strerror or str(exc)
+        return _fail(prog, f"{filename}: {reason}" if filename else reason)
+    except UnicodeDecodeError as exc:
+        return _fail(prog, f"input is not UTF-8 text ({exc.reason} at byte {exc.start})")
     except KeyboardInterrupt:
-        sys.stderr.write(f"knowledge {args.command}: interrupted\n")
+        sys.stderr.write(f"{prog}: interrupted\n")
         return 130
+    except Exception as exc:
+        if args.verbose:
+            raise
+        sys.stderr.write(f"{prog}: internal error: {type(exc).__name__}: {one_line(exc)} "
+                         f"(run with -v for the traceback)\n")
+        return 1
 
 
 if __name__ == "__main__":  # pragma: no cover

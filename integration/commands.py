@@ -11,6 +11,7 @@ from pathlib import Path
 
 import numpy as np
 
+from integration.cli import CommandError
 from integration.progress import Progress
 from integration.scene_file import load_scene
 from integration.tables import format_table, pct
@@ -36,9 +37,36 @@ def _emit(obj) -> None:
 
 
 def _rotation_model(args, preset) -> RotationClassifier:
-    if getattr(args, "rotation_model", None):
-        return RotationClassifier.load(args.rotation_model)
+    path = getattr(args, "rotation_model", None)
+    if path:
+        try:
+            return RotationClassifier.load(path)
+        except UnicodeDecodeError as exc:
+            raise ConfigurationError(f"{path}: expected a JSON rotation model, but the file is "
+                                     f"not UTF-8 text ({exc.reason} at byte {exc.start})") from None
     return RotationClassifier.load_packaged(preset.rotation_model)
+
+
+def _load_scene(path: str) -> Scene:
+    """Read a scene file; every failure is a :class:`RecordingError` naming the file."""
+    try:
+        return load_scene(path)
+    except UnicodeDecodeError as exc:
+        raise RecordingError(f"scene file is not UTF-8 text ({exc.reason} at byte {exc.start})",
+                             source=path) from None
+
+
+def _output_dir(path: str | Path, what: str) -> Path:
+    """Create (if needed) the directory ``path`` for ``what``; a clear error if that is impossible."""
+    out = Path(path)
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except FileExistsError:
+        raise CommandError(f"{out}: cannot write {what} there: exists and is not a directory") from None
+    except OSError as exc:
+        raise CommandError(f"{out}: cannot create the directory for {what}: "
+                           f"{exc.strerror or exc}") from None
+    return out
 
 
 def _read_all(paths, strict: bool):
@@ -65,7 +93,7 @@ def export_map(analysis: Analysis, out_dir: Path, stem: str) -> list[Path]:
     from integration.drawing import draw_functionality_map
     from knowledge.functionality_map import to_dot, to_node_link, write_graphml
 
-    out_dir.mkdir(parents=True, exist_ok=True)
+    out_dir = _output_dir(out_dir, "the Functionality Map")
     g = analysis.graph
     paths = [out_dir / f"{stem}.json", out_dir / f"{stem}.graphml", out_dir / f"{stem}.dot",
              out_dir / f"{stem}.png"]
@@ -79,13 +107,17 @@ def export_map(analysis: Analysis, out_dir: Path, stem: str) -> list[Path]:
 def analyze(args: argparse.Namespace) -> int:
     """``knowledge analyze``: one line per action."""
     preset = get_preset(args.preset)
-    scene = load_scene(args.scene) if args.scene else Scene(name="analyze")
+    scene = _load_scene(args.scene) if args.scene else Scene(name="analyze")
     model = _rotation_model(args, preset)
+    export = _output_dir(args.export, "the Functionality Map") if args.export else None
     recordings = _read_all(args.recordings, args.strict)
     segments = _segments(recordings, scene, preset)
     if not segments:
         logger.warning("no actions found in %d recording(s)", len(recordings))
     analysis = analyze_segments(segments, preset, model, scene)
+    if export is not None:  # before any output: a failed export leaves stdout empty
+        for p in export_map(analysis, export, scene.name):
+            logger.info("wrote %s", p)
     if args.json:
         for r in analysis.records:
             _emit(r.to_json_dict())
@@ -97,9 +129,6 @@ def analyze(args: argparse.Namespace) -> int:
         print(format_table(["object", "class", "t_start", "t_end", "from", "to", "mode", "path",
                             "rotation", "max_acc", "acc_class", "pickup_speed", "grasp"], rows,
                            title=f"{len(rows)} action(s), preset {preset.name}"))
-    if args.export:
-        for p in export_map(analysis, Path(args.export), scene.name):
-            logger.info("wrote %s", p)
     return 0
 
 
@@ -192,10 +221,10 @@ def demo(args: argparse.Namespace) -> int:
     from integration.scene_file import scene_to_dict
 
     preset = get_preset(args.preset)
-    out = Path(args.out)
+    out = _output_dir(args.out, "the demo's pictures")
     protocol = PROTOCOLS["tracking"](args.seed)
     scene = protocol_scene(protocol)
-    rec_dir = out / "recordings"
+    rec_dir = _output_dir(out / "recordings", "the demo's recordings")
     paths = _write_demo_recordings(protocol, rec_dir)
     (rec_dir / "scene.yaml").write_text(yaml.safe_dump(scene_to_dict(scene), sort_keys=False))
     if not args.json:
@@ -223,7 +252,8 @@ def demo(args: argparse.Namespace) -> int:
     rows = []
     for obj, c in analysis.containers.items():
         d = c.to_dict()
-        rows.append((obj, d.get("class") or "-", d.get("max_acceleration"),
+        max_acc = d.get("max_acceleration")
+        rows.append((obj, d.get("class") or "-", "-" if max_acc is None else f"{max_acc:.2f}",
                      "yes" if d.get("allow_rotation") else "no",
                      " ".join(f"{a}/{b}" for a, b in c.acceleration_table()),
                      ", ".join(f"{k}:{v}" for k, v in (d.get("grasps") or {}).items()) or "-"))
@@ -251,32 +281,85 @@ def demo(args: argparse.Namespace) -> int:
 
 
 def _read_labels(path: str) -> list[tuple[str, float, float, bool]]:
+    """The labels file of ``train-rotation``: CSV ``object,t_start,t_end,rotation``.
+
+    Raises
+    ------
+    RecordingError
+        Naming the file (and line): missing, not UTF-8, malformed CSV, missing
+        columns, a bad value, ``t_end`` not after ``t_start``, no label at all.
+    """
+    need = ("object", "t_start", "t_end", "rotation")
     out = []
-    with open(path, newline="", encoding="utf-8") as fh:
-        reader = csv.DictReader(fh)
-        need = {"object", "t_start", "t_end", "rotation"}
-        if reader.fieldnames is None or not need <= set(reader.fieldnames):
-            raise RecordingError(f"expected columns {', '.join(sorted(need))}", source=path, line=1)
-        for row in reader:
-            line = reader.line_num
-            try:
-                rot = row["rotation"].strip().lower()
+    try:
+        fh = open(path, newline="", encoding="utf-8-sig")  # noqa: SIM115 - closed below
+    except FileNotFoundError:
+        raise RecordingError("labels file: no such file", source=path) from None
+    except OSError as exc:
+        raise RecordingError(f"cannot read labels file: {exc.strerror or exc}", source=path) from None
+    reader = csv.DictReader(fh)
+    with fh:
+        try:
+            names = reader.fieldnames
+            if names is None or not set(need) <= {n.strip().lower() for n in names}:
+                got = ",".join(names or []) or "an empty file"
+                raise RecordingError(f"expected a header with columns {','.join(need)}, got {got}",
+                                     source=path, line=1)
+            key = {n.strip().lower(): n for n in names}
+            for row in reader:
+                line = reader.line_num
+                if not any((v or "").strip() for k, v in row.items() if k is not None):
+                    continue  # blank line
+                values = {k: (row.get(key[k]) or "").strip() for k in need}
+                if not values["object"]:
+                    raise RecordingError("empty value in column 'object'", source=path, line=line)
+                try:
+                    t0, t1 = float(values["t_start"]), float(values["t_end"])
+                except ValueError:
+                    bad = "t_start" if not _is_number(values["t_start"]) else "t_end"
+                    raise RecordingError(f"value {values[bad]!r} in column {bad!r} is not a number",
+                                         source=path, line=line) from None
+                if not (np.isfinite(t0) and np.isfinite(t1) and t1 > t0):
+                    raise RecordingError(f"expected finite times with t_end > t_start, got "
+                                         f"t_start={values['t_start']}, t_end={values['t_end']}",
+                                         source=path, line=line)
+                rot = values["rotation"].lower()
                 if rot not in ("0", "1", "true", "false"):
-                    raise ValueError(f"rotation must be 0/1/true/false, got {row['rotation']!r}")
-                out.append((row["object"], float(row["t_start"]), float(row["t_end"]), rot in ("1", "true")))
-            except (ValueError, AttributeError) as exc:
-                raise RecordingError(str(exc), source=path, line=line) from exc
+                    raise RecordingError(f"value {values['rotation']!r} in column 'rotation'; "
+                                         "expected 0, 1, true or false", source=path, line=line)
+                out.append((values["object"], t0, t1, rot in ("1", "true")))
+        except csv.Error as exc:
+            raise RecordingError(f"malformed CSV: {exc}", source=path, line=reader.line_num) from None
+        except UnicodeDecodeError as exc:
+            raise RecordingError(f"not UTF-8 text ({exc.reason} at byte {exc.start})",
+                                 source=path, line=reader.line_num + 1) from None
+    if not out:
+        raise RecordingError("no labels after the header; expected rows object,t_start,t_end,rotation",
+                             source=path)
     return out
+
+
+def _is_number(text: str) -> bool:
+    try:
+        float(text)
+    except ValueError:
+        return False
+    return True
 
 
 def train_rotation(args: argparse.Namespace) -> int:
     """``knowledge train-rotation``: fit and save a rotation model."""
     preset = get_preset(args.preset)
     output = Path(args.output or f"rotation_{preset.name}.json")
+    if not output.parent.is_dir():
+        raise CommandError(f"{output}: cannot write the model: directory {output.parent} does not exist")
+    if args.labels and not args.recordings:
+        raise CommandError("--labels needs the labelled RECORDING(s) too")
     if args.recordings:
         if not args.labels:
-            raise ConfigurationError("training on recordings needs --labels FILE")
-        scene = load_scene(args.scene) if args.scene else Scene(name="training")
+            raise CommandError("training on recordings needs --labels FILE "
+                               "(CSV object,t_start,t_end,rotation)")
+        scene = _load_scene(args.scene) if args.scene else Scene(name="training")
         labels = _read_labels(args.labels)
         segments = _segments(_read_all(args.recordings, strict=False), scene, preset)
         feats, ys = [], []
@@ -291,6 +374,11 @@ def train_rotation(args: argparse.Namespace) -> int:
                 feats.append(extract_features(s, preset, scene))
                 ys.append(best)
         logger.info("%d of %d actions labelled", len(ys), len(segments))
+        if not ys:
+            raise RecordingError(
+                f"none of the {len(labels)} labels overlaps one of the {len(segments)} actions found "
+                "in the recordings (check the object names and the times: the recordings' own clock)",
+                source=args.labels)
     else:
         from integration.experiment import PROTOCOLS, labelled_actions
 
@@ -304,7 +392,9 @@ def train_rotation(args: argparse.Namespace) -> int:
                     feats.append(e.features)
                     ys.append(e.rotation)
     if len(set(ys)) < 2:
-        raise ConfigurationError("training needs labelled actions both with and without rotation")
+        have = "with" if ys and ys[0] else "without"
+        raise ConfigurationError(f"training needs labelled actions both with and without rotation; "
+                                 f"all {len(ys)} labelled actions are {have} rotation")
     model = train_rotation_classifier(feats, ys, preset)
     model.save(output)
     pred = model.predict(rotation_sequences(feats, preset))

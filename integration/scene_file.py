@@ -158,6 +158,9 @@ def load_scene(path: str | Path) -> Scene:
         text = path.read_text(encoding="utf-8")
     except OSError as exc:
         raise RecordingError(f"cannot read scene file: {exc.strerror or exc}", source=str(path)) from exc
+    except UnicodeDecodeError as exc:
+        raise RecordingError(f"not a UTF-8 text file (byte {exc.start}): expected a YAML scene file",
+                             source=str(path)) from exc
     try:
         root = yaml.compose(text, Loader=yaml.SafeLoader)
         data = yaml.safe_load(text)

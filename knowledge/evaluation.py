@@ -29,7 +29,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from knowledge.acceleration import AccelerationClasses
-from knowledge.analysis import location_area_points, rotation_sequences, train_rotation_classifier
+from knowledge.analysis import location_area_points
 from knowledge.extraction import ActionFeatures
 from knowledge.location_areas import LocationAreaModel
 from knowledge.orientation_features import PerObjectAngleScale
@@ -176,25 +176,45 @@ class EvaluationResult:
         return out
 
 
+_FOLD_DATA: dict = {}
+
+
+def _init_folds(data: dict) -> None:
+    """Set the data the folds work on (one place, so folds can later run in workers)."""
+    _FOLD_DATA.clear()
+    _FOLD_DATA.update(data)
+
+
+def _rotation_fold(i: int) -> bool:
+    """Train on every action but ``i`` and classify action ``i``."""
+    raw, truth, objects = _FOLD_DATA["raw"], _FOLD_DATA["truth"], _FOLD_DATA["objects"]
+    normalize, params = _FOLD_DATA["normalize"], _FOLD_DATA["params"]
+    train = [j for j in range(len(raw)) if j != i]
+    if normalize:
+        scale = PerObjectAngleScale().fit([raw[j] for j in train], [objects[j] for j in train])
+        train_seqs = scale.transform([raw[j] for j in train], [objects[j] for j in train])
+        test_seq = scale.transform([raw[i]], [objects[i]])
+    else:
+        train_seqs = [raw[j] for j in train]
+        test_seq = [raw[i]]
+    clf = RotationClassifier(**params).fit(train_seqs, truth[train])
+    return bool(clf.predict(test_seq)[0])
+
+
 def _loo_rotation(examples: Sequence[LabelledAction], preset: Preset,
                   progress: Callable[[int], None] | None) -> np.ndarray:
-    feats = [e.features for e in examples]
-    truth = np.array([e.rotation for e in examples])
-    objects = [e.object for e in examples]
-    raw = [f.orientation_features for f in feats]
-    pred = np.zeros(len(examples), dtype=bool)
-    for i in range(len(examples)):
-        train = [j for j in range(len(examples)) if j != i]
-        if preset.orientation.normalize_per_object:
-            scale = PerObjectAngleScale().fit([raw[j] for j in train], [objects[j] for j in train])
-            train_seqs = scale.transform([raw[j] for j in train], [objects[j] for j in train])
-            test_seq = scale.transform([raw[i]], [objects[i]])
-        else:
-            train_seqs = [raw[j] for j in train]
-            test_seq = [raw[i]]
-        clf = RotationClassifier(**preset.orientation.classifier_params())
-        clf.fit(train_seqs, truth[train])
-        pred[i] = bool(clf.predict(test_seq)[0])
+    data = {
+        "raw": [e.features.orientation_features for e in examples],
+        "truth": np.array([e.rotation for e in examples]),
+        "objects": [e.object for e in examples],
+        "normalize": preset.orientation.normalize_per_object,
+        "params": preset.orientation.classifier_params(),
+    }
+    n = len(examples)
+    pred = np.zeros(n, dtype=bool)
+    _init_folds(data)
+    for i in range(n):
+        pred[i] = _rotation_fold(i)
         if progress:
             progress(1)
     return pred
@@ -268,6 +288,4 @@ __all__ = [
     "LabelledAction",
     "binary_score",
     "leave_one_out",
-    "rotation_sequences",
-    "train_rotation_classifier",
 ]

@@ -268,7 +268,7 @@ def _check_values(data: np.ndarray, lines: np.ndarray, issues: list[tuple[int, s
     keep = finite.all(axis=1)
     for row in np.flatnonzero(~keep):
         col = int(np.argmin(finite[row]))
-        issues.append((int(lines[row]), f"non-finite value {data[row, col]!r} in column "
+        issues.append((int(lines[row]), f"non-finite value {float(data[row, col])!r} in column "
                                         f"{NUMERIC_COLUMNS[col]!r}; expected a finite number"))
     with np.errstate(invalid="ignore"):
         norm = np.linalg.norm(data[:, 4:8], axis=1)

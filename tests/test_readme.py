@@ -1,0 +1,26 @@
+"""The README's Python examples run as written."""
+
+import re
+from pathlib import Path
+
+README = Path(__file__).resolve().parents[1] / "README.md"
+
+
+def test_readme_python_examples_run(tmp_path, monkeypatch):
+    blocks = re.findall(r"```python\n(.*?)```", README.read_text(encoding="utf-8"), flags=re.S)
+    assert blocks, "README has no Python example"
+    monkeypatch.chdir(tmp_path)
+    for block in blocks:
+        namespace: dict = {}
+        exec(compile(block, str(README), "exec"), namespace)
+        assert namespace["analysis"].records, "the example found no action"
+
+
+def test_readme_opens_with_the_two_setup_commands():
+    text = README.read_text(encoding="utf-8")
+    first_block = re.search(r"```sh\n(.*?)```", text, flags=re.S).group(1).strip().splitlines()
+    assert len(first_block) == 2
+    assert first_block[0].endswith("knowledge demo")
+    assert "pytest" in first_block[1]
+    ci = (README.parent / ".ci" / "run").read_text(encoding="utf-8")
+    assert first_block[1] in ci  # CI runs the README's test command
