@@ -222,15 +222,19 @@ def demo(args: argparse.Namespace) -> int:
 
     preset = get_preset(args.preset)
     out = _output_dir(args.out, "the demo's pictures")
-    protocol = PROTOCOLS["tracking"](args.seed)
-    scene = protocol_scene(protocol)
     rec_dir = _output_dir(out / "recordings", "the demo's recordings")
-    paths = _write_demo_recordings(protocol, rec_dir)
-    (rec_dir / "scene.yaml").write_text(yaml.safe_dump(scene_to_dict(scene), sort_keys=False))
+    with Progress(3, "generating, writing, reading", enabled=not args.json) as bar:
+        protocol = PROTOCOLS["tracking"](args.seed)
+        scene = protocol_scene(protocol)
+        bar.update()
+        paths = _write_demo_recordings(protocol, rec_dir)
+        (rec_dir / "scene.yaml").write_text(yaml.safe_dump(scene_to_dict(scene), sort_keys=False))
+        bar.update()
+        recordings = _read_all(paths, strict=True)
+        bar.update()
     if not args.json:
         print(f"Generated the paper's tracking protocol ({len(protocol.demonstrations)} demonstrations, "
               f"{len(paths)} objects) as CSV logs in {rec_dir}")
-    recordings = _read_all(paths, strict=True)
     model = RotationClassifier.load_packaged(preset.rotation_model)
     segments = _segments(recordings, scene, preset)
     with Progress(len(segments), "learning", enabled=not args.json) as bar:

@@ -82,13 +82,15 @@ def acceleration_magnitudes(trajectory: Trajectory, params: AccelerationParams,
     k = max(1, int(round(params.window_s / dt)))
     if n <= 2 * k:
         k = max(1, (n - 1) // 2)
-    v1 = (p[k:-k] - p[: -2 * k]) / (t[k:-k] - t[: -2 * k])[:, None]
-    v2 = (p[2 * k :] - p[k:-k]) / (t[2 * k :] - t[k:-k])[:, None]
-    a = (v2 - v1) / (0.5 * (t[2 * k :] - t[: -2 * k]))[:, None]
-    mag = np.sqrt(np.einsum("ij,ij->i", a, a))
+    # Velocities over k samples; the two of a second difference are k apart.
+    v = p[k:] - p[:-k]
+    v /= (t[k:] - t[:-k])[:, None]
+    a = v[k:] - v[:-k]
+    a /= (0.5 * (t[2 * k :] - t[: -2 * k]))[:, None]
+    mag = np.einsum("ij,ij->i", a, a)
     if edge and len(mag) > 2 * edge + 1:
         mag = mag[edge:-edge]
-    return mag
+    return np.sqrt(mag, out=mag)
 
 
 def max_acceleration(trajectory: Trajectory, params: AccelerationParams,

@@ -10,6 +10,7 @@ class, Location Areas) needs several actions and lives in
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -23,7 +24,7 @@ from knowledge.presets import Preset
 from knowledge.scene import Scene
 from knowledge.segment import Segment
 from knowledge.statistics import median
-from knowledge.support import SupportResult, classify_support, find_support
+from knowledge.support import SupportResult, find_support, rest_bounds, support_test
 from knowledge.trajectory import Trajectory
 
 
@@ -70,15 +71,40 @@ class ActionFeatures:
         return self.segment.object
 
 
-def _rest_position(part: Trajectory | None, window_s: float, at_end: bool) -> np.ndarray | None:
-    """Median position of the rest just before (``at_end``) or just after a part."""
-    if part is None or len(part) == 0:
-        return None
-    if at_end:
-        rest = part.between(part.t[-1] - window_s, part.t[-1])
-    else:
-        rest = part.between(part.t[0], part.t[0] + window_s)
-    return median(rest.position) if len(rest) else None
+class _Rests:
+    """The rests just before and just after one segment's action, per window length.
+
+    Index ranges into the body's samples and median positions are computed once
+    and shared by the extractors that use the same window.
+    """
+
+    def __init__(self, segment: Segment):
+        self.body = segment.body
+        self.start, self.stop = segment.start, segment.stop
+        self._bounds: dict[float, tuple[int, int]] = {}
+        self._medians: dict[tuple[int, int], np.ndarray] = {}
+
+    def bounds(self, window_s: float) -> tuple[int, int]:
+        """``(i0, i1)``: rest before is samples ``i0 .. start - 1``, after ``stop .. i1 - 1``."""
+        b = self._bounds.get(window_s)
+        if b is None:
+            b = self._bounds[window_s] = rest_bounds(self.body.t, self.start, self.stop, window_s)
+        return b
+
+    def median_position(self, i0: int, i1: int) -> np.ndarray:
+        """Median of the body's positions ``i0 .. i1 - 1`` (non-empty), shape (3,)."""
+        m = self._medians.get((i0, i1))
+        if m is None:
+            m = self._medians[(i0, i1)] = median(self.body.position[i0:i1])
+        return m
+
+    def before_orientations(self, window_s: float) -> np.ndarray | None:
+        """Orientations of the rest before the grasp (see :func:`rest_orientations`), a view."""
+        if self.start == 0:
+            return None
+        if window_s <= 0:
+            return self.body.orientation[self.start - 1:self.start]
+        return self.body.orientation[self.bounds(window_s)[0]:self.start]
 
 
 def project_to_support(point: np.ndarray, surfaces) -> np.ndarray:
@@ -96,25 +122,22 @@ def endpoints(segment: Segment, trajectory: Trajectory, preset: Preset,
     See :class:`knowledge.presets.LocationAreaParams` ``endpoint`` and
     ``project_to_support``.
     """
-    params = preset.location_areas
-    surfaces = scene.surfaces if (scene is not None and params.project_to_support) else ()
-    start, end = _endpoints(segment, trajectory, preset)
-    return project_to_support(start, surfaces), project_to_support(end, surfaces)
+    return _endpoints(segment.trajectory, trajectory, preset, scene, _Rests(segment))
 
 
-def _endpoints(segment: Segment, trajectory: Trajectory, preset: Preset) -> tuple[np.ndarray, np.ndarray]:
+def _endpoints(action: Trajectory, trajectory: Trajectory, preset: Preset, scene: Scene | None,
+               rests: _Rests) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`endpoints`; ``action`` is the segment's raw samples, ``trajectory`` preprocessed."""
     params = preset.location_areas
     if params.endpoint == "sample":
-        return np.array(trajectory.position[0]), np.array(trajectory.position[-1])
-    start = _rest_position(segment.before, params.rest_window_s, at_end=True)
-    end = _rest_position(segment.after, params.rest_window_s, at_end=False)
-    action = segment.trajectory
-    k = max(1, min(3, len(action) // 4))
-    if start is None:
-        start = median(action.position[:k])
-    if end is None:
-        end = median(action.position[-k:])
-    return start, end
+        start, end = np.array(trajectory.position[0]), np.array(trajectory.position[-1])
+    else:
+        i0, i1 = rests.bounds(params.rest_window_s)
+        k = max(1, min(3, len(action) // 4))
+        start = rests.median_position(i0, rests.start) if i0 < rests.start else median(action.position[:k])
+        end = rests.median_position(rests.stop, i1) if i1 > rests.stop else median(action.position[-k:])
+    surfaces = scene.surfaces if (scene is not None and params.project_to_support) else ()
+    return project_to_support(start, surfaces), project_to_support(end, surfaces)
 
 
 def rest_orientations(segment: Segment, window_s: float) -> np.ndarray | None:
@@ -122,18 +145,18 @@ def rest_orientations(segment: Segment, window_s: float) -> np.ndarray | None:
 
     ``window_s`` = 0 gives only the last sample before the grasp.
     """
-    before = segment.before
-    if before is None:
-        return None
-    if window_s <= 0:
-        return np.array(before.orientation[-1:])
-    i0 = int(np.searchsorted(before.t, before.t[-1] - window_s, side="left"))
-    return np.array(before.orientation[i0:])
+    rest = _Rests(segment).before_orientations(window_s)
+    return None if rest is None else np.array(rest)
 
 
 def orientation_features(segment: Segment, trajectory: Trajectory, preset: Preset,
                          gravity: np.ndarray) -> np.ndarray:
     """Rotation feature windows of an action, shape (W, d)."""
+    return _orientation_features(trajectory, preset, gravity, _Rests(segment))
+
+
+def _orientation_features(trajectory: Trajectory, preset: Preset, gravity: np.ndarray,
+                          rests: _Rests) -> np.ndarray:
     params = preset.orientation
     if params.feature == "axis-angles":
         return axis_angle_features(trajectory, window_s=params.window_s, step_s=params.step_s)
@@ -142,9 +165,32 @@ def orientation_features(segment: Segment, trajectory: Trajectory, preset: Prese
         w = max(1, int(round(params.smoothing_s / trajectory.sample_period)))
     return gravity_tilt_features(trajectory, gravity=gravity, window_s=params.window_s,
                                  step_s=params.step_s,
-                                 reference=rest_orientations(segment, params.rest_window_s),
-                                 deadband_rad=np.radians(params.tilt_deadband_deg),
+                                 reference=rests.before_orientations(params.rest_window_s),
+                                 deadband_rad=math.radians(params.tilt_deadband_deg),
                                  smoothing_samples=w)
+
+
+def _support(trajectory: Trajectory, preset: Preset, scene: Scene, rests: _Rests,
+             smoothed_position: np.ndarray | None) -> SupportResult:
+    """:func:`knowledge.support.classify_support` with the rests shared with the endpoints."""
+    params = preset.support
+    position = trajectory.position
+    start_point, rest = None, position[:1]
+    if params.rest_window_s > 0:
+        i0, i1 = rests.bounds(params.rest_window_s)
+        before, after = i0 < rests.start, i1 > rests.stop
+        if before or after:
+            start_point = (rests.median_position(i0, rests.start) if before
+                           else rests.median_position(rests.stop, i1))
+            p = rests.body.position
+            rest = (np.concatenate((p[i0:rests.start], p[rests.stop:i1])) if before and after
+                    else p[i0:rests.start] if before else p[rests.stop:i1])
+    if start_point is None:
+        start_point = median(rest)
+    period = (rests.body.sample_period if smoothed_position is None and params.smoothing_s > 0
+              else None)
+    return support_test(position, start_point, rest, params, surfaces=scene.surfaces, up=scene.up,
+                        smoothed_position=smoothed_position, sample_period=period)
 
 
 class _SmoothedPositions:
@@ -181,9 +227,11 @@ def extract_features(segment: Segment, preset: Preset, scene: Scene | None = Non
     ActionFeatures
     """
     scene = scene if scene is not None else Scene()
-    traj = preprocess(segment.trajectory, preset.preprocessing)
+    action = segment.trajectory
+    traj = preprocess(action, preset.preprocessing)
     spec = scene.objects.get(segment.object)
-    start, end = endpoints(segment, traj, preset, scene)
+    rests = _Rests(segment)
+    start, end = _endpoints(action, traj, preset, scene, rests)
     smoothed = _SmoothedPositions(traj)
     return ActionFeatures(
         segment=segment,
@@ -193,11 +241,9 @@ def extract_features(segment: Segment, preset: Preset, scene: Scene | None = Non
         max_acceleration=max_acceleration(traj, preset.acceleration,
                                           smoothed(preset.acceleration.smoothing_s)),
         pickup_speed=pickup_speed(traj, preset.pickup, smoothed(preset.pickup.smoothing_s)),
-        support=classify_support(segment, preset.support, surfaces=scene.surfaces, up=scene.up,
-                                 trajectory=traj,
-                                 smoothed_position=smoothed(preset.support.smoothing_s)),
+        support=_support(traj, preset, scene, rests, smoothed(preset.support.smoothing_s)),
         path=classify_path(traj, preset.path, smoothed(preset.path.smoothing_s)),
-        orientation_features=orientation_features(segment, traj, preset, scene.gravity),
+        orientation_features=_orientation_features(traj, preset, scene.gravity, rests),
         start_position=start,
         end_position=end,
     )

@@ -351,7 +351,23 @@ class LocationAreaModel(ClusterMixin, BaseEstimator):
 
     # ------------------------------------------------------------- assignment
     def _shapes(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Centres (K, 3), principal axes (K, 3, 3) as columns, semi-axes (K, 3) in metres."""
+        """Centres (K, 3), principal axes (K, 3, 3) as columns, semi-axes (K, 3) in metres.
+
+        Cached on the areas' values and the hyper-parameters, which assignment
+        reads again and again.
+        """
+        key = (self.metric, float(self.min_radius_m), float(self.assign_margin_m), float(self.n_sigma),
+               tuple((a.center.tobytes(), a.covariance.tobytes(), a.radius) for a in self.areas_))
+        cached = getattr(self, "_shapes_cache", None)
+        if cached is not None and cached[0] == key:
+            return cached[1]
+        shapes = self._compute_shapes()
+        for a in shapes:
+            a.setflags(write=False)
+        self._shapes_cache = (key, shapes)
+        return shapes
+
+    def _compute_shapes(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         k = len(self.areas_)
         centers = np.array([a.center for a in self.areas_], dtype=float).reshape(k, 3)
         floor = float(self.min_radius_m)

@@ -20,6 +20,7 @@ Windows are in samples of the trajectory, built from its time stamps by
 
 from __future__ import annotations
 
+import functools
 import logging
 import math
 from collections.abc import Sequence
@@ -43,6 +44,9 @@ STEP_S = 0.2
 TIME_TOLERANCE_S = 1e-6
 #: Tilt angles are divided by this (radians), which maps 0..180 deg onto 0..1.
 TILT_SCALE_RAD = math.pi
+#: Margin on the cosine of the deadband below which :func:`gravity_tilt_features`
+#: takes an action for upright throughout without smoothing (rounding is ~1e-16).
+UPRIGHT_MARGIN = 1e-9
 #: Columns of :func:`gravity_tilt_features`.
 TILT_FEATURE_NAMES = ("mean_tilt", "max_tilt", "tilt_range")
 #: Columns of :func:`axis_angle_features`.
@@ -102,21 +106,24 @@ def window_bounds(
     t = np.asarray(t, dtype=float)
     if t.ndim != 1 or t.shape[0] == 0:
         raise TrajectoryError(f"window_bounds: expected t of shape (T,) with T >= 1, got {t.shape}")
-    if not (np.isfinite(t[0]) and np.isfinite(t[-1])):
+    t0, t1 = float(t[0]), float(t[-1])
+    if not (math.isfinite(t0) and math.isfinite(t1)):
         raise TrajectoryError("window_bounds: expected finite times, got a non-finite t[0] or t[-1]")
     n = t.shape[0]
-    duration = float(t[-1] - t[0])
+    duration = t1 - t0
     if duration <= window_s + TIME_TOLERANCE_S:
         return np.zeros(1, dtype=np.intp), np.full(1, n, dtype=np.intp)
     count = int(math.floor((duration - window_s) / step_s + 1e-9)) + 1
-    begin = t[0] + step_s * np.arange(count)
-    starts = np.searchsorted(t, begin - TIME_TOLERANCE_S, side="left")
-    stops = np.searchsorted(t, begin + window_s + TIME_TOLERANCE_S, side="right")
+    begin = step_s * np.arange(count)
+    begin += t[0]
+    starts = t.searchsorted(begin - TIME_TOLERANCE_S, side="left")
+    begin += window_s
+    stops = t.searchsorted(begin + TIME_TOLERANCE_S, side="right")
     keep = stops > starts
     if not keep.all():
         _log.debug("window_bounds: %d of %d windows hold no sample", int((~keep).sum()), count)
         starts, stops = starts[keep], stops[keep]
-    return starts.astype(np.intp), stops.astype(np.intp)
+    return starts.astype(np.intp, copy=False), stops.astype(np.intp, copy=False)
 
 
 def _interleave(starts: np.ndarray, stops: np.ndarray) -> np.ndarray:
@@ -134,15 +141,25 @@ def _window_mean(values: np.ndarray, starts: np.ndarray, stops: np.ndarray) -> n
     return (cs[stops] - cs[starts]) / (stops - starts)[:, None]
 
 
-def _window_max(values: np.ndarray, starts: np.ndarray, stops: np.ndarray) -> np.ndarray:
-    """Maximum of ``values`` (T, c) over each window, shape (W, c).
+def _window_mean_max_min(values: np.ndarray, starts: np.ndarray,
+                         stops: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Mean, maximum and minimum of 1-D ``values`` (T,) over each window, shapes (W,).
 
-    ``np.maximum.reduceat`` over interleaved start/stop indices reduces
-    ``values[start:stop]`` at the even positions; one padding row makes
-    ``stop == T`` a valid index.
+    The mean comes from a cumulative sum; ``ufunc.reduceat`` over interleaved
+    start/stop indices reduces ``values[start:stop]`` at the even positions,
+    and one padding sample makes ``stop == T`` a valid index.
     """
-    padded = np.concatenate([values, values[-1:]], axis=0)
-    return np.maximum.reduceat(padded, _interleave(starts, stops), axis=0)[0::2]
+    n = values.shape[0]
+    cs = np.empty(n + 1)
+    cs[0] = 0.0
+    values.cumsum(out=cs[1:])
+    mean = cs[stops] - cs[starts]
+    mean /= stops - starts
+    padded = np.empty(n + 1)
+    padded[:n] = values
+    padded[n] = values[-1]
+    idx = _interleave(starts, stops)
+    return (mean, np.maximum.reduceat(padded, idx)[0::2], np.minimum.reduceat(padded, idx)[0::2])
 
 
 def _check_trajectory_arg(trajectory) -> tuple[np.ndarray, np.ndarray]:
@@ -188,6 +205,18 @@ def _bilinear_rotation_form(g: np.ndarray, h: np.ndarray) -> np.ndarray:
         [g2 * h0 + h2 * g0, g2 * h1 + h2 * g1, 2 * g2 * h2 - gh, c2],
         [c0, c1, c2, gh],
     ])
+
+
+@functools.lru_cache(maxsize=16)
+def _gravity_forms(g: tuple[float, float, float]) -> np.ndarray:
+    """The three forms of ``g . (R(q) e_k)``, k = x, y, z, side by side, shape (4, 12), read-only.
+
+    Gravity in the body frame is ``g_b(q) = ((q @ forms).reshape(3, 4) @ q)``; cached
+    per gravity direction (one per scene).
+    """
+    forms = np.concatenate([_bilinear_rotation_form(g, e) for e in _AXES], axis=1)
+    forms.setflags(write=False)
+    return forms
 
 
 def _rotation_matrix(q: np.ndarray) -> np.ndarray:
@@ -316,30 +345,41 @@ def gravity_tilt_features(
     starts, stops = window_bounds(t, window_s, step_s)
     ref = None if reference is None else np.asarray(reference, dtype=float)
     if ref is not None and ref.ndim == 2 and ref.shape[1] == 4 and len(ref) >= 1:
-        rest = ref / np.linalg.norm(ref, axis=1, keepdims=True)
-        g_ref = inverse_rotate(rest, g).mean(axis=0)
-        g_ref /= np.linalg.norm(g_ref)
+        rest = ref / np.sqrt(np.add.reduce(ref * ref, axis=1, keepdims=True))  # as np.linalg.norm
+        g_ref = np.add.reduce(inverse_rotate(rest, g), axis=0)
+        g_ref /= len(rest)  # the mean
+        g_ref /= math.sqrt(float(g_ref @ g_ref))
     else:
         q0 = q[0] if ref is None else _unit_quaternion(ref, "gravity_tilt_features: reference")
         g_ref = _rotation_matrix(q0).T @ g
     if smoothing_samples > 1:
         # g_b(t)_k = g . (R(t) e_k): three quadratic forms in q(t), one matrix product.
-        forms = np.concatenate([_bilinear_rotation_form(g, e) for e in _AXES], axis=1)  # (4, 12)
-        qf = (q @ forms).reshape(len(q), 3, 4)
-        g_body = moving_average(np.einsum("tki,ti->tk", qf, q), int(smoothing_samples))
-        cos = (g_body @ g_ref) / np.linalg.norm(g_body, axis=1)
+        qf = (q @ _gravity_forms(tuple(g.tolist()))).reshape(len(q), 3, 4)
+        g_body = np.einsum("tki,ti->tk", qf, q)
+        # Smoothing averages directions, and a mean of directions within the
+        # deadband of g_ref is within it too: when no sample tilts beyond the
+        # deadband (with a margin for rounding), every feature is 0.
+        if (0 < deadband_rad < 0.5 * math.pi
+                and float((g_body @ g_ref).min()) >= math.cos(deadband_rad) + UPRIGHT_MARGIN):
+            return np.zeros((len(starts), 3))
+        g_body = moving_average(g_body, int(smoothing_samples))
+        cos = g_body @ g_ref
+        g_body *= g_body
+        cos /= np.sqrt(np.add.reduce(g_body, axis=1))  # |g_body|, as np.linalg.norm
     else:
         # g_b(t) . g_ref == g . (R(t) g_ref), a quadratic form in q(t).
         cos = np.einsum("ti,ti->t", q @ _bilinear_rotation_form(g, g_ref), q)
-    tilt = np.arccos(np.clip(cos, -1.0, 1.0))
+    tilt = np.arccos(cos.clip(-1.0, 1.0, out=cos), out=cos)
     if deadband_rad > 0:
-        tilt = np.maximum(tilt - deadband_rad, 0.0)
-    signed = np.stack([tilt, -tilt], axis=1)  # max of -tilt is -min
-    high = _window_max(signed, starts, stops)
+        tilt -= deadband_rad
+        np.maximum(tilt, 0.0, out=tilt)
+    if not tilt.any():  # upright throughout: every feature is 0
+        return np.zeros((len(starts), 3))
+    mean, high, low = _window_mean_max_min(tilt, starts, stops)
     out = np.empty((len(starts), 3))
-    out[:, 0] = _window_mean(tilt[:, None], starts, stops)[:, 0]
-    out[:, 1] = high[:, 0]
-    out[:, 2] = high[:, 0] + high[:, 1]
+    out[:, 0] = mean
+    out[:, 1] = high
+    out[:, 2] = high - low
     out *= 1.0 / TILT_SCALE_RAD
     return out
 

@@ -232,13 +232,22 @@ def reversal_measures(position: np.ndarray) -> tuple[float, np.ndarray, np.ndarr
     spreads : ndarray, shape (3,)
         Standard deviation along them, metres.
     """
-    if len(position) < 3:
+    n = len(position)
+    if n < 3:
         return 1.0, np.zeros(3), np.zeros(3)
-    c = position - position.mean(axis=0)
+    # Reduce over the samples on (3, T) arrays: reducing a (T, 3) array over its
+    # first axis costs a loop step per sample. The cumulative sum adds in the
+    # order of ``position.mean(axis=0)``, so the mean is the same.
+    mean = position.T.cumsum(axis=1)[:, -1]
+    mean /= n
+    c = position - mean
     eig, vecs = np.linalg.eigh(c.T @ c)
-    proj = c @ vecs[:, ::-1]
-    extents = proj.max(axis=0) - proj.min(axis=0)
-    tv = float(np.abs(np.diff(proj[:, 0])).sum())
+    proj = (c @ vecs[:, ::-1]).T.copy()  # (3, T)
+    extents = proj.max(axis=1)
+    extents -= proj.min(axis=1)
+    first = proj[0]
+    d = first[1:] - first[:-1]
+    tv = float(np.abs(d, out=d).sum())
     ratio = tv / extents[0] if extents[0] > 0 else 1.0
-    spreads = np.sqrt(np.clip(eig[::-1], 0.0, None) / len(position))
+    spreads = np.sqrt(np.maximum(eig[::-1], 0.0) / n)
     return ratio, extents, spreads

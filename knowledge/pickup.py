@@ -58,8 +58,11 @@ def speeds(trajectory: Trajectory, smoothing_s: float = 0.0,
         w = int(round(smoothing_s / trajectory.sample_period))
         if w > 1:
             p = moving_average(p, w)
-    d = np.diff(p, axis=0)
-    return np.sqrt(np.einsum("ij,ij->i", d, d)) / np.diff(t)
+    d = p[1:] - p[:-1]
+    v = np.einsum("ij,ij->i", d, d)
+    np.sqrt(v, out=v)
+    v /= t[1:] - t[:-1]
+    return v
 
 
 def pickup_speed(trajectory: Trajectory, params: PickupParams,
@@ -83,10 +86,12 @@ def pickup_speed(trajectory: Trajectory, params: PickupParams,
     if params.unit == "samples":
         n = int(round(params.window))
     else:
-        n = int(np.searchsorted(t, t[0] + params.window, side="right"))
+        n = int(t.searchsorted(t[0] + params.window, side="right"))
     n = max(2, min(n, len(t)))
     if params.smoothing_s <= 0:
         v = speeds(trajectory.slice(0, n))
+    elif smoothed_position is not None:
+        v = speeds(trajectory.slice(0, n), smoothed_position=smoothed_position[:n])
     else:
-        v = speeds(trajectory, params.smoothing_s, smoothed_position)[: n - 1]
+        v = speeds(trajectory, params.smoothing_s)[: n - 1]
     return float(v.max()) if v.size else 0.0

@@ -10,6 +10,7 @@ Three steps, each a parameter of :class:`PreprocessingParams`:
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 
 import numpy as np
@@ -80,13 +81,21 @@ def drop_repeated_samples(trajectory: Trajectory, min_step_m: float = 0.0) -> Tr
     p, q = trajectory.position, trajectory.orientation
     if len(p) < 2:
         return trajectory
-    step = np.linalg.norm(np.diff(p, axis=0), axis=1)
-    same_q = (np.diff(q, axis=0) == 0).all(axis=1)
-    repeated = (step <= min_step_m) & same_q if min_step_m > 0 else (step == 0) & same_q
-    keep = np.ones(len(p), dtype=bool)
-    keep[:-1] = ~repeated
-    if keep.all():
+    # Candidates first, on one coordinate each: a repeated sample has an unchanged
+    # orientation and (without a step tolerance) an unchanged position.
+    candidate = q[1:, 3] == q[:-1, 3]
+    if min_step_m <= 0:
+        candidate &= p[1:, 0] == p[:-1, 0]
+    idx = np.flatnonzero(candidate)
+    if not idx.size:
         return trajectory
+    step = np.linalg.norm(p[idx + 1] - p[idx], axis=1)
+    same_q = (q[idx + 1] - q[idx] == 0).all(axis=1)
+    repeated = (step <= min_step_m) & same_q if min_step_m > 0 else (step == 0) & same_q
+    if not repeated.any():
+        return trajectory
+    keep = np.ones(len(p), dtype=bool)
+    keep[idx[repeated]] = False
     if keep.sum() < 2:
         keep[0] = True
     return Trajectory.trusted(trajectory.t[keep], p[keep], q[keep], trajectory.name)
@@ -116,15 +125,32 @@ def moving_average(values: np.ndarray, window: int) -> np.ndarray:
     b = window - 1 - a  # samples after
     csum = np.empty((n + 1,) + values.shape[1:])
     csum[0] = 0.0
-    np.cumsum(values, axis=0, out=csum[1:])
+    values.cumsum(axis=0, out=csum[1:])
     out = np.empty_like(values)
-    shape = (-1,) + (1,) * (values.ndim - 1)
-    out[a:n - b] = (csum[window:] - csum[:n + 1 - window]) / window
+    middle = out[a:n - b]
+    np.subtract(csum[window:], csum[:n + 1 - window], out=middle)
+    middle /= window
+    head, tail = _edge_counts(a, b, values.ndim)
     if a:
-        out[:a] = csum[b + 1:a + b + 1] / np.arange(b + 1, a + b + 1, dtype=float).reshape(shape)
+        np.divide(csum[b + 1:a + b + 1], head, out=out[:a])
     if b:
-        out[n - b:] = (csum[n] - csum[n - b - a:n - a]) / np.arange(a + b, a, -1, dtype=float).reshape(shape)
+        np.subtract(csum[n], csum[n - b - a:n - a], out=out[n - b:])
+        out[n - b:] /= tail
     return out
+
+
+@functools.lru_cache(maxsize=64)
+def _edge_counts(a: int, b: int, ndim: int) -> tuple[np.ndarray, np.ndarray]:
+    """Sample counts of the shrunk windows of :func:`moving_average` at its two ends.
+
+    Shapes (a, 1, ...) and (b, 1, ...) to broadcast over ``ndim``-dimensional values.
+    """
+    shape = (-1,) + (1,) * (ndim - 1)
+    head = np.arange(b + 1, a + b + 1, dtype=float).reshape(shape)
+    tail = np.arange(a + b, a, -1, dtype=float).reshape(shape)
+    head.setflags(write=False)
+    tail.setflags(write=False)
+    return head, tail
 
 
 def smooth(trajectory: Trajectory, window: int) -> Trajectory:

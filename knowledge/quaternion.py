@@ -112,11 +112,19 @@ def rotate(q: np.ndarray, v: np.ndarray) -> np.ndarray:
     return v + w * t + _cross(u, t)
 
 
+#: Cyclic permutations of (x, y, z): ``a[_YZX] * b[_ZXY] - a[_ZXY] * b[_YZX]`` is ``a x b``.
+_YZX = np.array([1, 2, 0])
+_ZXY = np.array([2, 0, 1])
+
+
 def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Cross product over the last axis (broadcasting), without ``np.cross``'s overhead."""
-    a0, a1, a2 = a[..., 0], a[..., 1], a[..., 2]
-    b0, b1, b2 = b[..., 0], b[..., 1], b[..., 2]
-    return np.stack([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0], axis=-1)
+    """Cross product over the last axis (broadcasting), without ``np.cross``'s overhead.
+
+    Component ``i`` is ``a[i+1] b[i+2] - a[i+2] b[i+1]`` (indices mod 3), computed
+    for all three components at once on cyclically permuted copies.
+    """
+    a, b = np.asarray(a), np.asarray(b)
+    return a.take(_YZX, axis=-1) * b.take(_ZXY, axis=-1) - a.take(_ZXY, axis=-1) * b.take(_YZX, axis=-1)
 
 
 def inverse_rotate(q: np.ndarray, v: np.ndarray) -> np.ndarray:

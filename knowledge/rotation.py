@@ -14,7 +14,10 @@ larger log-likelihood (Eq. 1)::
 Training uses scikit-learn (KMeans) and hmmlearn (CategoricalHMM); inference is
 plain numpy (brute-force k-NN and a scaled forward algorithm on both models at
 once), because the per-call overhead of those libraries alone exceeds the
-budget of a single classification.
+budget of a single classification. A batch is classified at once: the k-NN
+first searches the distinct training windows and keeps the answers it can
+prove equal to the brute force (:meth:`RotationClassifier._certified_symbols`),
+and sequences of similar length share one tree of matrix products.
 """
 
 from __future__ import annotations
@@ -54,6 +57,9 @@ MIN_EMISSION_FLOOR = 1e-12
 _TINY_TOTAL = 1e-150
 #: Up to this many neighbours are found by repeated argmin, beyond by argpartition.
 _ARGMIN_MAX_K = 8
+#: Unit roundoff of float32: an n-term float32 dot product is off by at most
+#: ``gamma_n = n u / (1 - n u)`` times the sum of its terms' magnitudes.
+_FLOAT32_UNIT_ROUNDOFF = 2.0 ** -24
 #: JSON keys of the two models.
 _MODEL_KEYS = {False: "no_rotation", True: "rotation"}
 _PARAM_NAMES = ("startprob", "transmat", "emissionprob")
@@ -111,11 +117,13 @@ def _as_sequences(sequences, d: int | None, where: str) -> list[np.ndarray]:
         if a.ndim != 2 or a.shape[0] == 0 or (d is not None and a.shape[1] != d):
             want = "(W, d)" if d is None else f"(W, {d})"
             raise TrajectoryError(f"{where}: sequence {i}: expected shape {want} with W >= 1, got {a.shape}")
-        if not np.isfinite(a).all():
-            row = int(np.argwhere(~np.isfinite(a).all(axis=1))[0, 0])
-            raise TrajectoryError(f"{where}: sequence {i}: non-finite feature at window {row}")
         d = a.shape[1]
         out.append(a)
+    if out and not np.isfinite(out[0] if len(out) == 1 else np.concatenate(out)).all():
+        for i, a in enumerate(out):
+            if not np.isfinite(a).all():
+                row = int(np.argwhere(~np.isfinite(a).all(axis=1))[0, 0])
+                raise TrajectoryError(f"{where}: sequence {i}: non-finite feature at window {row}")
     return out
 
 
@@ -367,7 +375,9 @@ class RotationClassifier(ClassifierMixin, BaseEstimator):
         """Cache the k-NN arrays (private, rebuilt from the ``_`` attributes).
 
         The training windows are centred on their mean (float32 precision) and
-        augmented so that one matrix product gives all squared distances.
+        augmented so that one matrix product gives all squared distances. For
+        the exact shortcut of :meth:`_symbols_many` the distinct augmented
+        windows are kept too (in float64), with their multiplicity and label.
         """
         w = self.train_windows_
         self._k = min(int(self.n_neighbors), len(w))
@@ -376,6 +386,24 @@ class RotationClassifier(ClassifierMixin, BaseEstimator):
         # (d + 1, N): [q, 1] @ aug = |w|^2 - 2 q.w, the squared distance minus |q|^2.
         self._w_aug = np.ascontiguousarray(
             np.concatenate([-2.0 * c32, (c32 * c32).sum(axis=1, keepdims=True)], axis=1).T)
+        self._distinct = None
+        if self._k <= _ARGMIN_MAX_K:
+            cols, first, inverse, counts = np.unique(self._w_aug.T, axis=0, return_index=True,
+                                                     return_inverse=True, return_counts=True)
+            labels = self.train_symbols_[first]
+            # Worth it when windows repeat (many upright ones); every copy of a window
+            # must carry the same label, and there must be one beyond the k nearest.
+            if (self._k < len(cols) <= len(w) // 2
+                    and (labels[inverse.reshape(-1)] == self.train_symbols_).all()):
+                aug = np.ascontiguousarray(cols.T, dtype=np.float64)  # (d + 1, U)
+                nu = len(aug) * _FLOAT32_UNIT_ROUNDOFF
+                gamma = 1.5 * nu / (1.0 - nu)  # with a margin for the float64 side
+                self._distinct = (aug, gamma * np.abs(aug).max(axis=1), counts, labels)
+        self._zero_symbol = None
+        if self._distinct is not None:
+            symbol, unsure = self._certified_symbols(np.zeros((1, w.shape[1])))
+            if not unsure[0]:
+                self._zero_symbol = int(symbol[0])
 
     def _stack_models(self) -> None:
         m = [self.models_[False], self.models_[True]]
@@ -383,6 +411,11 @@ class RotationClassifier(ClassifierMixin, BaseEstimator):
         self._trans = np.stack([p["transmat"] for p in m])  # (2, S, S)
         self._emis = np.stack([p["emissionprob"] for p in m])  # (2, S, K)
         self._step = self._step_matrices(self._trans, self._emis)  # (2, K, S, S)
+        self._emis_by_symbol = np.ascontiguousarray(self._emis.transpose(0, 2, 1))  # (2, K, S)
+        # Symbol K is the padding of batched sequences: the identity step.
+        s = self._trans.shape[1]
+        self._step_padded = np.concatenate(
+            [self._step, np.broadcast_to(np.eye(s), (len(m), 1, s, s))], axis=1)  # (2, K + 1, S, S)
 
     def assign_symbols(self, sequence: np.ndarray) -> np.ndarray:
         """Codebook symbols of one feature sequence by k-NN majority vote.
@@ -402,14 +435,26 @@ class RotationClassifier(ClassifierMixin, BaseEstimator):
         """
         self._check_fitted()
         (a,) = _as_sequences([sequence], self.n_features_in_, "RotationClassifier.assign_symbols")
-        return self._symbols(a)
+        return self._symbols_many([a])
 
-    def _symbols(self, x: np.ndarray) -> np.ndarray:
+    def _queries(self, x: np.ndarray) -> np.ndarray:
+        """Centred, augmented float32 query windows ``[x - centre, 1]``, shape (W, d + 1)."""
         q = np.ones((len(x), x.shape[1] + 1), dtype=np.float32)
         q[:, :-1] = x - self._centre
+        return q
+
+    def _symbols(self, x: np.ndarray, rows: np.ndarray | None = None) -> np.ndarray:
+        """Symbols of one sequence by brute force: all float32 distances (the reference).
+
+        ``rows`` (int indices into ``x``) limits the neighbour search to those
+        windows; the distances are those of the whole sequence all the same.
+        """
+        q = self._queries(x)
         dist = q @ self._w_aug  # (W, N): squared distance minus |q|^2, same order per row
+        if rows is not None:
+            dist = dist[rows]
         k = self._k
-        n_win = len(q)
+        n_win = len(dist)
         if k <= _ARGMIN_MAX_K:
             rows = np.arange(n_win)
             nearest = np.empty((n_win, k), dtype=np.intp)
@@ -421,7 +466,12 @@ class RotationClassifier(ClassifierMixin, BaseEstimator):
             part = np.argpartition(dist, k - 1, axis=1)[:, :k]
             order = np.argsort(np.take_along_axis(dist, part, axis=1), axis=1, kind="stable")
             nearest = np.take_along_axis(part, order, axis=1)
-        labels = self.train_symbols_[nearest]  # (W, k), nearest first
+        return self._vote(self.train_symbols_[nearest])
+
+    @staticmethod
+    def _vote(labels: np.ndarray) -> np.ndarray:
+        """Majority label of each row of neighbour labels (W, k), nearest first; ties to the nearest."""
+        k = labels.shape[1]
         if k == 1:
             return labels[:, 0]
         if k == 3:
@@ -429,7 +479,89 @@ class RotationClassifier(ClassifierMixin, BaseEstimator):
             return np.where(labels[:, 1] == labels[:, 2], labels[:, 1], labels[:, 0])
         votes = (labels[:, :, None] == labels[:, None, :]).sum(axis=2)  # (W, k)
         first_best = np.argmax(votes == votes.max(axis=1, keepdims=True), axis=1)
-        return labels[np.arange(n_win), first_best]
+        return labels[np.arange(len(labels)), first_best]
+
+    def _symbols_many(self, seqs: list[np.ndarray]) -> np.ndarray:
+        """Symbols of several sequences, concatenated, shape (sum W_i,); equal to :meth:`_symbols`.
+
+        A shortcut (:meth:`_certified_symbols`) finds the nearest windows among
+        the distinct training windows and keeps its answer where it provably
+        equals the float32 brute force; windows it cannot decide get
+        :meth:`_symbols` (with the distances of their whole sequence). Upright windows (all
+        features 0, the most common query) get the symbol certified for them
+        once in :meth:`_prepare`.
+        """
+        x = seqs[0] if len(seqs) == 1 else np.concatenate(seqs)
+        if self._distinct is None:
+            return np.concatenate([self._symbols(s) for s in seqs])
+        if self._zero_symbol is None:
+            rows = None
+            out, unsure = self._certified_symbols(x)
+        else:
+            rows = np.flatnonzero(x.any(axis=1))
+            out = np.full(len(x), self._zero_symbol, dtype=np.intp)
+            if not rows.size:
+                return out
+            out[rows], unsure = self._certified_symbols(x[rows])
+        if unsure.any():
+            bad = np.flatnonzero(unsure) if rows is None else rows[unsure]
+            bounds = np.cumsum([0] + [len(s) for s in seqs])
+            owner = np.searchsorted(bounds, bad, side="right") - 1
+            for i in np.unique(owner).tolist():
+                mine = bad[owner == i]
+                out[mine] = self._symbols(seqs[i], mine - bounds[i])
+        return out
+
+    def _certified_symbols(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """k-NN symbols of windows (W, d) among the distinct training windows, and where unsure.
+
+        The distances to the distinct windows are computed in float64 from the
+        same float32 operands as :meth:`_symbols` (products of float32 numbers
+        are exact in float64), so they are within ``gamma_n sum_c |q_c a_c|``
+        (n-term dot product, see ``_FLOAT32_UNIT_ROUNDOFF``) of the float32
+        distances that decide :meth:`_symbols`. A window's symbol is certain
+        when the candidates deciding its k nearest are further apart than twice
+        that bound, or when every window float32 could rank among its k nearest
+        has the same label.
+
+        Returns
+        -------
+        symbols : ndarray of int, shape (W,)
+        unsure : ndarray of bool, shape (W,)
+            Where ``symbols`` may differ from :meth:`_symbols`.
+        """
+        aug, col_bound, counts, labels = self._distinct
+        k = self._k
+        q = self._queries(x).astype(np.float64)
+        dist = q @ aug  # (W, U)
+        n_win = len(q)
+        rows = np.arange(n_win)
+        # The k + 1 nearest distinct windows, ascending: they hold the k neighbours and the next one.
+        cand = np.empty((n_win, k + 1), dtype=np.intp)
+        d = np.empty((n_win, k + 1))
+        for j in range(k + 1):
+            c = cand[:, j] = dist.argmin(axis=1)
+            d[:, j] = dist[rows, c]
+            dist[rows, c] = np.inf
+        # Neighbour p (0-based) is a copy of the candidate whose copies end after p.
+        group = (counts[cand].cumsum(axis=1)[:, None, :] <= np.arange(k)[None, :, None]).sum(axis=2)
+        cand_labels = labels[cand]  # (W, k + 1)
+        symbols = self._vote(np.take_along_axis(cand_labels, group, axis=1))
+        # Twice the error bound: float32 may order two distances closer than that either way.
+        bound = 2.0 * (np.abs(q) @ col_bound + 1e-37)[:, None]
+        last = group[:, -1:]  # candidate holding neighbour k - 1
+        ordered = ~(((d[:, 1:] - d[:, :-1]) <= bound) & (np.arange(k) <= last)).any(axis=1)
+        limit = np.take_along_axis(d, last, axis=1) + bound  # float32 may rank up to here among the k
+        same = ((cand_labels == cand_labels[:, :1]) | (d > limit)).all(axis=1)
+        unsure = ~ordered & same
+        if unsure.any():
+            # All candidates in reach share a label: sure when no other window with
+            # another label is in reach either (the candidates are masked in dist).
+            sub = np.flatnonzero(unsure)
+            other = dist[sub]
+            other[labels[None, :] == cand_labels[sub, :1]] = np.inf
+            unsure[sub] = other.min(axis=1) <= limit[sub, 0]
+        return symbols, unsure | ~(ordered | same)
 
     @staticmethod
     def _step_matrices(trans: np.ndarray, emis: np.ndarray) -> np.ndarray:
@@ -523,6 +655,51 @@ class RotationClassifier(ClassifierMixin, BaseEstimator):
             log_scale += np.log(alpha.sum(axis=1))
         return log_scale, smallest
 
+    def _forward_many(self, symbols: np.ndarray, bounds: list[int]) -> np.ndarray:
+        """:meth:`_forward` of the sequences ``symbols[bounds[i]:bounds[i + 1]]``, shape (n, M).
+
+        Sequences whose product trees have the same size are evaluated together,
+        one tree of stacked matrix products for all of them (padded with the
+        identity step); the arithmetic of each sequence is the one of
+        :meth:`_forward_tree` with ``every=3``. When a group needs the
+        every-level recomputation, its sequences get :meth:`_forward` one by one.
+        """
+        start, emis = self._start, self._emis
+        pad = emis.shape[2]  # index of the identity step in self._step_padded
+        lengths = [b - a for a, b in zip(bounds[:-1], bounds[1:], strict=True)]
+        sizes = [0 if n < 2 else 1 << (n - 2).bit_length() for n in lengths]
+        out = np.empty((len(lengths), len(start)))
+        with np.errstate(divide="ignore", invalid="ignore", under="ignore"):
+            for size in sorted(set(sizes)):
+                members = [i for i, z in enumerate(sizes) if z == size]
+                alpha = start[:, None, :] * self._emis_by_symbol[:, symbols[[bounds[i] for i in members]]]
+                scale = alpha.sum(axis=2)  # (M, B)
+                alpha /= scale[:, :, None]
+                log_scale = np.log(scale)
+                smallest = float(scale.min())
+                if size:
+                    idx = np.full((len(members), size), pad, dtype=np.intp)
+                    for row, i in enumerate(members):
+                        idx[row, :lengths[i] - 1] = symbols[bounds[i] + 1:bounds[i + 1]]
+                    mats = np.take(self._step_padded, idx, axis=1)  # (M, B, size, S, S)
+                    level = 0
+                    while mats.shape[2] > 1:
+                        mats = mats[:, :, 0::2] @ mats[:, :, 1::2]
+                        level += 1
+                        if level % 3 == 0 or mats.shape[2] == 1:
+                            total = mats.sum(axis=(3, 4))  # (M, B, n)
+                            smallest = min(smallest, float(total.min()))
+                            mats /= total[:, :, :, None, None]
+                            log_scale += np.log(total).sum(axis=2)
+                    alpha = (alpha[:, :, None, :] @ mats[:, :, 0])[:, :, 0]
+                    log_scale += np.log(alpha.sum(axis=2))
+                if smallest > _TINY_TOTAL and np.isfinite(log_scale).all():
+                    out[members] = log_scale.T
+                else:
+                    for i in members:
+                        out[i] = self._forward(start, emis, self._step, symbols[bounds[i]:bounds[i + 1]])
+        return out
+
     def log_likelihoods(self, sequences: Sequence[np.ndarray]) -> np.ndarray:
         """Log-likelihood of each sequence under both HMMs.
 
@@ -537,10 +714,12 @@ class RotationClassifier(ClassifierMixin, BaseEstimator):
         """
         self._check_fitted()
         seqs = _as_sequences(sequences, self.n_features_in_, "RotationClassifier.log_likelihoods")
-        out = np.empty((len(seqs), 2))
-        for i, x in enumerate(seqs):
-            out[i] = self._forward(self._start, self._emis, self._step, self._symbols(x))
-        return out
+        if not seqs:
+            return np.empty((0, 2))
+        bounds = [0]
+        for s in seqs:
+            bounds.append(bounds[-1] + len(s))
+        return self._forward_many(self._symbols_many(seqs), bounds)
 
     def decision_function(self, sequences: Sequence[np.ndarray]) -> np.ndarray:
         """``log P(o | lambda_r) - log P(o | lambda_noR)`` per sequence, shape (n,)."""

@@ -34,7 +34,7 @@ only over the few candidate actions, never over samples.
 from __future__ import annotations
 
 import logging
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, fields
 
 import numpy as np
@@ -195,6 +195,72 @@ def _split_at(starts: np.ndarray, stops: np.ndarray,
             np.sort(np.concatenate((stops, inside))))
 
 
+def _virtual_clock(t: np.ndarray, window_s: float,
+                   max_dropout_s: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Clocks of the moving-average windows of :class:`_Smoothed`.
+
+    Returns
+    -------
+    tr : ndarray, shape (T,)
+        Sample times minus the first, seconds.
+    tv : ndarray, shape (T,)
+        ``tr`` with every gap longer than ``max_dropout_s`` widened beyond a
+        window (a virtual clock for the window search only).
+    breaks : ndarray of int, shape (B,)
+        Indices ``k`` with ``t[k] - t[k-1] > max_dropout_s``.
+    """
+    tr = t - t[0]
+    big = (tr[1:] - tr[:-1]) > max_dropout_s
+    if big.any():
+        breaks = np.flatnonzero(big) + 1
+        tv = tr.copy()
+        tv[1:] += np.cumsum(big) * (2.0 * window_s + 1.0)
+    else:
+        breaks = np.empty(0, dtype=np.intp)
+        tv = tr
+    return tr, tv, breaks
+
+
+def _run_excursions(t: np.ndarray, x: np.ndarray, starts: np.ndarray, stops: np.ndarray,
+                    window_s: float, max_dropout_s: float) -> tuple[np.ndarray, np.ndarray]:
+    """Largest distance from its first sample of the smoothed positions over each run.
+
+    The positions are those of :class:`_Smoothed`, computed only for the runs'
+    samples (the cumulative sums they come from are the same prefix sums).
+
+    Parameters
+    ----------
+    t : ndarray, shape (T,)
+    x : ndarray, shape (T, D)
+    starts, stops : ndarray of int, shape (R,), R >= 1
+        Runs ``[start, stop)``, in order, not overlapping.
+
+    Returns
+    -------
+    tr : ndarray, shape (T,)
+        Sample times minus the first, seconds.
+    excursions : ndarray, shape (R,)
+        ``max |p(t) - p(start)|`` per run, same unit as ``x``.
+    """
+    tr, tv, _ = _virtual_clock(t, window_s, max_dropout_s)
+    lengths = stops - starts
+    first = np.cumsum(lengths) - lengths  # where each run starts among the rows below
+    rows = np.arange(int(lengths.sum())) + np.repeat(starts - first, lengths)
+    key = tv[rows]
+    half = 0.5 * window_s
+    lo = tv.searchsorted(key - half, side="left")
+    hi = tv.searchsorted(key + half, side="right")
+    top = int(hi[-1])
+    csum = np.empty((top + 1, x.shape[1]))
+    csum[0] = 0.0
+    x[:top].cumsum(axis=0, out=csum[1:])
+    ps = csum.take(hi, axis=0)
+    ps -= csum.take(lo, axis=0)
+    ps /= (hi - lo)[:, None]
+    ps -= np.repeat(ps[first], lengths, axis=0)
+    return tr, np.sqrt(np.maximum.reduceat(np.einsum("ij,ij->i", ps, ps), first))
+
+
 class _Smoothed:
     """Smoothed positions and velocities of one trajectory at its own sample times.
 
@@ -230,18 +296,8 @@ class _Smoothed:
 
     def __init__(self, t: np.ndarray, x: np.ndarray, window_s: float, max_dropout_s: float):
         n = t.shape[0]
-        tr = t - t[0]
+        tr, tv, self.breaks = _virtual_clock(t, window_s, max_dropout_s)
         self.t = tr
-        big = (tr[1:] - tr[:-1]) > max_dropout_s
-        if big.any():
-            self.breaks = np.flatnonzero(big) + 1
-            # Virtual clock for the window search only: widen each long gap so that
-            # no window reaches across it.
-            tv = tr.copy()
-            tv[1:] += np.cumsum(big) * (2.0 * window_s + 1.0)
-        else:
-            self.breaks = np.empty(0, dtype=np.intp)
-            tv = tr
         half = 0.5 * window_s
         lo = tv.searchsorted(tv - half, side="left")
         hi = tv.searchsorted(tv + half, side="right")
@@ -281,13 +337,23 @@ def _speed(v: np.ndarray) -> np.ndarray:
 def _keep(object_name: str, ps: np.ndarray, t: np.ndarray, start: int, stop: int,
           params: SegmentationParams) -> bool:
     """Whether a candidate ``[start, stop)`` is an action (excursion and duration tests)."""
+    def excursion() -> float:
+        d = ps[start:stop] - ps[start]
+        return float(np.sqrt(np.einsum("ij,ij->i", d, d).max()))
+
+    return _accept(object_name, t, start, stop, excursion, params)
+
+
+def _accept(object_name: str, t: np.ndarray, start: int, stop: int,
+            excursion: float | Callable[[], float], params: SegmentationParams) -> bool:
+    """:func:`_keep` given the excursion (metres, or a function computing it when needed)."""
     duration = float(t[stop - 1] - t[start])
     if duration < params.min_duration_s:
         logger.debug("%s: dropped candidate [%d, %d): duration %.3f s < %.3f s",
                      object_name, start, stop, duration, params.min_duration_s)
         return False
-    d = ps[start:stop] - ps[start]
-    excursion = float(np.sqrt(np.einsum("ij,ij->i", d, d).max()))
+    if callable(excursion):
+        excursion = excursion()
     if excursion < params.min_excursion_m:
         logger.debug("%s: dropped candidate [%d, %d): excursion %.4f m < %.4f m (held in place)",
                      object_name, start, stop, excursion, params.min_excursion_m)
@@ -343,10 +409,11 @@ def segment_by_grasp_flag(body: TrackedBody,
     if starts.size == 0:
         return []
     starts, stops = _bridge(starts, stops, traj.t, p.max_flag_gap_s)
-    sm = _Smoothed(traj.t, traj.position, p.smooth_window_s, p.max_dropout_s)
-    return [Segment(body.name, traj, int(s), int(e), "grasped")
-            for s, e in zip(starts.tolist(), stops.tolist(), strict=True)
-            if _keep(body.name, sm.position, sm.t, s, e, p)]
+    tr, excursions = _run_excursions(traj.t, traj.position, starts, stops, p.smooth_window_s,
+                                     p.max_dropout_s)
+    return [Segment(body.name, traj, s, e, "grasped")
+            for s, e, x in zip(starts.tolist(), stops.tolist(), excursions.tolist(), strict=True)
+            if _accept(body.name, tr, s, e, x, p)]
 
 
 # ---------------------------------------------------------------------------

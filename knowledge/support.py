@@ -12,6 +12,7 @@ a plane through the resting object, normal opposite to gravity.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 
@@ -119,6 +120,30 @@ def find_support(point: np.ndarray, surfaces: Sequence[Surface], margin_m: float
     return best
 
 
+def rest_bounds(t: np.ndarray, start: int, stop: int, window_s: float) -> tuple[int, int]:
+    """Sample ranges of the rests just before and just after an action.
+
+    Parameters
+    ----------
+    t : ndarray, shape (T,)
+        Sample times of the body's whole trajectory, seconds.
+    start, stop : int
+        The action is samples ``start .. stop - 1``.
+    window_s : float
+        Length of each rest, seconds, measured from the last sample before the
+        grasp back, and from the first sample after the release on.
+
+    Returns
+    -------
+    i0, i1 : int
+        The rest before is samples ``i0 .. start - 1``, the rest after
+        ``stop .. i1 - 1``; ``i0 == start`` (``i1 == stop``) when there is none.
+    """
+    i0 = int(t.searchsorted(t[start - 1] - window_s, side="left")) if start > 0 else start
+    i1 = int(t.searchsorted(t[stop] + window_s, side="right")) if stop < len(t) else stop
+    return min(i0, start), max(i1, stop)
+
+
 def _rest_reference(segment: Segment, rest_window_s: float) -> tuple[np.ndarray, np.ndarray] | None:
     """Resting positions just before the grasp and just after the release.
 
@@ -129,14 +154,10 @@ def _rest_reference(segment: Segment, rest_window_s: float) -> tuple[np.ndarray,
     """
     if rest_window_s <= 0:
         return None
-    parts = []
-    before, after = segment.before, segment.after
-    if before is not None:
-        parts.append(before.between(before.t[-1] - rest_window_s, before.t[-1]).position)
-    if after is not None:
-        parts.append(after.between(after.t[0], after.t[0] + rest_window_s).position)
-    parts = [p for p in parts if len(p)]
-    return (parts[0], np.vstack(parts)) if parts else None
+    body = segment.body
+    i0, i1 = rest_bounds(body.t, segment.start, segment.stop, rest_window_s)
+    parts = [p for p in (body.position[i0:segment.start], body.position[segment.stop:i1]) if len(p)]
+    return (parts[0], np.concatenate(parts)) if parts else None
 
 
 def noise_sigma(signal: np.ndarray) -> float:
@@ -151,8 +172,10 @@ def noise_sigma(signal: np.ndarray) -> float:
     """
     if len(signal) < 5:
         return 0.0
-    d2 = signal[2:] - 2 * signal[1:-1] + signal[:-2]
-    return float(1.4826 * median(np.abs(d2 - median(d2))) / np.sqrt(6.0))
+    d2 = signal[2:] - 2 * signal[1:-1]
+    d2 += signal[:-2]
+    d2 -= median(d2)
+    return float(1.4826 * median(np.abs(d2, out=d2)) / math.sqrt(6.0))
 
 
 def classify_support(segment: Segment, params: SupportParams, *,
@@ -184,29 +207,63 @@ def classify_support(segment: Segment, params: SupportParams, *,
     action = (trajectory if trajectory is not None else segment.trajectory).position
     rests = _rest_reference(segment, params.rest_window_s)
     start_rest, all_rest = rests if rests is not None else (action[:1], action[:1])
-    start_point = median(start_rest)
+    period = (segment.body.sample_period if smoothed_position is None and params.smoothing_s > 0
+              else None)
+    return support_test(action, median(start_rest), all_rest, params, surfaces=surfaces, up=up,
+                        smoothed_position=smoothed_position, sample_period=period)
+
+
+def support_test(action: np.ndarray, start_point: np.ndarray, rest: np.ndarray,
+                 params: SupportParams, *, surfaces: Sequence[Surface] = (), up=(0.0, 0.0, 1.0),
+                 smoothed_position: np.ndarray | None = None,
+                 sample_period: float | None = None) -> SupportResult:
+    """The test of :func:`classify_support`, given the action's rest.
+
+    Parameters
+    ----------
+    action : ndarray, shape (T, 3)
+        The action's positions, metres.
+    start_point : ndarray, shape (3,)
+        Where the object rested before the action (median position), metres;
+        picks the scene surface.
+    rest : ndarray, shape (R, 3)
+        Resting positions whose median distance to the support is the reference.
+    params : SupportParams
+    surfaces, up
+        As for :func:`classify_support`.
+    smoothed_position : ndarray, shape (T, 3), optional
+        ``action`` smoothed over ``params.smoothing_s``.
+    sample_period : float, optional
+        Seconds; needed to smooth when ``smoothed_position`` is not given.
+
+    Returns
+    -------
+    SupportResult
+    """
     surface = find_support(start_point, surfaces, params.surface_margin_m) if surfaces else None
     normal = surface.normal if surface is not None else np.asarray(up, float)
     h = action @ normal
-    h_ref = median(all_rest @ normal)
+    h_ref = median(rest @ normal)
     sigma = noise_sigma(h) if params.noise_factor > 0 else 0.0
     if smoothed_position is not None:
         h = smoothed_position @ normal
     elif params.smoothing_s > 0:
-        w = int(round(params.smoothing_s / segment.body.sample_period))
+        w = int(round(params.smoothing_s / sample_period))
         if w > 1:
             h = moving_average(h[:, None], w)[:, 0]
-    dev = np.abs(h - h_ref)
+    dev = h - h_ref
+    np.abs(dev, out=dev)
     tolerance = max(params.tolerance_m, params.noise_factor * sigma)
     if surface is not None:
         # Pushed objects stay on their surface: leaving its extent means lifted.
         off = ~surface.contains_projection(action, params.surface_margin_m)
         if off.any():
             dev = np.where(off, 1e9, dev)
-    tested = quantile_nearest(dev, params.quantile) if params.quantile < 1 else float(dev.max())
+    largest = float(dev.max())
+    tested = quantile_nearest(dev, params.quantile) if params.quantile < 1 else largest
     return SupportResult(
         mode="push" if tested <= tolerance else "lift",
-        max_deviation_m=float(dev.max()),
+        max_deviation_m=largest,
         tested_deviation_m=tested,
         tolerance_m=float(tolerance),
         surface=surface.name if surface is not None else None,

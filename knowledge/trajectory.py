@@ -13,6 +13,7 @@ from __future__ import annotations
 import numpy as np
 
 from knowledge.errors import TrajectoryError
+from knowledge.statistics import median
 
 #: Quaternions whose norm differs from 1 by at most this are normalised; others rejected.
 QUATERNION_NORM_TOLERANCE = 1e-2
@@ -175,14 +176,22 @@ class Trajectory:
     def sample_period(self) -> float:
         """Median time between samples, seconds (computed once; 0 for one sample)."""
         if self._sample_period is None:
-            period = float(np.median(np.diff(self.t))) if len(self.t) > 1 else 0.0
+            t = self.t
+            period = median(t[1:] - t[:-1]) if len(t) > 1 else 0.0
             object.__setattr__(self, "_sample_period", period)
         return self._sample_period
 
     def slice(self, start: int, stop: int) -> Trajectory:
         """Samples ``start .. stop - 1`` as a new trajectory (views, no copy)."""
-        return Trajectory.trusted(self.t[start:stop], self.position[start:stop],
-                                  self.orientation[start:stop], self.name)
+        # Views of read-only arrays are read-only: no checks, no flags to set.
+        out = Trajectory.__new__(Trajectory)
+        setattr_ = object.__setattr__
+        setattr_(out, "t", self.t[start:stop])
+        setattr_(out, "position", self.position[start:stop])
+        setattr_(out, "orientation", self.orientation[start:stop])
+        setattr_(out, "name", self.name)
+        setattr_(out, "_sample_period", None)
+        return out
 
     def between(self, t_start: float, t_end: float) -> Trajectory:
         """Samples with ``t_start <= t <= t_end`` (seconds)."""
