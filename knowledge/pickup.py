@@ -29,11 +29,17 @@ class PickupParams:
         on the sensor's rate.
     smoothing_s : float
         Moving average over the positions before differencing, seconds (0 = none).
+    onset_m : float
+        When > 0 the pick-up phase starts where the object has first moved this
+        far (metres) from where it was grasped, not at the grasp itself: a grasp
+        flag starts the action at the hand's contact, motion segmentation at the
+        object's first motion, and the constraint should not depend on which.
     """
 
     window: float = 1.0
     unit: str = "s"
     smoothing_s: float = 0.2
+    onset_m: float = 0.0
 
     def __post_init__(self):
         if self.unit not in ("samples", "s"):
@@ -82,6 +88,15 @@ def pickup_speed(trajectory: Trajectory, params: PickupParams,
     float
         0 for a trajectory of one sample.
     """
+    if params.onset_m > 0 and len(trajectory) > 2:
+        p = trajectory.position if smoothed_position is None else smoothed_position
+        d = p - p[0]
+        moved = np.flatnonzero(np.einsum("ij,ij->i", d, d) >= params.onset_m ** 2)
+        i0 = max(0, int(moved[0]) - 1) if moved.size else 0
+        if i0 > 0:
+            trajectory = trajectory.slice(i0, len(trajectory))
+            if smoothed_position is not None:
+                smoothed_position = smoothed_position[i0:]
     t = trajectory.t
     if params.unit == "samples":
         n = int(round(params.window))

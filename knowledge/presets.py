@@ -203,7 +203,7 @@ DEFAULT = Preset(
     support=SupportParams(),
     path=PathParams(window_s=4.8, step_s=2.4, ratio_factor=15.0, third_threshold=0.06,
                     smoothing_s=0.3, method="reversals", reversal_ratio=1.8, min_extent_m=0.04),
-    pickup=PickupParams(window=1.0, unit="s", smoothing_s=0.3),
+    pickup=PickupParams(window=1.0, unit="s", smoothing_s=0.3, onset_m=0.01),
     location_areas=LocationAreaParams(endpoint="rest"),
     rotation_model="default",
 )

@@ -923,6 +923,10 @@ class RotationClassifier(ClassifierMixin, BaseEstimator):
             raise ConfigurationError(f"{path}: rotation model file not found") from None
         except OSError as exc:
             raise ConfigurationError(f"{path}: cannot read rotation model: {exc}") from None
+        except UnicodeDecodeError as exc:
+            raise ConfigurationError(
+                f"{path}: not a rotation model (not UTF-8 text at byte {exc.start}); expected the "
+                f"JSON written by `knowledge train-rotation`") from None
         return cls._from_text(text, str(path))
 
     @classmethod

@@ -460,8 +460,10 @@ def segment_by_hands(body: TrackedBody, hands: Sequence[Trajectory],
 
     A hand holds the object at a sample when (i) the hand, linearly interpolated
     to the object's sample times, is within ``hand_radius_m`` of it and (ii) it
-    moves with it: ``|v_hand - v_object| <= hand_comove_ratio * |v_object| +
-    hand_comove_floor_mps`` (smoothed velocities, m/s). A hand passing a resting
+    moves with it: ``|v_hand - v_object| <= tol`` with ``tol = hand_comove_ratio *
+    |v_object| + hand_comove_floor_mps`` (smoothed velocities, m/s), or keeps its
+    distance to it, ``|d/dt |p_hand - p_object|| <= tol`` (an object turned about
+    the gripping hand swings its tracked point while the hand stays). A hand passing a resting
     object fails (ii); a hand resting at a resting object passes, so each hold is
     trimmed to at most ``max_idle_hold_s`` before the object first moves (smoothed
     speed above ``speed_off_mps``) and after it last moves; a hold in which the
@@ -511,7 +513,12 @@ def segment_by_hands(body: TrackedBody, hands: Sequence[Trajectory],
     near = np.einsum("htk,htk->ht", dp, dp) < p.hand_radius_m ** 2
     tol = p.hand_comove_ratio * so + p.hand_comove_floor_mps
     comove = np.einsum("htk,htk->ht", dv, dv) <= (tol * tol)[None]
-    held = valid & near & comove
+    # A grasped object turned about the hand (tilted, poured) swings its tracked
+    # point while the hand barely moves; the grip still keeps their distance.
+    dist2 = np.einsum("htk,htk->ht", dp, dp)
+    radial = np.einsum("htk,htk->ht", dp, dv)
+    rigid = radial * radial <= (tol * tol)[None] * dist2
+    held = valid & near & (comove | rigid)
     starts, stops = _runs(held.any(axis=0))
     if starts.size == 0:
         return []

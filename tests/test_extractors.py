@@ -145,3 +145,17 @@ def test_metric_guard_ignores_isotropic_noise_at_rest(rng):
     rest = make_trajectory(np.full((400, 3), 0.5) + rng.normal(0, 0.0005, (400, 3)))
     assert classify_path(rest, PathParams()).path == "arbitrary"  # the paper's relative test
     assert classify_path(rest, PathParams(min_third_m=0.02)).path == "constrained"
+
+
+def test_pickup_phase_can_start_at_motion_onset_not_at_the_grasp():
+    # 1 s held still after the grasp, then a ramp up to 0.5 m/s within 2 s.
+    t = np.arange(400) / RATE
+    x = np.where(t < 1.0, 0.0, 0.125 * np.clip(t - 1.0, 0, 2.0) ** 2)
+    x = np.where(t > 3.0, 0.5 + 0.5 * (t - 3.0), x)
+    tr = make_trajectory(np.c_[x, 0 * x, 0 * x])
+    at_grasp = PickupParams(window=1.0, unit="s", smoothing_s=0.0)
+    at_onset = PickupParams(window=1.0, unit="s", smoothing_s=0.0, onset_m=0.01)
+    late_cut = tr.slice(45, len(tr))  # the same action cut where the object starts to move
+    assert pickup_speed(tr, at_grasp) < 0.05  # the first second is the still hand
+    assert pickup_speed(tr, at_onset) == pytest.approx(pickup_speed(late_cut, at_onset), abs=0.01)
+    assert pickup_speed(tr, at_onset) > 0.15

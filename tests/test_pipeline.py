@@ -41,11 +41,6 @@ METHODS = ("grasped", "hands", "motion")
 #: Share of the true actions whose property / Location Area must come out right.
 MAJORITY = 0.9
 
-HANDS_SPLIT = ("knowledge/segmentation.py segment_by_hands splits actions with rotation into "
-               "2-3 segments: while the object is tilted about the hand its tracked point swings, "
-               "the hand-object co-movement test fails for ~0.3 s (> max_flag_gap_s 0.2 s)")
-
-
 @dataclass
 class Log:
     """One generated log run through the pipeline."""
@@ -143,7 +138,7 @@ def test_every_true_action_is_found(logs, request):
 
 @pytest.mark.parametrize("logs", [
     "grasped",
-    pytest.param("hands", marks=pytest.mark.xfail(strict=True, reason=HANDS_SPLIT)),
+    "hands",
     "motion",
 ], indirect=True)
 def test_every_true_action_is_found_once_and_whole(logs):
