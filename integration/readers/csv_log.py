@@ -1,6 +1,6 @@
 """Observation logs in the CSV long format: one row per object per sample.
 
-The format (``/work/shared/interfaces.md``, "Observation log, CSV")::
+The format (``shared/interfaces.md``, "Observation log, CSV")::
 
     t,object,x,y,z,qx,qy,qz,qw[,grasped]
 
