@@ -37,8 +37,10 @@ class ActionFeatures:
     segment : Segment
     trajectory : Trajectory
         The action after preprocessing.
-    class_name, grasp : str or None
+    class_name : str or None
         From the scene's object list.
+    grasp : str or None
+        The grasp type the recording names for the action, else the scene's.
     max_acceleration : float
         m/s^2.
     pickup_speed : float
@@ -237,7 +239,7 @@ def extract_features(segment: Segment, preset: Preset, scene: Scene | None = Non
         segment=segment,
         trajectory=traj,
         class_name=spec.class_name if spec else None,
-        grasp=spec.grasp if spec else None,
+        grasp=segment.grasp or (spec.grasp if spec else None),
         max_acceleration=max_acceleration(traj, preset.acceleration,
                                           smoothed(preset.acceleration.smoothing_s)),
         pickup_speed=pickup_speed(traj, preset.pickup, smoothed(preset.pickup.smoothing_s)),

@@ -49,11 +49,15 @@ class TrackedBody:
     grasped : ndarray of bool, shape (T,), or None
         ``True`` while a hand holds the body; ``None`` when the recording does
         not say.
+    grasp_type : ndarray of str, shape (T,), or None
+        The grasp type the recording names per sample (``""`` where it names
+        none), e.g. ``"handle"``; ``None`` when the recording has no such field.
     """
 
     name: str
     trajectory: Trajectory
     grasped: np.ndarray | None = None
+    grasp_type: np.ndarray | None = None
 
     def __post_init__(self):
         if self.grasped is not None:
@@ -64,6 +68,28 @@ class TrackedBody:
                     f"got {g.shape}"
                 )
             object.__setattr__(self, "grasped", g)
+        if self.grasp_type is not None:
+            g = np.asarray(self.grasp_type, dtype=str)
+            if g.shape != (len(self.trajectory),):
+                raise ValueError(
+                    f"{self.name}: grasp_type must have shape ({len(self.trajectory)},), "
+                    f"got {g.shape}"
+                )
+            object.__setattr__(self, "grasp_type", g)
+
+    def grasp_during(self, start: int, stop: int) -> str | None:
+        """The grasp type the recording names most often in samples ``start .. stop - 1``.
+
+        ``None`` when the recording names none there.
+        """
+        if self.grasp_type is None:
+            return None
+        named = self.grasp_type[start:stop]
+        named = named[named != ""]
+        if named.size == 0:
+            return None
+        values, counts = np.unique(named, return_counts=True)
+        return str(values[int(np.argmax(counts))])
 
 
 @dataclass

@@ -27,6 +27,8 @@ class Segment:
         ``"whole"`` (the recording is one action).
     hand : str or None
         Name of the tracked hand that held the object, when known.
+    grasp : str or None
+        Grasp type named by the recording for this action, when it names one.
     """
 
     object: str
@@ -35,6 +37,7 @@ class Segment:
     stop: int
     method: str = "whole"
     hand: str | None = None
+    grasp: str | None = None
 
     def __post_init__(self):
         if not (0 <= self.start < self.stop <= len(self.body)):

@@ -35,7 +35,7 @@ from __future__ import annotations
 
 import logging
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass, fields
+from dataclasses import dataclass, fields, replace
 
 import numpy as np
 
@@ -669,13 +669,18 @@ def segment_body(body: TrackedBody, hands: Sequence[Trajectory] = (),
     """Segment one object by the best evidence it has.
 
     The grasp flag when ``body.grasped`` is set; else the tracked ``hands`` when
-    any are given; else the object's own motion.
+    any are given; else the object's own motion. Each segment carries the grasp
+    type the recording names most often during it (``body.grasp_type``).
     """
     if body.grasped is not None:
-        return segment_by_grasp_flag(body, params)
-    if hands:
-        return segment_by_hands(body, hands, params)
-    return segment_by_motion(body, params)
+        found = segment_by_grasp_flag(body, params)
+    elif hands:
+        found = segment_by_hands(body, hands, params)
+    else:
+        found = segment_by_motion(body, params)
+    if body.grasp_type is not None:
+        found = [replace(s, grasp=body.grasp_during(s.start, s.stop)) for s in found]
+    return found
 
 
 def segment_recording(recording: Recording, scene: Scene | None = None,

@@ -2,13 +2,15 @@
 
 The format (``shared/interfaces.md``, "Observation log, CSV")::
 
-    t,object,x,y,z,qx,qy,qz,qw[,grasped]
+    t,object,x,y,z,qx,qy,qz,qw[,grasped][,grasp]
 
 * ``t`` seconds on the recording's own clock; ``x, y, z`` metres in the world
   frame; ``qx, qy, qz, qw`` the body-to-world orientation, scalar last;
 * ``object`` the tracked body's name (no comma); objects are interleaved and a
   missing sample is simply an absent row;
-* ``grasped`` (optional) ``0``/``1``, 1 while a hand holds the object.
+* ``grasped`` (optional) ``0``/``1``, 1 while a hand holds the object;
+* ``grasp`` (optional, this project's extension) the grasp type while the object
+  is held (e.g. ``handle``), empty where none is known.
 
 Column order is free, names are case-insensitive, extra columns are ignored and
 lines starting with ``#`` are comments. Line numbers in messages are 1-based
@@ -36,6 +38,8 @@ logger = logging.getLogger(__name__)
 REQUIRED_COLUMNS = ("t", "object", "x", "y", "z", "qx", "qy", "qz", "qw")
 #: The optional grasp flag column.
 GRASPED_COLUMN = "grasped"
+#: The optional grasp type column (an extension of the contract).
+GRASP_TYPE_COLUMN = "grasp"
 #: The numeric columns, in the order of the internal (N, 8) value array.
 NUMERIC_COLUMNS = ("t", "x", "y", "z", "qx", "qy", "qz", "qw")
 
@@ -121,6 +125,7 @@ def read_csv_log(path: str | PathLike[str], *, strict: bool = False) -> Recordin
     body_codes = array("q")
     line_numbers = array("q")
     grasp = array("b")
+    grasp_types: list[str] = []
     with handle:
         reader = csv.reader(_uncommented(handle))
         try:
@@ -130,6 +135,7 @@ def read_csv_log(path: str | PathLike[str], *, strict: bool = False) -> Recordin
             get_numbers = itemgetter(*(columns[c] for c in NUMERIC_COLUMNS))
             object_index = columns["object"]
             grasp_index = columns.get(GRASPED_COLUMN, -1)
+            type_index = columns.get(GRASP_TYPE_COLUMN, -1)
             needed = max(columns.values()) + 1
             n_fields = len(header)
             n_rows = 0
@@ -161,6 +167,8 @@ def read_csv_log(path: str | PathLike[str], *, strict: bool = False) -> Recordin
                                        "expected 0 or 1"))
                         continue
                     grasp.append(flag)
+                if type_index >= 0:
+                    grasp_types.append(row[type_index].strip())
                 code = codes.get(name)
                 if code is None:
                     code = codes[name] = len(codes)
@@ -182,6 +190,7 @@ def read_csv_log(path: str | PathLike[str], *, strict: bool = False) -> Recordin
     code_arr = np.frombuffer(body_codes, dtype=np.int64)
     lines = np.frombuffer(line_numbers, dtype=np.int64)
     grasped = np.frombuffer(grasp, dtype=np.int8).astype(bool) if has_grasp else None
+    types = np.array(grasp_types, dtype=str) if type_index >= 0 else None
 
     keep = _check_values(data, lines, issues)
     keep &= _check_time_order(data[:, 0], code_arr, keep, lines, codes, issues)
@@ -202,7 +211,8 @@ def read_csv_log(path: str | PathLike[str], *, strict: bool = False) -> Recordin
         except TrajectoryError as exc:  # pragma: no cover - rows were checked above
             raise RecordingError(str(exc), source=source) from None
         bodies[name] = TrackedBody(name, trajectory,
-                                   None if grasped is None else grasped[rows].copy())
+                                   None if grasped is None else grasped[rows].copy(),
+                                   None if types is None else types[rows])
 
     issues.sort(key=lambda item: item[0])
     if strict and issues:
@@ -233,7 +243,7 @@ def _column_indices(header: list[str], line: int, source: str) -> dict[str, int]
     names = [cell.strip().lower() for cell in header]
     columns: dict[str, int] = {}
     for index, name in enumerate(names):
-        if name in (*REQUIRED_COLUMNS, GRASPED_COLUMN):
+        if name in (*REQUIRED_COLUMNS, GRASPED_COLUMN, GRASP_TYPE_COLUMN):
             if name in columns:
                 raise RecordingError(f"column {name!r} appears twice in the header",
                                      source=source, line=line)
@@ -331,7 +341,8 @@ def write_csv_log(path: str | PathLike[str], recording: Recording, *,
     """Write a recording as a CSV long-format observation log.
 
     Rows are in time order (ties in body order); the ``grasped`` column is
-    written iff any body has grasp flags (bodies without flags get 0).
+    written iff any body has grasp flags (bodies without flags get 0), the
+    ``grasp`` column iff any body has grasp types (others get an empty value).
 
     Parameters
     ----------
@@ -358,6 +369,14 @@ def write_csv_log(path: str | PathLike[str], recording: Recording, *,
     for body in bodies:
         _check_name(body.name, target)
     with_grasp = any(body.grasped is not None for body in bodies)
+    with_types = any(body.grasp_type is not None for body in bodies)
+    for body in bodies:
+        if body.grasp_type is not None:
+            for value in np.unique(body.grasp_type):
+                if value != value.strip() or any(c in value for c in ',"\r\n'):
+                    raise RecordingError(f"grasp type {value!r} of {body.name!r} cannot be written: "
+                                         "expected no commas, quotes, line breaks or surrounding "
+                                         "spaces", source=target)
 
     t = np.concatenate([body.trajectory.t for body in bodies])
     index = np.concatenate([np.full(len(body.trajectory), i) for i, body in enumerate(bodies)])
@@ -369,11 +388,17 @@ def write_csv_log(path: str | PathLike[str], recording: Recording, *,
         flags = np.concatenate([
             body.grasped if body.grasped is not None else np.zeros(len(body.trajectory), bool)
             for body in bodies]).astype(int)[order].tolist()
+    types = None
+    if with_types:
+        types = np.concatenate([
+            body.grasp_type if body.grasp_type is not None else np.full(len(body.trajectory), "")
+            for body in bodies])[order].tolist()
     fmt = repr if digits is None else (lambda v, _f=f"{{:.{digits}g}}": _f.format(v))
     names = [bodies[i].name for i in index[order].tolist()]
     times = t[order].tolist()
 
-    header = ",".join(REQUIRED_COLUMNS) + (f",{GRASPED_COLUMN}" if with_grasp else "")
+    header = (",".join(REQUIRED_COLUMNS) + (f",{GRASPED_COLUMN}" if with_grasp else "")
+              + (f",{GRASP_TYPE_COLUMN}" if with_types else ""))
     try:
         with open(path, "w", newline="\n", encoding="utf-8") as out:
             out.write(header + "\n")
@@ -382,6 +407,8 @@ def write_csv_log(path: str | PathLike[str], recording: Recording, *,
                 line = f"{time!r},{name},{','.join(map(fmt, values))}"
                 if flags is not None:
                     line += f",{flags[k]}"
+                if types is not None:
+                    line += f",{types[k]}"
                 chunk.append(line)
                 if len(chunk) >= 10000:
                     out.write("\n".join(chunk) + "\n")
@@ -393,4 +420,4 @@ def write_csv_log(path: str | PathLike[str], recording: Recording, *,
     logger.info("%s: wrote %d rows of %d bodies", target, len(times), len(bodies))
 
 
-__all__ = ["read_csv_log", "write_csv_log", "REQUIRED_COLUMNS", "GRASPED_COLUMN"]
+__all__ = ["read_csv_log", "write_csv_log", "REQUIRED_COLUMNS", "GRASPED_COLUMN", "GRASP_TYPE_COLUMN"]
