@@ -176,45 +176,25 @@ class EvaluationResult:
         return out
 
 
-_FOLD_DATA: dict = {}
-
-
-def _init_folds(data: dict) -> None:
-    """Set the data the folds work on (one place, so folds can later run in workers)."""
-    _FOLD_DATA.clear()
-    _FOLD_DATA.update(data)
-
-
-def _rotation_fold(i: int) -> bool:
-    """Train on every action but ``i`` and classify action ``i``."""
-    raw, truth, objects = _FOLD_DATA["raw"], _FOLD_DATA["truth"], _FOLD_DATA["objects"]
-    normalize, params = _FOLD_DATA["normalize"], _FOLD_DATA["params"]
-    train = [j for j in range(len(raw)) if j != i]
-    if normalize:
-        scale = PerObjectAngleScale().fit([raw[j] for j in train], [objects[j] for j in train])
-        train_seqs = scale.transform([raw[j] for j in train], [objects[j] for j in train])
-        test_seq = scale.transform([raw[i]], [objects[i]])
-    else:
-        train_seqs = [raw[j] for j in train]
-        test_seq = [raw[i]]
-    clf = RotationClassifier(**params).fit(train_seqs, truth[train])
-    return bool(clf.predict(test_seq)[0])
-
-
 def _loo_rotation(examples: Sequence[LabelledAction], preset: Preset,
                   progress: Callable[[int], None] | None) -> np.ndarray:
-    data = {
-        "raw": [e.features.orientation_features for e in examples],
-        "truth": np.array([e.rotation for e in examples]),
-        "objects": [e.object for e in examples],
-        "normalize": preset.orientation.normalize_per_object,
-        "params": preset.orientation.classifier_params(),
-    }
-    n = len(examples)
-    pred = np.zeros(n, dtype=bool)
-    _init_folds(data)
-    for i in range(n):
-        pred[i] = _rotation_fold(i)
+    """Per action: train codebook and HMMs on all other actions, classify this one."""
+    raw = [e.features.orientation_features for e in examples]
+    truth = np.array([e.rotation for e in examples])
+    objects = [e.object for e in examples]
+    params = preset.orientation.classifier_params()
+    pred = np.zeros(len(examples), dtype=bool)
+    for i in range(len(examples)):
+        train = [j for j in range(len(examples)) if j != i]
+        train_seqs = [raw[j] for j in train]
+        test_seq = [raw[i]]
+        if preset.orientation.normalize_per_object:
+            train_objects = [objects[j] for j in train]
+            scale = PerObjectAngleScale().fit(train_seqs, train_objects)
+            train_seqs = scale.transform(train_seqs, train_objects)
+            test_seq = scale.transform(test_seq, [objects[i]])
+        clf = RotationClassifier(**params).fit(train_seqs, truth[train])
+        pred[i] = bool(clf.predict(test_seq)[0])
         if progress:
             progress(1)
     return pred

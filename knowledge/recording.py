@@ -60,22 +60,16 @@ class TrackedBody:
     grasp_type: np.ndarray | None = None
 
     def __post_init__(self):
-        if self.grasped is not None:
-            g = np.asarray(self.grasped, dtype=bool)
-            if g.shape != (len(self.trajectory),):
+        for name, dtype in (("grasped", bool), ("grasp_type", str)):
+            value = getattr(self, name)
+            if value is None:
+                continue
+            arr = np.asarray(value, dtype=dtype)
+            if arr.shape != (len(self.trajectory),):
                 raise ValueError(
-                    f"{self.name}: grasped must have shape ({len(self.trajectory)},), "
-                    f"got {g.shape}"
+                    f"{self.name}: {name} must have shape ({len(self.trajectory)},), got {arr.shape}"
                 )
-            object.__setattr__(self, "grasped", g)
-        if self.grasp_type is not None:
-            g = np.asarray(self.grasp_type, dtype=str)
-            if g.shape != (len(self.trajectory),):
-                raise ValueError(
-                    f"{self.name}: grasp_type must have shape ({len(self.trajectory)},), "
-                    f"got {g.shape}"
-                )
-            object.__setattr__(self, "grasp_type", g)
+            object.__setattr__(self, name, arr)
 
     def grasp_during(self, start: int, stop: int) -> str | None:
         """The grasp type the recording names most often in samples ``start .. stop - 1``.
