@@ -101,7 +101,49 @@ def build_parser() -> argparse.ArgumentParser:
                    help="seed of the generated training demonstrations (no recordings given)")
     p.add_argument("-o", "--output", metavar="FILE", help="model file (default rotation_<preset>.json)")
     _add_common(p)
+
+    p = sub.add_parser("replay", help="feed recordings into a scene's Working Memory (stateful)")
+    p.add_argument("recordings", nargs="+", metavar="RECORDING", help="CSV logs or ROS bags")
+    p.add_argument("--scene", metavar="FILE", required=True, help="scene file (YAML)")
+    p.add_argument("--preset", default="default", help="default | paper-tracking | paper-vision")
+    p.add_argument("--rotation-model", metavar="FILE", help="rotation model JSON (default: packaged)")
+    p.add_argument("--strict", action="store_true", help="reject a recording with any bad record")
+    p.add_argument("--batch", type=int, default=1, metavar="N",
+                   help="actions per transaction (default 1: one action, one transaction)")
+    _add_db(p)
+    _add_common(p)
+
+    p = sub.add_parser("show", help="a scene's Functionality Map and Object Containers")
+    p.add_argument("scene", metavar="SCENE", help="scene name")
+    p.add_argument("--format", choices=["json", "graphml", "dot", "png"],
+                   help="export format (default: tables; json with --json or -o)")
+    p.add_argument("-o", "--output", metavar="FILE", help="write to FILE instead of stdout")
+    p.add_argument("--revision", type=int, metavar="N", help="as of revision N (default: now)")
+    _add_db(p)
+    _add_common(p)
+
+    p = sub.add_parser("atlas", help="the Atlas of a-priori object classes")
+    asub = p.add_subparsers(dest="atlas_command", required=True, metavar="ACTION")
+    q = asub.add_parser("check", help="validate Atlas class files (default: the installed Atlas)")
+    q.add_argument("files", nargs="*", metavar="FILE", help="YAML files or folders")
+    _add_common(q)
+    q = asub.add_parser("list", help="list the known classes")
+    _add_common(q)
+
+    p = sub.add_parser("db", help="the Working Memory database schema")
+    dsub = p.add_subparsers(dest="db_command", required=True, metavar="ACTION")
+    for name, text in (("upgrade", "upgrade the schema to this software's"),
+                       ("current", "print the schema revision of the database")):
+        q = dsub.add_parser(name, help=text)
+        _add_db(q)
+        _add_common(q)
     return parser
+
+
+def _add_db(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--db", metavar="URL", default=None,
+                   help="SQLAlchemy URL of the Working Memory (default: $KNOWLEDGE_DB, "
+                        "else sqlite:///knowledge.db)")
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -117,6 +159,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     except SystemExit as exc:  # usage error or --help: argparse already wrote the message
         return exc.code if isinstance(exc.code, int) else (0 if exc.code is None else 2)
     prog = f"knowledge {args.command}"
+    sub_action = getattr(args, "atlas_command", None) or getattr(args, "db_command", None)
+    if sub_action:
+        prog += f" {sub_action}"
     root = logging.getLogger()
     handler = _StderrHandler(prog, args.verbose)
     handler.setLevel(logging.WARNING - 10 * min(args.verbose, 2))
@@ -136,13 +181,17 @@ def _fail(prog: str, reason: object) -> int:
 
 
 def _run(args: argparse.Namespace, prog: str) -> int:
-    from integration import commands
+    from integration import commands, memory_commands
 
     handler = {
         "analyze": commands.analyze,
         "evaluate": commands.evaluate,
         "demo": commands.demo,
         "train-rotation": commands.train_rotation,
+        "replay": memory_commands.replay,
+        "show": memory_commands.show,
+        "atlas": memory_commands.atlas,
+        "db": memory_commands.db,
     }[args.command]
     try:
         return handler(args)

@@ -183,7 +183,7 @@ def evaluate(args: argparse.Namespace) -> int:
     return 0
 
 
-def _write_demo_recordings(protocol, out_dir: Path) -> list[Path]:
+def write_protocol_recordings(protocol, out_dir: Path) -> list[Path]:
     """One CSV log per object of a protocol, its demonstrations one after another in time."""
     from integration.readers.csv_log import write_csv_log
     from knowledge.recording import Recording, TrackedBody
@@ -227,7 +227,7 @@ def demo(args: argparse.Namespace) -> int:
         protocol = PROTOCOLS["tracking"](args.seed)
         scene = protocol_scene(protocol)
         bar.update()
-        paths = _write_demo_recordings(protocol, rec_dir)
+        paths = write_protocol_recordings(protocol, rec_dir)
         (rec_dir / "scene.yaml").write_text(yaml.safe_dump(scene_to_dict(scene), sort_keys=False))
         bar.update()
         recordings = _read_all(paths, strict=True)

@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import logging
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import networkx as nx
 import numpy as np
@@ -112,6 +112,48 @@ class Analysis:
     graph: nx.MultiDiGraph
 
 
+def classify_actions(features: Sequence[ActionFeatures], preset: Preset,
+                     rotation_model: RotationClassifier) -> list[ActionRecord]:
+    """The per-action decisions: one record per measured action, in the given order.
+
+    Decides mode, path and rotation (the rotation HMMs run on every action's
+    feature sequence; with a per-object normalising preset the scale is fitted
+    over ``features``). Location Areas and acceleration classes need several
+    actions or a memory and are left unset (``None``): see
+    :func:`classify_features` for a batch, :class:`knowledge.scene_knowledge.SceneKnowledge`
+    for learning one action at a time.
+
+    Parameters
+    ----------
+    features : sequence of ActionFeatures, length N
+    preset : Preset
+    rotation_model : RotationClassifier
+        Fitted.
+
+    Returns
+    -------
+    list of ActionRecord, length N
+    """
+    if features:
+        rotation = rotation_model.predict(rotation_sequences(features, preset))
+    else:
+        rotation = np.zeros(0, dtype=bool)
+    return [ActionRecord(
+        object=f.object,
+        class_name=f.class_name,
+        t_start=f.segment.t_start,
+        t_end=f.segment.t_end,
+        mode=f.support.mode,
+        path=f.path.path,
+        rotation=bool(rotation[i]),
+        max_acceleration=f.max_acceleration,
+        pickup_speed=f.pickup_speed,
+        start_position=tuple(float(v) for v in f.start_position),
+        end_position=tuple(float(v) for v in f.end_position),
+        grasp=f.grasp,
+    ) for i, f in enumerate(features)]
+
+
 def classify_features(features: Sequence[ActionFeatures], preset: Preset,
                       rotation_model: RotationClassifier, *, scene: Scene | None = None,
                       areas: LocationAreaModel | None = None,
@@ -139,33 +181,14 @@ def classify_features(features: Sequence[ActionFeatures], preset: Preset,
     scene = scene if scene is not None else Scene()
     features = sorted(features, key=lambda f: (f.segment.t_start, f.object))
     n = len(features)
-    if n:
-        rotation = rotation_model.predict(rotation_sequences(features, preset))
-    else:
-        rotation = np.zeros(0, dtype=bool)
+    records = classify_actions(features, preset, rotation_model)
     acc = np.array([f.max_acceleration for f in features])
     if acceleration_classes is None:
         acceleration_classes = AccelerationClasses(preset.acceleration.n_classes)
         if n:
             acceleration_classes.fit(acc)
     acc_class = acceleration_classes.predict(acc) if n else np.zeros(0, int)
-    records = []
-    for i, f in enumerate(features):
-        records.append(ActionRecord(
-            object=f.object,
-            class_name=f.class_name,
-            t_start=f.segment.t_start,
-            t_end=f.segment.t_end,
-            mode=f.support.mode,
-            path=f.path.path,
-            rotation=bool(rotation[i]),
-            max_acceleration=f.max_acceleration,
-            pickup_speed=f.pickup_speed,
-            start_position=tuple(float(v) for v in f.start_position),
-            end_position=tuple(float(v) for v in f.end_position),
-            acceleration_class=int(acc_class[i]),
-            grasp=f.grasp,
-        ))
+    records = [replace(r, acceleration_class=int(c)) for r, c in zip(records, acc_class, strict=True)]
     if areas is None:
         areas, records = learn_location_areas(
             records, LocationAreaModel(**preset.location_areas.model_params()), fuse=True)

@@ -162,7 +162,7 @@ def build_functionality_map(
         if containers is None:
             add_action(G, a)
         else:
-            _add_to_edges(G, a)
+            count_connection(G, a)
     logger.debug("Functionality Map %s: %d areas, %d edges, %d actions",
                  scene_name, G.number_of_nodes(), G.number_of_edges(), G.graph["actions"])
     return G
@@ -177,8 +177,17 @@ def _new_edge(source: str, target: str, object: str, grasp: str | None) -> dict[
     }
 
 
-def _add_to_edges(G: nx.MultiDiGraph, action: ActionRecord) -> None:
-    """Count one action in the edges (and ``actions`` / ``unassigned_actions``)."""
+def count_connection(G: nx.MultiDiGraph, action: ActionRecord) -> tuple[str, str, str] | None:
+    """Count one action in its edge (and in ``actions`` / ``unassigned_actions``).
+
+    Unlike :func:`add_action` it leaves the Object Containers alone (the caller
+    keeps them, e.g. the Working Memory).
+
+    Returns
+    -------
+    tuple of (source, target, key) or None
+        The edge counted, ``None`` when the start or end is in no area.
+    """
     _check_action(action)
     s, t = action.start_area, action.end_area
     for end, name in ((s, "start_area"), (t, "end_area")):
@@ -190,7 +199,7 @@ def _add_to_edges(G: nx.MultiDiGraph, action: ActionRecord) -> None:
     G.graph["actions"] = int(G.graph.get("actions", 0)) + 1
     if s is None or t is None:
         G.graph["unassigned_actions"] = int(G.graph.get("unassigned_actions", 0)) + 1
-        return
+        return None
     key = edge_key(action.object, action.grasp)
     if not G.has_edge(s, t, key):
         G.add_edge(s, t, key, **_new_edge(s, t, action.object, action.grasp))
@@ -212,6 +221,103 @@ def _add_to_edges(G: nx.MultiDiGraph, action: ActionRecord) -> None:
     ps["std"] = math.sqrt(max(ps["m2"], 0.0) / ps["n"])
     ps["min"] = x if ps["min"] is None else min(ps["min"], x)
     ps["max"] = x if ps["max"] is None else max(ps["max"], x)
+    return s, t, key
+
+
+
+def _merge_edge_data(a: dict[str, Any], b: Mapping[str, Any]) -> None:
+    """Add edge ``b``'s counts and pick-up speed statistics into edge ``a`` (in place)."""
+    a["count"] += int(b["count"])
+    for prop in PROPERTIES:
+        for v in a[prop]:
+            a[prop][v] += int(b[prop].get(v, 0))
+    n = a["count"]
+    a["relevance"] = {prop: {v: (a[prop][v] / n if n else 0.0) for v in values}
+                      for prop, values in PROPERTIES.items()}
+    pa, pb = a["pickup_speed"], b["pickup_speed"]
+    na, nb = pa["n"], pb["n"]
+    if nb:
+        if not na:
+            a["pickup_speed"] = dict(pb)
+        else:  # Chan et al.'s parallel update of mean and sum of squared deviations
+            n_all = na + nb
+            delta = pb["mean"] - pa["mean"]
+            pa["mean"] += delta * nb / n_all
+            pa["m2"] += pb["m2"] + delta * delta * na * nb / n_all
+            pa["n"] = n_all
+            pa["std"] = math.sqrt(max(pa["m2"], 0.0) / n_all)
+            pa["min"] = min(pa["min"], pb["min"])
+            pa["max"] = max(pa["max"], pb["max"])
+
+
+def relabel_area(G: nx.MultiDiGraph, old: str, new: str) -> tuple[list[tuple[str, str, str]],
+                                                                   list[tuple[str, str, str]]]:
+    """Fold Location Area ``old`` into ``new``: its edges are merged into ``new``'s.
+
+    An edge ``old -> X`` becomes ``new -> X`` (added to an existing ``new -> X``
+    edge of the same object and grasp, counts and statistics combined exactly);
+    likewise for incoming edges and self-loops. The node ``old`` is removed; the
+    node ``new`` must exist and keeps its attributes (the caller sets the fused
+    area's centre).
+
+    Returns
+    -------
+    removed : list of (source, target, key)
+        Edges that no longer exist.
+    changed : list of (source, target, key)
+        Edges created or updated.
+
+    Raises
+    ------
+    UnknownNameError
+        ``old`` or ``new`` is no node of ``G``.
+    """
+    for name in (old, new):
+        if name not in G:
+            raise UnknownNameError(f"no Location Area {name!r} in the map of scene {G.graph.get('scene')!r}")
+    moved = [(u, v, k, dict(d)) for u, v, k, d in G.edges(keys=True, data=True) if old in (u, v)]
+    removed, changed = [], []
+    for u, v, k, d in moved:
+        G.remove_edge(u, v, k)
+        removed.append((u, v, k))
+        nu, nv = (new if u == old else u), (new if v == old else v)
+        if G.has_edge(nu, nv, k):
+            _merge_edge_data(G.edges[nu, nv, k], d)
+        else:
+            d = copy.deepcopy(d)
+            d["source"], d["target"] = nu, nv
+            G.add_edge(nu, nv, k, **d)
+        changed.append((nu, nv, k))
+    G.remove_node(old)
+    removed = [e for e in removed if e not in changed]
+    return removed, sorted(set(changed))
+
+
+def area_signatures(G: nx.MultiDiGraph) -> dict[str, frozenset]:
+    """Connection properties each Location Area takes part in (for fusing).
+
+    The map-side counterpart of :func:`knowledge.location_areas.connection_signature`:
+    per area the set of ``(object, direction, mode, path)`` with ``direction``
+    ``"out"`` for edges leaving the area and ``"in"`` for edges entering it, and
+    ``mode`` / ``path`` the majority over those edges' counts (ties: ``lift``
+    before ``push``, ``constrained`` before ``arbitrary``). Areas without edges
+    are absent.
+    """
+    tallies: dict[tuple[str, str, str], tuple[dict[str, int], dict[str, int]]] = {}
+    for u, v, d in G.edges(data=True):
+        for area, direction in ((u, "out"), (v, "in")):
+            modes, paths = tallies.setdefault((area, d["object"], direction),
+                                              (dict.fromkeys(MODES, 0), dict.fromkeys(PATHS, 0)))
+            for m in MODES:
+                modes[m] += int(d["mode"].get(m, 0))
+            for p in PATHS:
+                paths[p] += int(d["path"].get(p, 0))
+    sig: dict[str, set] = {}
+    for (area, obj, direction), (modes, paths) in tallies.items():
+        mode = max(MODES, key=lambda m: (modes[m], -MODES.index(m)))
+        path = max(PATHS, key=lambda p: (paths[p], -PATHS.index(p)))
+        sig.setdefault(area, set()).add((obj, direction, mode, path))
+    return {a: frozenset(s) for a, s in sorted(sig.items())}
 
 
 def add_action(G: nx.MultiDiGraph, action: ActionRecord) -> nx.MultiDiGraph:
@@ -236,7 +342,7 @@ def add_action(G: nx.MultiDiGraph, action: ActionRecord) -> nx.MultiDiGraph:
     else:
         container = ObjectContainer(action.object)
     container.add(action)  # validates the object-centric fields first
-    _add_to_edges(G, action)
+    count_connection(G, action)
     objects[action.object] = container.to_dict()
     return G
 
@@ -369,12 +475,12 @@ def pickup_speed_limit(G: nx.MultiDiGraph, object: str, from_area: str | None = 
 
 
 # --------------------------------------------------------------------- export
-def _jsonable(x: Any) -> Any:
+def jsonable(x: Any) -> Any:
     """Plain JSON types: numpy scalars and arrays, tuples and non-string keys converted."""
     if isinstance(x, Mapping):
-        return {str(k): _jsonable(v) for k, v in x.items()}
+        return {str(k): jsonable(v) for k, v in x.items()}
     if isinstance(x, (list, tuple, np.ndarray)):
-        return [_jsonable(v) for v in x]
+        return [jsonable(v) for v in x]
     if isinstance(x, (bool, np.bool_)):
         return bool(x)
     if isinstance(x, (int, np.integer)):
@@ -389,7 +495,7 @@ def to_node_link(G: nx.MultiDiGraph) -> dict[str, Any]:
 
     JSON-safe (only dict, list, str, int, float, bool, None) and detached from ``G``.
     """
-    return _jsonable(nx.node_link_data(G, edges="edges"))
+    return jsonable(nx.node_link_data(G, edges="edges"))
 
 
 def from_node_link(data: Mapping[str, Any]) -> nx.MultiDiGraph:
@@ -441,9 +547,9 @@ def flatten_attributes(attrs: Mapping[str, Any], prefix: str = "") -> dict[str, 
         elif v is None:
             continue
         elif isinstance(v, (list, tuple, np.ndarray)):
-            out[name] = json.dumps(_jsonable(v))
+            out[name] = json.dumps(jsonable(v))
         else:
-            out[name] = _jsonable(v)
+            out[name] = jsonable(v)
     return out
 
 

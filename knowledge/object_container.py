@@ -9,7 +9,11 @@ Functionality Map):
 * the **maximal acceleration**: the largest ``max_acceleration`` observed over
   all actions (m/s^2, the paper's "maximal acceleration value"), and beside it a
   robust figure, the ``acceleration_quantile`` quantile (default 0.9) of the
-  per-action maxima, which a single tracking spike cannot inflate;
+  per-action maxima, which a single tracking spike cannot inflate. The per-action
+  maxima are kept in a bounded :class:`~knowledge.acceleration_sketch.LogHistogram`
+  (exact values up to :data:`EXACT_ACCELERATIONS` actions, then log bins with 1 %
+  relative error), so the container stays the same size however many actions it
+  has learned from;
 * whether rotation (tilting against gravity) is allowed: it is when rotation
   was observed in at least ``rotation_threshold`` (default 0.25) of the
   actions. A smaller fraction is read as classifier noise or a rare accident --
@@ -20,6 +24,22 @@ Functionality Map):
 With no actions, ``max_acceleration``, ``allow_rotation`` and
 ``rotation_fraction`` are ``None`` (no evidence; the planner falls back on the
 Atlas).
+
+**Atlas priors.** :meth:`ObjectContainer.with_prior` attaches a
+:class:`~knowledge.handling_prior.HandlingPrior` worth ``w = prior.weight``
+pseudo-observations. Then the first query is answered from the prior and the
+evidence takes over as actions accumulate:
+
+* ``rotation_fraction = (rotation_count + w * [prior.allow_rotation]) / (n_actions + w)``
+  and ``allow_rotation`` is that fraction against ``rotation_threshold``
+  (with no action: ``prior.allow_rotation``);
+* ``max_acceleration`` is ``prior.max_acceleration`` with no action, else the
+  largest observed value (exact); the planner's limit
+  ``acceleration_limit = (w * prior.max_acceleration + n * max_acceleration_robust) / (w + n)``;
+* ``grasp`` falls back on ``prior.grasp`` while no grasp has been observed.
+
+Without a prior every figure is the evidence alone (``acceleration_limit`` is
+``max_acceleration_robust``).
 """
 
 from __future__ import annotations
@@ -32,13 +52,18 @@ from typing import Any
 
 import numpy as np
 
+from knowledge.acceleration_sketch import LogHistogram
 from knowledge.action import ActionRecord
 from knowledge.errors import ConfigurationError
+from knowledge.handling_prior import HandlingPrior
 
 logger = logging.getLogger(__name__)
 
 #: Column of the acceleration table for actions without / with rotation.
 NO_ROTATION, ROTATION = 0, 1
+#: Per-action maximal accelerations kept exactly (exact quantiles) before the
+#: sketch relies on its log bins alone.
+EXACT_ACCELERATIONS = 128
 
 
 def _where(action: ActionRecord) -> str:
@@ -69,14 +94,17 @@ class ObjectContainer:
     Attributes
     ----------
     n_actions : int
-    accelerations : list of float
-        Per-action maximal acceleration, m/s^2, in the order added.
+    acceleration_sketch : LogHistogram
+        Per-action maximal accelerations, m/s^2 (bounded sketch; exact
+        ``max``, ``min``, ``count``).
     rotation_count : int
         Actions with rotation.
     unclassified_acceleration : int
         Actions without an acceleration class (not in the table).
     grasps : collections.Counter
         Grasp type -> number of actions (actions without grasp are not counted).
+    prior : HandlingPrior or None
+        Atlas prior set by :meth:`with_prior`.
     """
 
     def __init__(
@@ -108,7 +136,8 @@ class ObjectContainer:
         self.rotation_threshold = float(rotation_threshold)
         self.acceleration_quantile = float(acceleration_quantile)
         self.n_actions = 0
-        self.accelerations: list[float] = []
+        self.acceleration_sketch = LogHistogram(exact_capacity=EXACT_ACCELERATIONS)
+        self.prior: HandlingPrior | None = None
         self.rotation_count = 0
         self.unclassified_acceleration = 0
         self.grasps: Counter = Counter()
@@ -156,7 +185,7 @@ class ObjectContainer:
             )
         rotated = bool(action.rotation)
         self.n_actions += 1
-        self.accelerations.append(float(acc))
+        self.acceleration_sketch.add(float(acc))
         self.rotation_count += int(rotated)
         if cls is None:
             self.unclassified_acceleration += 1
@@ -169,6 +198,45 @@ class ObjectContainer:
             self._table[cls - 1, ROTATION if rotated else NO_ROTATION] += 1
         if action.grasp is not None:
             self.grasps[action.grasp] += 1
+        return self
+
+    def with_prior(self, prior: HandlingPrior) -> ObjectContainer:
+        """Blend the Atlas prior ``prior`` into the estimates (see the module docstring).
+
+        ``class_name`` and ``state`` are taken from the prior when unset
+        (``None`` / ``"default"``).
+
+        Parameters
+        ----------
+        prior : HandlingPrior
+            Weighted as ``prior.weight`` pseudo-observations.
+
+        Returns
+        -------
+        self
+
+        Raises
+        ------
+        ConfigurationError
+            ``prior`` is not a :class:`HandlingPrior`, or names another class
+            (or another explicit state) than the container.
+        """
+        if not isinstance(prior, HandlingPrior):
+            raise ConfigurationError(
+                f"ObjectContainer {self.object!r}: expected a HandlingPrior, got {prior!r}")
+        if self.class_name is not None and prior.class_name != self.class_name:
+            raise ConfigurationError(
+                f"ObjectContainer {self.object!r}: the prior is for class {prior.class_name!r}, "
+                f"but the object is of class {self.class_name!r}")
+        if self.state != "default" and prior.state != self.state:
+            raise ConfigurationError(
+                f"ObjectContainer {self.object!r}: the prior is for state {prior.state!r}, "
+                f"but the container is for state {self.state!r}")
+        self.prior = prior
+        if self.class_name is None:
+            self.class_name = prior.class_name
+        if self.state == "default":
+            self.state = prior.state
         return self
 
     def extend(self, actions: Iterable[ActionRecord]) -> ObjectContainer:
@@ -220,16 +288,45 @@ class ObjectContainer:
         return self._table.copy()
 
     @property
+    def evidence(self) -> int:
+        """Observed actions the estimates rest on (``n_actions``; the prior is not counted)."""
+        return int(self.n_actions)
+
+    @property
     def max_acceleration(self) -> float | None:
-        """Largest observed maximal acceleration, m/s^2 (``None`` without actions)."""
-        return max(self.accelerations) if self.accelerations else None
+        """Largest observed maximal acceleration, m/s^2 (exact).
+
+        Without actions: ``prior.max_acceleration`` with a prior, else ``None``.
+        """
+        if self.acceleration_sketch.count:
+            return float(self.acceleration_sketch.max)
+        return None if self.prior is None else self.prior.max_acceleration
 
     @property
     def max_acceleration_robust(self) -> float | None:
-        """The ``acceleration_quantile`` quantile of the per-action maxima, m/s^2."""
-        if not self.accelerations:
-            return None
-        return float(np.quantile(np.asarray(self.accelerations), self.acceleration_quantile))
+        """The ``acceleration_quantile`` quantile of the per-action maxima, m/s^2.
+
+        Exact (``numpy.quantile``) for up to :data:`EXACT_ACCELERATIONS`
+        actions, then within 1 % (relative); ``None`` without actions.
+        """
+        return self.acceleration_sketch.quantile(self.acceleration_quantile)
+
+    @property
+    def acceleration_limit(self) -> float | None:
+        """Acceleration the planner should respect, m/s^2.
+
+        ``(w * prior.max_acceleration + n * max_acceleration_robust) / (w + n)``
+        with ``w = prior.weight`` and ``n = n_actions``; without prior
+        ``max_acceleration_robust`` (``None`` without actions).
+        """
+        robust = self.max_acceleration_robust
+        if self.prior is None:
+            return robust
+        n = self.acceleration_sketch.count
+        w = self.prior.weight
+        if n == 0 or robust is None:
+            return self.prior.max_acceleration
+        return float((w * self.prior.max_acceleration + n * robust) / (w + n))
 
     @property
     def max_acceleration_class(self) -> int | None:
@@ -239,20 +336,35 @@ class ObjectContainer:
 
     @property
     def rotation_fraction(self) -> float | None:
-        """Fraction of actions with rotation (``None`` without actions)."""
-        return self.rotation_count / self.n_actions if self.n_actions else None
+        """Fraction of actions with rotation (``None`` without actions and prior).
+
+        With a prior of weight ``w``:
+        ``(rotation_count + w * [prior.allow_rotation]) / (n_actions + w)``.
+        """
+        if self.prior is None:
+            return self.rotation_count / self.n_actions if self.n_actions else None
+        w = self.prior.weight
+        pseudo = w * (1.0 if self.prior.allow_rotation else 0.0)
+        if self.n_actions + w == 0:
+            return 1.0 if self.prior.allow_rotation else 0.0
+        return (self.rotation_count + pseudo) / (self.n_actions + w)
 
     @property
     def allow_rotation(self) -> bool | None:
-        """Whether rotation was seen in at least ``rotation_threshold`` of the actions."""
+        """Whether ``rotation_fraction >= rotation_threshold``.
+
+        Without actions: ``prior.allow_rotation`` with a prior, else ``None``.
+        """
+        if self.n_actions == 0 and self.prior is not None:
+            return self.prior.allow_rotation
         f = self.rotation_fraction
         return None if f is None else bool(f >= self.rotation_threshold)
 
     @property
     def grasp(self) -> str | None:
-        """Most used grasp type (ties: alphabetical), ``None`` if none is known."""
+        """Most used grasp type (ties: alphabetical); else the prior's; else ``None``."""
         if not self.grasps:
-            return None
+            return None if self.prior is None else self.prior.grasp
         return min(self.grasps, key=lambda g: (-self.grasps[g], g))
 
     # ----------------------------------------------------------------- export
@@ -264,7 +376,10 @@ class ObjectContainer:
         ``{"class", "no_rotation", "rotation"}``), and ``max_acceleration_robust``,
         ``acceleration_quantile``, ``max_acceleration_class``, ``rotation_fraction``,
         ``rotation_threshold``, ``rotation_count``, ``n_actions``,
-        ``unclassified_acceleration``, ``grasps``, ``grasp``, ``accelerations``.
+        ``unclassified_acceleration``, ``grasps``, ``grasp``,
+        ``acceleration_sketch`` (:meth:`LogHistogram.to_dict` of the per-action
+        maxima), ``prior`` (:meth:`HandlingPrior.to_dict` or ``None``),
+        ``acceleration_limit`` and ``evidence``.
         """
         frac = self.rotation_fraction
         return {
@@ -287,12 +402,18 @@ class ObjectContainer:
             "unclassified_acceleration": int(self.unclassified_acceleration),
             "grasps": {str(g): int(n) for g, n in sorted(self.grasps.items())},
             "grasp": self.grasp,
-            "accelerations": [float(v) for v in self.accelerations],
+            "acceleration_sketch": self.acceleration_sketch.to_dict(),
+            "prior": None if self.prior is None else self.prior.to_dict(),
+            "acceleration_limit": self.acceleration_limit,
+            "evidence": self.evidence,
         }
 
     @classmethod
     def from_dict(cls, d: Mapping[str, Any]) -> ObjectContainer:
         """Inverse of :meth:`to_dict` (``to_dict(from_dict(d)) == d``).
+
+        Older records with a list ``accelerations`` (every per-action maximum)
+        instead of ``acceleration_sketch`` are accepted and converted.
 
         Raises
         ------
@@ -317,8 +438,23 @@ class ObjectContainer:
                 acceleration_quantile=float(d.get("acceleration_quantile", 0.9)),
             )
             oc._table = table
-            oc.accelerations = [float(v) for v in d.get("accelerations", [])]
-            oc.n_actions = int(d.get("n_actions", len(oc.accelerations)))
+            if d.get("acceleration_sketch") is not None:
+                try:
+                    oc.acceleration_sketch = LogHistogram.from_dict(d["acceleration_sketch"])
+                except ConfigurationError as exc:
+                    raise ValueError(f"field 'acceleration_sketch': {exc}") from None
+            else:
+                oc.acceleration_sketch = LogHistogram(exact_capacity=EXACT_ACCELERATIONS)
+                try:
+                    oc.acceleration_sketch.add_many(list(d.get("accelerations", [])))
+                except ConfigurationError as exc:
+                    raise ValueError(f"field 'accelerations': {exc}") from None
+            if d.get("prior") is not None:
+                try:
+                    oc.prior = HandlingPrior.from_dict(d["prior"])
+                except ConfigurationError as exc:
+                    raise ValueError(f"field 'prior': {exc}") from None
+            oc.n_actions = int(d.get("n_actions", oc.acceleration_sketch.count))
             oc.rotation_count = int(d.get("rotation_count", table[:, ROTATION].sum()))
             oc.unclassified_acceleration = int(d.get("unclassified_acceleration", 0))
             oc.grasps = Counter({str(g): int(n) for g, n in dict(d.get("grasps", {})).items()})
@@ -326,10 +462,10 @@ class ObjectContainer:
             raise ConfigurationError(f"{where}: missing field {exc.args[0]!r}") from None
         except (TypeError, ValueError) as exc:
             raise ConfigurationError(f"{where}: {exc}") from None
-        if len(oc.accelerations) != oc.n_actions:
+        if oc.acceleration_sketch.count != oc.n_actions:
             raise ConfigurationError(
-                f"{where}: expected {oc.n_actions} values in 'accelerations' (n_actions), "
-                f"got {len(oc.accelerations)}"
+                f"{where}: expected {oc.n_actions} per-action maximal accelerations (n_actions) "
+                f"in 'acceleration_sketch', got {oc.acceleration_sketch.count}"
             )
         if int(table.sum()) + oc.unclassified_acceleration != oc.n_actions:
             raise ConfigurationError(

@@ -27,3 +27,4 @@ def make_trajectory(position: np.ndarray, rate_hz: float = 50.0, t0: float = 0.0
 @pytest.fixture
 def rng():
     return np.random.default_rng(12345)
+pytest_plugins = ["tests.db_fixtures"]

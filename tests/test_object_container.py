@@ -9,6 +9,7 @@ import pytest
 
 from knowledge.action import ActionRecord
 from knowledge.errors import ConfigurationError
+from knowledge.handling_prior import HandlingPrior
 from knowledge.object_container import ObjectContainer, build_containers
 
 
@@ -123,3 +124,93 @@ def test_build_containers_splits_by_object():
     assert list(cs) == ["cup", "milk"]
     assert cs["cup"].n_actions == 2 and cs["milk"].n_actions == 1
     np.testing.assert_array_equal(cs["cup"].acceleration_table(), [[1, 1], [0, 0], [0, 0]])
+
+
+# ------------------------------------------------------------------ bounded sketch, Atlas priors
+def test_accelerations_are_kept_in_a_bounded_sketch():
+    rng = np.random.default_rng(0)
+    accs = rng.lognormal(0.0, 0.6, size=3000)
+    oc = ObjectContainer("cup")
+    for a in accs:
+        oc.add(act(1, False, acc=float(a), obj="cup"))
+    assert oc.acceleration_sketch.count == 3000
+    assert oc.max_acceleration == accs.max()  # exact
+    assert oc.max_acceleration_robust == pytest.approx(np.quantile(accs, 0.9), rel=0.01)
+    d = oc.to_dict()
+    assert "accelerations" not in d and d["acceleration_sketch"]["count"] == 3000
+    assert d["acceleration_sketch"]["values"] is None  # beyond the exact buffer
+    assert len(json.dumps(d)) < 40_000
+    back = ObjectContainer.from_dict(json.loads(json.dumps(d)))
+    assert back.to_dict() == d
+    small = ObjectContainer.from_actions([act(1, False, acc=a, obj="cup") for a in (1.0, 2.0)])
+    assert small.to_dict()["acceleration_sketch"]["values"] == [1.0, 2.0]
+
+
+def test_old_records_with_an_accelerations_list_are_converted():
+    d = ObjectContainer.from_actions(table_iii_milk()).to_dict()
+    old = {k: v for k, v in d.items() if k not in ("acceleration_sketch", "prior",
+                                                   "acceleration_limit", "evidence")}
+    old["accelerations"] = [1.0] * 18
+    back = ObjectContainer.from_dict(old)
+    assert back.to_dict() == d
+    with pytest.raises(ConfigurationError, match="accelerations"):
+        ObjectContainer.from_dict(dict(old, accelerations=[1.0] * 17))
+    with pytest.raises(ConfigurationError, match="accelerations"):
+        ObjectContainer.from_dict(dict(old, accelerations=[1.0] * 17 + [-1.0]))
+
+
+def cup_prior(**changes):
+    fields = dict(class_name="cup", state="filled", max_acceleration=2.0, allow_rotation=True,
+                  grasp="handle", weight=3.0)
+    fields.update(changes)
+    return HandlingPrior(**fields)
+
+
+def test_first_query_is_answered_from_the_prior():
+    oc = ObjectContainer("cup-7").with_prior(cup_prior())
+    assert oc.class_name == "cup" and oc.state == "filled"
+    assert oc.evidence == 0
+    assert oc.max_acceleration == 2.0 and oc.acceleration_limit == 2.0
+    assert oc.allow_rotation is True and oc.rotation_fraction == 1.0
+    assert oc.grasp == "handle"
+    assert oc.max_acceleration_robust is None
+    no_rot = ObjectContainer("cup-8").with_prior(cup_prior(allow_rotation=False, weight=0.0))
+    assert no_rot.allow_rotation is False and no_rot.rotation_fraction == 0.0
+    assert ObjectContainer("vase").acceleration_limit is None  # no prior, no evidence
+
+
+def test_evidence_takes_over_from_the_prior():
+    oc = ObjectContainer("cup-7").with_prior(cup_prior())
+    acts = [act(1, False, acc=0.5, obj="cup-7", cls="cup", grasp="side") for _ in range(20)]
+    limits = []
+    for a in acts:
+        oc.add(a)
+        limits.append(oc.acceleration_limit)
+    assert oc.evidence == 20
+    assert oc.rotation_fraction == pytest.approx(3 / 23)
+    assert oc.allow_rotation is False  # 3 / 23 < 0.25: no longer allowed
+    assert oc.max_acceleration == 0.5  # the largest observed, exact
+    assert limits[0] == pytest.approx((3 * 2.0 + 1 * 0.5) / 4)
+    assert limits[-1] == pytest.approx((3 * 2.0 + 20 * 0.5) / 23)
+    assert all(b < a for a, b in zip(limits, limits[1:]))  # moves from the prior towards the data
+    assert oc.grasp == "side"
+    d = oc.to_dict()
+    assert d["prior"] == cup_prior().to_dict()
+    assert d["acceleration_limit"] == pytest.approx(limits[-1]) and d["evidence"] == 20
+    back = ObjectContainer.from_dict(json.loads(json.dumps(d)))
+    assert back.prior == cup_prior()
+    assert back.to_dict() == d
+
+
+def test_without_prior_nothing_changes_and_bad_priors_are_rejected():
+    oc = ObjectContainer.from_actions(table_iii_milk())
+    d = oc.to_dict()
+    assert d["prior"] is None and d["evidence"] == 18
+    assert d["acceleration_limit"] == d["max_acceleration_robust"]
+    assert d["rotation_fraction"] == pytest.approx(6 / 18)
+    with pytest.raises(ConfigurationError, match="class"):
+        oc.with_prior(cup_prior())  # a carton is not a cup
+    with pytest.raises(ConfigurationError, match="state"):
+        ObjectContainer("cup-1", state="empty").with_prior(cup_prior())
+    with pytest.raises(ConfigurationError, match="HandlingPrior"):
+        ObjectContainer("cup-1").with_prior({"class": "cup"})

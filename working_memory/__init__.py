@@ -1,1 +1,99 @@
-"""Working Memory: the persistent store of a scene's explored knowledge and the planner query API. (Issue 3.)"""
+"""Working Memory: the persistent store of a scene's explored knowledge.
+
+Everything the robot learns in a scene -- its objects and their Object Containers,
+the recordings replayed, the actions found in them with their trajectories, the
+Location Areas, the Functionality Map edges, the surprises -- is kept in one
+relational database, with an append-only log of revisions. A single robot uses a
+SQLite file (default ``sqlite:///knowledge.db``, or ``$KNOWLEDGE_DB``); a fleet
+shares a PostgreSQL database (``postgresql://USER@HOST:5432/DB``).
+
+Opening a database
+------------------
+:func:`open_database` resolves the URL, configures the engine and creates or
+upgrades the schema (Alembic migrations shipped with the package), refusing a
+database that is newer than this software or that belongs to another
+application; every such problem is a :class:`StoreError` naming the URL (password
+masked) and what to do. ``knowledge db upgrade`` calls :func:`upgrade_database`.
+
+Transactions
+------------
+Work in one ORM session and transaction; it commits at the end of the block and
+rolls back (leaving no rows) when an exception leaves it::
+
+    from sqlalchemy.orm import Session
+    from working_memory import Scene, lock_scene, open_database
+
+    engine = open_database("sqlite:///knowledge.db")
+    with Session(engine) as session, session.begin():
+        scene = Scene(name="kitchen-1", gravity=[0.0, 0.0, -9.81])
+        session.add(scene)
+        session.flush()
+        lock_scene(session, scene.id)  # writers of one scene queue on PostgreSQL
+        ...
+
+On SQLite every transaction begins with ``BEGIN IMMEDIATE`` (writers queue for
+up to 30 s instead of deadlocking) and every commit is durable.
+
+Storage rules
+-------------
+Nothing is pickled: structured values are JSON columns, trajectories are
+little-endian float arrays (:func:`encode_trajectory`, :func:`decode_trajectory`).
+:class:`Revision` rows are append-only: updating or deleting one through the ORM
+raises :class:`StoreError`.
+"""
+
+from working_memory.engine import (
+    DEFAULT_URL,
+    ENV_VAR,
+    StoreError,
+    alembic_config,
+    current_revision,
+    head_revision,
+    lock_scene,
+    make_engine,
+    open_database,
+    resolve_url,
+    upgrade_database,
+)
+from working_memory.models import (
+    NAMING_CONVENTION,
+    Action,
+    AreaRow,
+    Base,
+    EdgeRow,
+    Recording,
+    Revision,
+    Scene,
+    SceneObject,
+    Surface,
+    SurpriseRow,
+    decode_trajectory,
+    encode_trajectory,
+)
+
+__all__ = [
+    "DEFAULT_URL",
+    "ENV_VAR",
+    "NAMING_CONVENTION",
+    "Action",
+    "AreaRow",
+    "Base",
+    "EdgeRow",
+    "Recording",
+    "Revision",
+    "Scene",
+    "SceneObject",
+    "StoreError",
+    "SurpriseRow",
+    "Surface",
+    "alembic_config",
+    "current_revision",
+    "decode_trajectory",
+    "encode_trajectory",
+    "head_revision",
+    "lock_scene",
+    "make_engine",
+    "open_database",
+    "resolve_url",
+    "upgrade_database",
+]

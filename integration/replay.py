@@ -1,0 +1,227 @@
+"""Replay recordings into the Working Memory (``knowledge replay``).
+
+Steps:
+
+1. Every recording is identified by the SHA-256 digest of its content
+   (:func:`content_digest`; a ROS 2 bag folder by the digests of its files).
+   A recording the scene already holds completely is not even read again.
+2. The others are read, segmented, measured and classified -- all of them,
+   before anything is written, so a bad recording fails the replay with a clear
+   error and the store untouched.
+3. Each recording is registered with its number of actions; its actions get
+   indices in time order.
+4. The actions of all recordings are fed in time order, ``batch_size`` per
+   transaction (1 by default: one action, one transaction). An action the
+   recording's progress already covers is skipped, so a replay that was
+   interrupted resumes where it stopped when run again.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import logging
+from collections.abc import Callable, Iterator, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from integration.readers import read_recording
+from knowledge.analysis import classify_actions
+from knowledge.errors import RecordingError
+from knowledge.extraction import extract_features
+from knowledge.presets import Preset
+from knowledge.rotation import RotationClassifier
+from knowledge.scene import Scene
+from knowledge.segmentation import segment_recording
+from working_memory.store import LearnedAction, ObservedAction, WorkingMemory
+
+logger = logging.getLogger(__name__)
+
+_CHUNK = 1 << 20
+
+
+def _file_digest(path: Path) -> bytes:
+    h = hashlib.sha256()
+    with path.open("rb") as f:
+        while chunk := f.read(_CHUNK):
+            h.update(chunk)
+    return h.digest()
+
+
+def content_digest(path: str | Path) -> str:
+    """SHA-256 (hex) of a recording's content, independent of its name and location.
+
+    A file: the digest of its bytes. A folder (ROS 2 bag): the digest of the
+    sorted relative paths and digests of the files in it.
+
+    Raises
+    ------
+    RecordingError
+        The path does not exist or cannot be read.
+    """
+    p = Path(path)
+    try:
+        if p.is_dir():
+            h = hashlib.sha256(b"folder\0")
+            for f in sorted(q for q in p.rglob("*") if q.is_file()):
+                h.update(f.relative_to(p).as_posix().encode() + b"\0" + _file_digest(f))
+            return h.hexdigest()
+        return _file_digest(p).hex()
+    except FileNotFoundError:
+        raise RecordingError("no such file or directory", source=str(path)) from None
+    except OSError as exc:
+        raise RecordingError(f"cannot read: {exc.strerror or exc}", source=str(path)) from None
+
+
+@dataclass
+class PlannedRecording:
+    """A recording to replay: its identity and its classified actions in time order."""
+
+    source: str
+    digest: str
+    format: str
+    t_start: float | None
+    t_end: float | None
+    actions: list[ObservedAction] = field(default_factory=list)
+    recording_id: int | None = None
+
+
+@dataclass
+class ReplaySummary:
+    """What a replay did.
+
+    Attributes
+    ----------
+    learned : list of LearnedAction
+        Actions learned now, in the order they were fed.
+    already_in_memory : list of str
+        Recordings skipped because the scene holds them completely.
+    resumed : list of str
+        Recordings that were partly in memory.
+    revision : int
+        The scene's head revision afterwards.
+    """
+
+    learned: list[LearnedAction] = field(default_factory=list)
+    already_in_memory: list[str] = field(default_factory=list)
+    resumed: list[str] = field(default_factory=list)
+    revision: int = 0
+
+
+def _format_of(path: Path) -> str:
+    return "rosbag2" if path.is_dir() else (path.suffix.lower().lstrip(".") or "unknown")
+
+
+def plan_recordings(paths: Sequence[str], scene: Scene, preset: Preset,
+                    rotation_model: RotationClassifier, memory: WorkingMemory, *,
+                    strict: bool = False) -> tuple[list[PlannedRecording], list[str]]:
+    """Read, segment and classify the recordings the scene does not hold completely.
+
+    Returns
+    -------
+    planned : list of PlannedRecording
+        With ``actions`` in time order (``recording_id`` still unset).
+    complete : list of str
+        Paths skipped because their content is completely in memory already.
+
+    Raises
+    ------
+    RecordingError
+        A recording cannot be read (nothing has been written).
+    """
+    planned: list[PlannedRecording] = []
+    complete: list[str] = []
+    seen: dict[str, str] = {}
+    features_of: list[tuple[PlannedRecording, list]] = []
+    for path in paths:
+        digest = content_digest(path)
+        if digest in seen:
+            logger.warning("%s has the same content as %s: replayed once", path, seen[digest])
+            continue
+        seen[digest] = path
+        status = memory.recording(scene.name, digest)
+        if status is not None and status.complete:
+            logger.info("%s is already in the memory of scene %s: nothing to add", path, scene.name)
+            complete.append(path)
+            continue
+        rec = read_recording(path, strict=strict)
+        times = [float(b.trajectory.t[i]) for b in rec.bodies.values() if len(b.trajectory.t)
+                 for i in (0, -1)]
+        pr = PlannedRecording(str(path), digest, _format_of(Path(path)),
+                              min(times) if times else None, max(times) if times else None)
+        segments = segment_recording(rec, scene, preset.segmentation)
+        feats = [extract_features(s, preset, scene) for s in segments]
+        feats.sort(key=lambda f: (f.segment.t_start, f.object))
+        features_of.append((pr, feats))
+        planned.append(pr)
+    all_features = [f for _, feats in features_of for f in feats]
+    records = classify_actions(all_features, preset, rotation_model)  # one batch: per-object scales
+    i = 0
+    for pr, feats in features_of:
+        for index, f in enumerate(feats):
+            pr.actions.append(ObservedAction(-1, index, records[i], f.segment.trajectory))
+            i += 1
+    return planned, complete
+
+
+def _batches(items: list[ObservedAction], size: int) -> Iterator[list[ObservedAction]]:
+    for start in range(0, len(items), size):
+        yield items[start:start + size]
+
+
+def replay(paths: Sequence[str], scene: Scene, preset: Preset, rotation_model: RotationClassifier,
+           memory: WorkingMemory, *, strict: bool = False, batch_size: int = 1,
+           on_learned: Callable[[LearnedAction], None] | None = None,
+           on_progress: Callable[[int, int], None] | None = None) -> ReplaySummary:
+    """Feed the actions of recordings into a scene's memory in time order.
+
+    Parameters
+    ----------
+    paths : sequence of str
+        CSV logs and ROS bags.
+    scene : Scene
+        Created in the memory when it is new.
+    preset, rotation_model
+        How actions are measured and classified.
+    memory : WorkingMemory
+    strict : bool
+        Reject a recording with any bad record.
+    batch_size : int
+        Actions per transaction (>= 1).
+    on_learned : callable, optional
+        Called with each :class:`LearnedAction` as soon as its transaction committed.
+    on_progress : callable, optional
+        Called with ``(done, total)`` after each batch.
+
+    Returns
+    -------
+    ReplaySummary
+    """
+    if batch_size < 1:
+        raise ValueError(f"batch_size must be >= 1, got {batch_size}")
+    planned, complete = plan_recordings(paths, scene, preset, rotation_model, memory, strict=strict)
+    memory.create_scene(scene, preset.name)  # only once every recording has been read
+    summary = ReplaySummary(already_in_memory=list(complete))
+    todo: list[ObservedAction] = []
+    for pr in planned:
+        status = memory.add_recording(scene.name, pr.digest, source=pr.source, format=pr.format,
+                                      n_actions=len(pr.actions), t_start=pr.t_start, t_end=pr.t_end)
+        pr.recording_id = status.id
+        if status.actions_done:
+            logger.info("%s: resuming after %d of %d actions", pr.source, status.actions_done,
+                        len(pr.actions))
+            summary.resumed.append(pr.source)
+        todo.extend(ObservedAction(status.id, a.index, a.record, a.trajectory)
+                    for a in pr.actions[status.actions_done:])
+    todo.sort(key=lambda a: (a.record.t_start, a.record.object, a.recording_id, a.index))
+    done = 0
+    for batch in _batches(todo, batch_size):
+        for learned in memory.learn(scene.name, batch):
+            if not learned.skipped:
+                summary.learned.append(learned)
+                if on_learned is not None:
+                    on_learned(learned)
+        done += len(batch)
+        if on_progress is not None:
+            on_progress(done, len(todo))
+    summary.revision = memory.scene_info(scene.name)["revision"]
+    return summary

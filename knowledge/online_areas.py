@@ -1,0 +1,663 @@
+"""Incremental Location Areas for a persistent Working Memory (paper II-C-2a, learned online).
+
+:class:`knowledge.location_areas.LocationAreaModel` clusters all start and end
+positions at once. A Working Memory that learns action by action cannot reread
+every earlier position; :class:`OnlineLocationAreas` updates the areas one
+point at a time with a state whose size does not depend on the number of
+points (``K`` areas, each its exact moments and a bounded reservoir of member
+points), so the cost per point stays flat as the memory grows.
+
+One step (:meth:`OnlineLocationAreas.add_point`):
+
+1. **Assign or create.** The point joins the area whose membership ellipsoid
+   contains it with the smallest normalised distance -- exactly the test of
+   :meth:`LocationAreaModel.predict` (``n_sigma``, ``min_radius_m``,
+   ``assign_margin_m``, ``metric``). The area's count, centre and ML covariance
+   are updated exactly (Welford), its extent as an upper bound, its reservoir
+   by reservoir sampling. A point in no area founds a new area (radius 0, zero
+   covariance).
+2. **Merge.** When the touched area's centre now lies inside another area's
+   ellipsoid, or closer to another centre than ``cluster_distance_m / 2``, the
+   two are fused into the one created first (exact moment union); repeated
+   while it applies. Two areas that appeared for one place (an early point
+   outside the young area's ellipsoid) grow together and merge this way.
+3. **Split.** Every ``split_check_every`` points added to an area (once it has
+   ``2 * split_check_every`` points), 2-means on its reservoir; the area is
+   split when the two sub-centres are farther apart than
+   ``cluster_distance_m``, the smaller part holds at least
+   ``min_split_fraction`` of the reservoir, and neither sub-centre lies inside
+   the other part's ellipsoid (else step 2 would undo the split).
+
+Ids are ``"LA1"``, ``"LA2"``, ... in order of creation and never reused: an id
+retired by a merge stays retired, and a split-off part gets a new one. Every
+structural change is reported as an :class:`AreaEvent`, so the caller (the
+Working Memory) can rename the areas of stored actions and edges.
+
+Randomness (reservoir sampling, subsampling of fused reservoirs) is derived
+from ``(seed, point number)`` by a counter-based generator, and 2-means uses
+``random_state=seed``: the same point sequence gives the same areas and ids,
+also when the state is saved with :meth:`OnlineLocationAreas.to_dict` and
+restored with :meth:`OnlineLocationAreas.from_dict` in the middle of it.
+"""
+
+from __future__ import annotations
+
+import logging
+import warnings
+from collections import defaultdict
+from collections.abc import Hashable, Mapping
+from dataclasses import dataclass, replace
+from typing import Any
+
+import numpy as np
+from sklearn.base import BaseEstimator
+from sklearn.cluster import KMeans
+
+from knowledge.errors import ConfigurationError, TrajectoryError, UnknownNameError
+from knowledge.location_areas import LocationArea, LocationAreaModel, area_id
+
+logger = logging.getLogger(__name__)
+
+#: Kinds of :class:`AreaEvent`.
+EVENT_KINDS = ("created", "moved", "fused", "split")
+#: Most ids kept in an area's ``merged_from`` (its own first, then the latest
+#: retired ones), which keeps the state bounded; the events are the full record.
+MAX_MERGED_FROM = 16
+
+_MASK64 = (1 << 64) - 1
+
+
+def _splitmix64(x: int) -> int:
+    x = (x + 0x9E3779B97F4A7C15) & _MASK64
+    x = ((x ^ (x >> 30)) * 0xBF58476D1CE4E5B9) & _MASK64
+    x = ((x ^ (x >> 27)) * 0x94D049BB133111EB) & _MASK64
+    return x ^ (x >> 31)
+
+
+def _uniform(seed: int, step: int, salt: int = 0) -> float:
+    """A reproducible uniform number in [0, 1) for ``(seed, step, salt)``; no state."""
+    h = _splitmix64(_splitmix64(_splitmix64(seed & _MASK64) ^ (step & _MASK64)) ^ salt)
+    return (h >> 11) / float(1 << 53)
+
+
+@dataclass(frozen=True)
+class AreaEvent:
+    """A change of the Location Areas made by :class:`OnlineLocationAreas`.
+
+    Attributes
+    ----------
+    kind : {"created", "moved", "fused", "split"}
+        ``created``: a new area ``area`` at the point. ``moved``: the point
+        joined ``area`` (its centre and shape were updated). ``fused``: ``other``
+        was merged into ``area`` and its id is retired. ``split``: ``area`` kept
+        the larger part, the other part became the new area ``other``.
+    area : str
+        The created / updated / kept area's id.
+    other : str or None
+        Retired id (``fused``), new id (``split``), else ``None``.
+    """
+
+    kind: str
+    area: str
+    other: str | None = None
+
+    def __post_init__(self):
+        if self.kind not in EVENT_KINDS:
+            raise ConfigurationError(f"AreaEvent: kind must be one of {', '.join(EVENT_KINDS)}, "
+                                     f"got {self.kind!r}")
+
+    def as_tuple(self) -> tuple[str, str, str | None]:
+        """``(kind, area, other)``."""
+        return (self.kind, self.area, self.other)
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-safe fields."""
+        return {"kind": self.kind, "area": self.area, "other": self.other}
+
+
+class _AreaState:
+    """An area with what the online updates need beyond :class:`LocationArea`."""
+
+    __slots__ = ("area", "index", "scatter", "reservoir", "since_check")
+
+    def __init__(self, area: LocationArea, index: int, scatter: np.ndarray,
+                 reservoir: np.ndarray, since_check: int = 0):
+        self.area = area
+        self.index = int(index)  # 0-based creation number: area.id == area_id(index)
+        self.scatter = scatter  # (3, 3) sum of outer products of deviations, m^2
+        self.reservoir = reservoir  # (r, 3), r <= reservoir_size, metres
+        self.since_check = int(since_check)
+
+
+def _check_point(point, where: str) -> np.ndarray:
+    p = np.asarray(point, dtype=float)
+    if p.shape != (3,):
+        raise TrajectoryError(f"{where}: expected one position of shape (3,) in metres, "
+                              f"got shape {p.shape}")
+    if not np.isfinite(p).all():
+        bad = [int(i) for i in np.flatnonzero(~np.isfinite(p))]
+        raise TrajectoryError(f"{where}: non-finite coordinate at index {bad[0]}: {p.tolist()}")
+    return p
+
+
+def _index_of_id(a: str) -> int:
+    try:
+        return int(a[2:]) - 1
+    except ValueError:
+        raise ConfigurationError(f"area id {a!r}: expected 'LA<n>'") from None
+
+
+class OnlineLocationAreas(BaseEstimator):
+    """Location Areas learned one start / end position at a time.
+
+    Parameters
+    ----------
+    cluster_distance_m : float
+        Sub-centres of a split must be farther apart than this, metres; a
+        touched area merges with another whose centre is closer than half of it.
+    fuse_distance_m : float
+        :meth:`fuse_by_signature` merges areas whose centres are closer, metres.
+    min_radius_m, assign_margin_m, n_sigma, metric
+        The membership test, as :class:`LocationAreaModel`.
+    reservoir_size : int
+        Member points kept per area (uniform sample), >= 2.
+    split_check_every : int
+        Points added to an area between two split checks, >= 1.
+    min_split_fraction : float
+        Smallest share of the reservoir the smaller part of a split must hold, in (0, 0.5].
+    seed : int
+        Seeds the reservoir sampling and 2-means, >= 0.
+
+    Attributes
+    ----------
+    areas_ : list of LocationArea
+        Active areas in creation order (``first_index`` is the number of the
+        point that created the area; ``count`` the points it represents).
+    next_index_ : int
+        The next area gets id ``area_id(next_index_)``.
+    n_points_ : int
+        Points added so far.
+    """
+
+    def __init__(
+        self,
+        cluster_distance_m: float = 0.15,
+        fuse_distance_m: float = 0.10,
+        min_radius_m: float = 0.04,
+        assign_margin_m: float = 0.05,
+        n_sigma: float = 2.5,
+        metric: str = "mahalanobis",
+        reservoir_size: int = 64,
+        split_check_every: int = 16,
+        min_split_fraction: float = 0.2,
+        seed: int = 0,
+    ):
+        self.cluster_distance_m = cluster_distance_m
+        self.fuse_distance_m = fuse_distance_m
+        self.min_radius_m = min_radius_m
+        self.assign_margin_m = assign_margin_m
+        self.n_sigma = n_sigma
+        self.metric = metric
+        self.reservoir_size = reservoir_size
+        self.split_check_every = split_check_every
+        self.min_split_fraction = min_split_fraction
+        self.seed = seed
+
+    # ------------------------------------------------------------------ checks
+    def _model_params(self) -> dict[str, Any]:
+        return {"cluster_distance_m": self.cluster_distance_m,
+                "fuse_distance_m": self.fuse_distance_m, "min_radius_m": self.min_radius_m,
+                "assign_margin_m": self.assign_margin_m, "n_sigma": self.n_sigma,
+                "metric": self.metric}
+
+    def _membership_model(self) -> LocationAreaModel:
+        """The :class:`LocationAreaModel` whose test decides membership (rebuilt on new params)."""
+        params = self._model_params()
+        cached = getattr(self, "_membership", None)
+        if cached is None or cached[0] != params:
+            try:
+                model = LocationAreaModel.from_areas([], **params)
+            except ConfigurationError as exc:
+                raise ConfigurationError(str(exc).replace("LocationAreaModel", "OnlineLocationAreas")) \
+                    from None
+            self._membership = (params, model)
+        return self._membership[1]
+
+    def _check_params(self) -> None:
+        self._membership_model()
+        for name, low in (("reservoir_size", 2), ("split_check_every", 1), ("seed", 0)):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < low:
+                raise ConfigurationError(
+                    f"OnlineLocationAreas: {name} must be an integer >= {low}, got {v!r}")
+        f = self.min_split_fraction
+        if isinstance(f, bool) or not isinstance(f, (int, float, np.floating)) \
+                or not 0.0 < float(f) <= 0.5:
+            raise ConfigurationError(
+                f"OnlineLocationAreas: min_split_fraction must be a number in (0, 0.5], got {f!r}")
+
+    def _state(self) -> list[_AreaState]:
+        """The learned state, created (empty) on first use."""
+        if not hasattr(self, "_areas"):
+            self._check_params()
+            self._areas: list[_AreaState] = []
+            self.next_index_ = 0
+            self.n_points_ = 0
+        return self._areas
+
+    @property
+    def areas_(self) -> list[LocationArea]:
+        """Active areas in creation order (the records themselves; do not modify)."""
+        return [s.area for s in self._state()]
+
+    # ------------------------------------------------------------ membership
+    def _distances(self, points: np.ndarray) -> np.ndarray:
+        """Normalised distances, shape (M, K), of points (M, 3) from the active areas."""
+        states = self._state()
+        if not states:
+            return np.zeros((len(points), 0))
+        model = self._membership_model()
+        model.areas_ = [s.area for s in states]
+        return model.normalized_distance(points)
+
+    def normalized_distance(self, point) -> np.ndarray:
+        """Distance of ``point`` from each area in units of its membership bound.
+
+        Parameters
+        ----------
+        point : array_like, shape (3,)
+            Metres, world frame.
+
+        Returns
+        -------
+        ndarray, shape (K,)
+            In the order of ``areas_``; ``<= 1`` means inside.
+        """
+        p = _check_point(point, "OnlineLocationAreas.normalized_distance")
+        return self._distances(p[None, :])[0]
+
+    def _best(self, p: np.ndarray) -> int:
+        """Index into the areas of the area containing ``p`` (smallest distance), or -1."""
+        q = self._distances(p[None, :])[0]
+        if q.size == 0:
+            return -1
+        k = int(np.argmin(q))
+        return k if q[k] <= 1.0 else -1
+
+    def assign(self, point) -> str | None:
+        """Id of the area containing ``point`` (shape (3,), metres), or ``None``; no update."""
+        p = _check_point(point, "OnlineLocationAreas.assign")
+        k = self._best(p)
+        return None if k < 0 else self._state()[k].area.id
+
+    def has_area(self, id: str) -> bool:
+        """Whether ``id`` is an active area (``False`` for retired or unknown ids)."""
+        return any(s.area.id == id for s in self._state())
+
+    def area(self, id: str) -> LocationArea:
+        """The active area with id ``id``.
+
+        Raises
+        ------
+        UnknownNameError
+            No active area has that id (never created, or retired).
+        """
+        for s in self._state():
+            if s.area.id == id:
+                return s.area
+        raise UnknownNameError(
+            f"no active Location Area {id!r}; active: "
+            f"{', '.join(s.area.id for s in self._state()) or 'none'}")
+
+    def model(self) -> LocationAreaModel:
+        """A fitted :class:`LocationAreaModel` of copies of the current areas (drawing, export)."""
+        return LocationAreaModel.from_areas([replace(s.area) for s in self._state()],
+                                            **self._model_params())
+
+    # -------------------------------------------------------------- learning
+    def add_point(self, point) -> list[AreaEvent]:
+        """Learn one start or end position.
+
+        Parameters
+        ----------
+        point : array_like, shape (3,)
+            Metres, world frame.
+
+        Returns
+        -------
+        list of AreaEvent
+            First ``moved`` or ``created``, then any ``fused`` / ``split``.
+
+        Raises
+        ------
+        TrajectoryError
+            Wrong shape or a non-finite coordinate (its index and the values are named).
+        ConfigurationError
+            An invalid hyper-parameter.
+        """
+        p = _check_point(point, f"OnlineLocationAreas.add_point (point {getattr(self, 'n_points_', 0)})")
+        states = self._state()
+        step = self.n_points_
+        self.n_points_ += 1
+        events: list[AreaEvent] = []
+        k = self._best(p)
+        if k >= 0:
+            s = states[k]
+            self._update(s, p, step)
+            events.append(AreaEvent("moved", s.area.id))
+        else:
+            s = self._create(p, step)
+            events.append(AreaEvent("created", s.area.id))
+        s = self._merge_touched(s, step, events)
+        s.since_check += 1
+        every = int(self.split_check_every)
+        if s.since_check >= every:
+            s.since_check = 0
+            if s.area.count >= 2 * every:
+                self._try_split(s, step, events)
+        return events
+
+    def _create(self, p: np.ndarray, step: int) -> _AreaState:
+        index = self.next_index_
+        self.next_index_ += 1
+        area = LocationArea(area_id(index), p.copy(), 0.0, np.zeros((3, 3)), 1, step)
+        s = _AreaState(area, index, np.zeros((3, 3)), p[None, :].copy())
+        self._areas.append(s)
+        logger.debug("created Location Area %s at %s", area.id, p.tolist())
+        return s
+
+    def _update(self, s: _AreaState, p: np.ndarray, step: int) -> None:
+        a = s.area
+        n = a.count + 1
+        delta = p - a.center
+        center = a.center + delta / n
+        s.scatter = s.scatter + np.outer(delta, delta) * ((n - 1) / n)
+        shift = float(np.linalg.norm(center - a.center))
+        a.radius = float(max(a.radius + shift, np.linalg.norm(p - center)))
+        a.center = center
+        a.count = n
+        a.covariance = s.scatter / n
+        # Reservoir sampling (Algorithm R) over the points the area represents.
+        size = int(self.reservoir_size)
+        if len(s.reservoir) < size:
+            s.reservoir = np.vstack([s.reservoir, p[None, :]])
+        else:
+            j = int(_uniform(int(self.seed), step) * n)
+            if j < size:
+                s.reservoir = s.reservoir.copy()
+                s.reservoir[j] = p
+
+    # ----------------------------------------------------------------- merge
+    def _merge_touched(self, s: _AreaState, step: int, events: list[AreaEvent]) -> _AreaState:
+        half = 0.5 * float(self.cluster_distance_m)
+        while len(self._areas) > 1:
+            states = self._areas
+            me = states.index(s)
+            q = self._distances(s.area.center[None, :])[0]
+            centers = np.array([t.area.center for t in states])
+            dist = np.linalg.norm(centers - s.area.center, axis=1)
+            hit = (q <= 1.0) | (dist < half)
+            hit[me] = False
+            if not hit.any():
+                break
+            cand = np.flatnonzero(hit)
+            j = int(cand[np.lexsort((cand, dist[cand]))[0]])  # nearest centre, then lower index
+            s = self._fuse_pair(s, states[j], step, events)
+        return s
+
+    def _fuse_pair(self, a: _AreaState, b: _AreaState, step: int,
+                   events: list[AreaEvent]) -> _AreaState:
+        keep, gone = (a, b) if a.index < b.index else (b, a)
+        self._absorb(keep, [gone], step)
+        self._areas.remove(gone)
+        events.append(AreaEvent("fused", keep.area.id, gone.area.id))
+        logger.info("fused Location Area %s into %s", gone.area.id, keep.area.id)
+        return keep
+
+    def _absorb(self, keep: _AreaState, others: list[_AreaState], step: int) -> None:
+        """Exact moment union of ``keep`` and ``others`` into ``keep``; reservoirs subsampled."""
+        parts = [keep, *others]
+        counts = np.array([t.area.count for t in parts], dtype=float)
+        total = counts.sum()
+        centers = np.array([t.area.center for t in parts])
+        c = (counts[:, None] * centers).sum(axis=0) / total
+        scatter = np.zeros((3, 3))
+        for n, t in zip(counts, parts):
+            d = t.area.center - c
+            scatter += t.scatter + n * np.outer(d, d)
+        radius = float(max(np.linalg.norm(t.area.center - c) + t.area.radius for t in parts))
+        merged_from: list[str] = []
+        for t in parts:
+            merged_from.extend(t.area.merged_from or (t.area.id,))
+        if len(merged_from) > MAX_MERGED_FROM:
+            merged_from = merged_from[:1] + merged_from[1 - MAX_MERGED_FROM:]
+        keep.reservoir = self._combine_reservoirs(parts, step)
+        keep.scatter = scatter
+        keep.since_check = max(t.since_check for t in parts)
+        a = keep.area
+        a.center = c
+        a.covariance = scatter / total
+        a.radius = radius
+        a.count = int(total)
+        a.first_index = min(t.area.first_index for t in parts)
+        a.merged_from = tuple(merged_from)
+
+    def _combine_reservoirs(self, parts: list[_AreaState], step: int) -> np.ndarray:
+        """A reservoir of at most ``reservoir_size`` points, each part in proportion to its count."""
+        size = int(self.reservoir_size)
+        lengths = np.array([len(t.reservoir) for t in parts])
+        if lengths.sum() <= size and all(len(t.reservoir) == t.area.count for t in parts):
+            return np.vstack([t.reservoir for t in parts])
+        counts = np.array([t.area.count for t in parts], dtype=float)
+        target = min(size, int(lengths.sum()))
+        quota = np.minimum(lengths, np.floor(target * counts / counts.sum()).astype(int))
+        # hand out what rounding left, largest counts first, where points remain
+        for i in np.argsort(-counts, kind="stable"):
+            extra = min(target - int(quota.sum()), int(lengths[i] - quota[i]))
+            if extra > 0:
+                quota[i] += extra
+        rng = np.random.default_rng([int(self.seed), int(step), 1])
+        chosen = []
+        for t, k in zip(parts, quota):
+            if k >= len(t.reservoir):
+                chosen.append(t.reservoir)
+            elif k > 0:
+                idx = np.sort(rng.choice(len(t.reservoir), size=int(k), replace=False))
+                chosen.append(t.reservoir[idx])
+        return np.vstack(chosen)
+
+    # ----------------------------------------------------------------- split
+    def _part_shape(self, pts: np.ndarray, count: int) -> tuple[np.ndarray, np.ndarray, float]:
+        c = pts.mean(axis=0)
+        d = pts - c
+        cov = d.T @ d / len(pts)
+        cov = 0.5 * (cov + cov.T)
+        radius = float(np.sqrt((d * d).sum(axis=1).max()))
+        return c, cov * count, radius
+
+    def _try_split(self, s: _AreaState, step: int, events: list[AreaEvent]) -> None:
+        res = s.reservoir
+        r = len(res)
+        f = float(self.min_split_fraction)
+        cd = float(self.cluster_distance_m)
+        if r < 4:
+            return
+        # Two sub-centres with weights w, 1 - w satisfy w (1 - w) |c1 - c2|^2 <= trace(cov):
+        # when that cannot exceed cd^2 for w >= f, 2-means cannot split (exact shortcut).
+        d = res - res.mean(axis=0)
+        if float((d * d).sum()) / r <= f * (1.0 - f) * cd * cd:
+            return
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            km = KMeans(n_clusters=2, n_init=3, random_state=int(self.seed)).fit(res)
+        labels = km.labels_
+        sizes = np.bincount(labels, minlength=2)
+        if sizes.min() < max(1, int(np.ceil(f * r - 1e-9))):
+            return
+        c0 = res[labels == 0].mean(axis=0)
+        c1 = res[labels == 1].mean(axis=0)
+        if float(np.linalg.norm(c0 - c1)) <= cd:
+            return
+        if sizes[0] != sizes[1]:
+            big = int(np.argmax(sizes))
+        else:
+            big = int(labels[0])  # tie: the part holding the reservoir's first point
+        small = 1 - big
+        n = s.area.count
+        n_big = int(round(n * sizes[big] / r))
+        n_big = min(max(n_big, 1), n - 1)
+        n_small = n - n_big
+        pts_big, pts_small = res[labels == big], res[labels == small]
+        cb, sb, rb = self._part_shape(pts_big, n_big)
+        cs, ss, rs = self._part_shape(pts_small, n_small)
+        # Refuse a split that the merge rule would undo at once.
+        probe = LocationAreaModel.from_areas(
+            [LocationArea("big", cb, rb, sb / n_big, n_big), LocationArea("small", cs, rs, ss / n_small, n_small)],
+            **self._model_params())
+        q = probe.normalized_distance(np.array([cs, cb]))
+        if q[0, 0] <= 1.0 or q[1, 1] <= 1.0:
+            return
+        a = s.area
+        a.center, a.covariance, a.radius, a.count = cb, sb / n_big, rb, n_big
+        s.scatter, s.reservoir, s.since_check = sb, pts_big.copy(), 0
+        index = self.next_index_
+        self.next_index_ += 1
+        new = LocationArea(area_id(index), cs, rs, ss / n_small, n_small, step)
+        self._areas.append(_AreaState(new, index, ss, pts_small.copy()))
+        events.append(AreaEvent("split", a.id, new.id))
+        logger.info("split Location Area %s: new area %s (%d of %d points)", a.id, new.id,
+                    n_small, n)
+
+    # ---------------------------------------------------------------- fusing
+    def fuse_by_signature(self, signatures: Mapping[str, Hashable]) -> list[AreaEvent]:
+        """Merge areas closer than ``fuse_distance_m`` with equal connection signatures.
+
+        As :meth:`LocationAreaModel.fuse` (paper II-C-2a; transitive chains
+        become one area; areas missing from ``signatures`` are never merged),
+        but keyed by id and without renumbering: each group is fused into its
+        earliest-created area and the other ids are retired.
+
+        Parameters
+        ----------
+        signatures : mapping of str to hashable
+            Area id -> connection signature (e.g. from the Functionality Map,
+            see :func:`knowledge.location_areas.connection_signature`).
+
+        Returns
+        -------
+        list of AreaEvent
+            One ``("fused", kept, retired)`` per retired id.
+        """
+        states = self._state()
+        k = len(states)
+        if k < 2:
+            return []
+        parent = list(range(k))
+
+        def root(i: int) -> int:
+            while parent[i] != i:
+                parent[i] = parent[parent[i]]
+                i = parent[i]
+            return i
+
+        centers = np.array([s.area.center for s in states])
+        dist = np.linalg.norm(centers[:, None, :] - centers[None, :, :], axis=2)
+        ids = [s.area.id for s in states]
+        for i in range(k):
+            if ids[i] not in signatures:
+                continue
+            for j in range(i + 1, k):
+                if ids[j] in signatures and dist[i, j] < float(self.fuse_distance_m) \
+                        and signatures[ids[i]] == signatures[ids[j]]:
+                    ri, rj = root(i), root(j)
+                    if ri != rj:
+                        parent[max(ri, rj)] = min(ri, rj)
+        groups: dict[int, list[int]] = defaultdict(list)
+        for i in range(k):
+            groups[root(i)].append(i)
+        events: list[AreaEvent] = []
+        step = self.n_points_
+        gone: list[_AreaState] = []
+        for members in groups.values():
+            if len(members) < 2:
+                continue
+            keep = states[members[0]]  # states are in creation order
+            others = [states[i] for i in members[1:]]
+            self._absorb(keep, others, step)
+            for o in others:
+                events.append(AreaEvent("fused", keep.area.id, o.area.id))
+                logger.info("fused Location Area %s into %s (same signature)", o.area.id, keep.area.id)
+            gone.extend(others)
+        self._areas = [s for s in states if s not in gone]
+        return events
+
+    # ---------------------------------------------------------------- export
+    def to_dict(self) -> dict[str, Any]:
+        """The whole state as plain JSON data (bounded: K areas x ``reservoir_size`` points).
+
+        Keys: ``params`` (the constructor's), ``next_index``, ``n_points`` and
+        ``areas`` (each :meth:`LocationArea.to_dict` plus ``scatter`` (3x3, m^2),
+        ``reservoir`` (list of [x, y, z], m) and ``since_check``).
+        """
+        states = self._state()
+        params = self.get_params()
+        return {
+            "params": {k: (v if isinstance(v, str) else (int(v) if isinstance(v, (int, np.integer))
+                                                        else float(v))) for k, v in params.items()},
+            "next_index": int(self.next_index_),
+            "n_points": int(self.n_points_),
+            "areas": [{**s.area.to_dict(),
+                       "scatter": [[float(v) for v in row] for row in s.scatter],
+                       "reservoir": [[float(v) for v in row] for row in s.reservoir],
+                       "since_check": int(s.since_check)} for s in states],
+        }
+
+    @classmethod
+    def from_dict(cls, d: Mapping[str, Any]) -> OnlineLocationAreas:
+        """Inverse of :meth:`to_dict`; learning continues exactly as without the round trip.
+
+        Raises
+        ------
+        ConfigurationError
+            A missing or malformed field (named).
+        """
+        where = "online Location Areas record"
+        try:
+            self = cls(**dict(d.get("params", {})))
+        except TypeError as exc:
+            raise ConfigurationError(f"{where}: field 'params': {exc}") from None
+        self._state()
+        try:
+            self.next_index_ = int(d["next_index"])
+            self.n_points_ = int(d["n_points"])
+            records = list(d["areas"])
+        except KeyError as exc:
+            raise ConfigurationError(f"{where}: missing field {exc.args[0]!r}") from None
+        except (TypeError, ValueError) as exc:
+            raise ConfigurationError(f"{where}: {exc}") from None
+        last = -1
+        for pos, r in enumerate(records):
+            area = LocationArea.from_dict(r)
+            try:
+                scatter = np.asarray(r["scatter"], dtype=float)
+                res = np.asarray(r["reservoir"], dtype=float).reshape(-1, 3)
+                since = int(r.get("since_check", 0))
+            except KeyError as exc:
+                raise ConfigurationError(f"{where}: area {pos} ({area.id}): missing field "
+                                         f"{exc.args[0]!r}") from None
+            except (TypeError, ValueError) as exc:
+                raise ConfigurationError(f"{where}: area {pos} ({area.id}): {exc}") from None
+            index = _index_of_id(area.id)
+            if area_id(index) != area.id or not last < index < self.next_index_:
+                raise ConfigurationError(
+                    f"{where}: area {pos}: id {area.id!r} out of order or >= next_index "
+                    f"({self.next_index_})")
+            last = index
+            if scatter.shape != (3, 3) or not np.isfinite(scatter).all():
+                raise ConfigurationError(f"{where}: area {area.id}: field 'scatter' must be a finite 3x3 matrix")
+            if not 1 <= len(res) <= int(self.reservoir_size) or not np.isfinite(res).all():
+                raise ConfigurationError(
+                    f"{where}: area {area.id}: field 'reservoir' must hold 1..{self.reservoir_size} "
+                    "finite positions")
+            self._areas.append(_AreaState(area, index, scatter, res, since))
+        return self

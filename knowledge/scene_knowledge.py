@@ -1,0 +1,312 @@
+"""The explored knowledge of one scene, learned action by action.
+
+:class:`SceneKnowledge` is the learning core of the Working Memory (paper
+Section I: "the explored representation of the current scene"). It holds
+
+* the scene's Location Areas, clustered online (:class:`OnlineLocationAreas`):
+  every start and end position moves its area, creates one, or makes areas
+  split or fuse;
+* the acceleration classes, learned as a bounded streaming sketch
+  (:class:`StreamingAccelerationClasses`);
+* one Object Container per object (:class:`ObjectContainer`), seeded with the
+  Atlas priors of its class when it is registered;
+* the Functionality Map (a ``networkx.MultiDiGraph``, see
+  :mod:`knowledge.functionality_map`).
+
+:meth:`SceneKnowledge.learn` takes one classified action (an
+:class:`ActionRecord` whose areas and acceleration class are not yet set) and
+returns a :class:`KnowledgeUpdate` naming exactly what changed, so that a store
+writes only those rows: the cost of an action does not grow with the number of
+earlier actions. Everything here is bounded in size by the scene's map, not by
+its history, and serialises to plain JSON.
+"""
+
+from __future__ import annotations
+
+import logging
+from collections.abc import Iterable, Mapping
+from dataclasses import dataclass, field, replace
+from typing import Any
+
+import networkx as nx
+import numpy as np
+
+from knowledge.acceleration_sketch import StreamingAccelerationClasses
+from knowledge.action import ActionRecord
+from knowledge.errors import ConfigurationError, UnknownNameError
+from knowledge.functionality_map import (
+    add_area,
+    area_signatures,
+    count_connection,
+    new_functionality_map,
+    relabel_area,
+)
+from knowledge.handling_prior import HandlingPrior
+from knowledge.object_container import ObjectContainer
+from knowledge.online_areas import AreaEvent, OnlineLocationAreas
+from knowledge.presets import Preset
+
+logger = logging.getLogger(__name__)
+
+#: An edge of the map: (source area, target area, key ``"object|grasp"``).
+EdgeId = tuple[str, str, str]
+
+
+@dataclass
+class KnowledgeUpdate:
+    """What one learned action (or one registration) changed.
+
+    Attributes
+    ----------
+    record : ActionRecord or None
+        The action with ``start_area``, ``end_area`` and ``acceleration_class``
+        set (``None`` for a registration).
+    area_events : list of AreaEvent
+        Structural and metric changes of Location Areas, in the order they happened.
+    areas_changed : set of str
+        Active areas whose state changed (created, moved, fused into, split).
+    areas_retired : dict of str to str
+        Area ids that no longer exist -> the id they were fused into.
+    edges_changed : set of EdgeId
+        Edges created or updated.
+    edges_removed : set of EdgeId
+        Edges that no longer exist (folded into others by a fusion).
+    objects_changed : set of str
+        Objects whose Object Container changed.
+    """
+
+    record: ActionRecord | None = None
+    area_events: list[AreaEvent] = field(default_factory=list)
+    areas_changed: set[str] = field(default_factory=set)
+    areas_retired: dict[str, str] = field(default_factory=dict)
+    edges_changed: set[EdgeId] = field(default_factory=set)
+    edges_removed: set[EdgeId] = field(default_factory=set)
+    objects_changed: set[str] = field(default_factory=set)
+
+
+def online_area_params(preset: Preset) -> dict[str, Any]:
+    """Hyper-parameters of :class:`OnlineLocationAreas` from a preset's area parameters."""
+    p = preset.location_areas.model_params()
+    keys = ("cluster_distance_m", "fuse_distance_m", "min_radius_m", "assign_margin_m",
+            "n_sigma", "metric")
+    return {k: p[k] for k in keys if k in p}
+
+
+class SceneKnowledge:
+    """Incrementally learned knowledge of one scene.
+
+    Parameters
+    ----------
+    scene : str
+        Scene id.
+    preset : Preset
+        Supplies the Location Area and acceleration-class parameters.
+
+    Attributes
+    ----------
+    areas : OnlineLocationAreas
+    acceleration : StreamingAccelerationClasses
+    containers : dict of str to ObjectContainer
+    graph : networkx.MultiDiGraph
+        The Functionality Map; nodes are the active areas.
+    n_actions : int
+        Actions learned.
+    """
+
+    def __init__(self, scene: str, preset: Preset):
+        self.scene = scene
+        self.preset = preset
+        self.areas = OnlineLocationAreas(**online_area_params(preset))
+        self.acceleration = StreamingAccelerationClasses(preset.acceleration.n_classes)
+        self.containers: dict[str, ObjectContainer] = {}
+        self.graph = new_functionality_map(scene)
+        self.n_actions = 0
+
+    # ---------------------------------------------------------- registration
+    def register_object(self, name: str, *, class_name: str | None = None, state: str = "default",
+                        prior: HandlingPrior | None = None) -> KnowledgeUpdate:
+        """Give an object its Object Container, seeded with ``prior`` when known.
+
+        Raises
+        ------
+        ConfigurationError
+            The object is already registered.
+        """
+        if name in self.containers:
+            raise ConfigurationError(f"scene {self.scene!r}: object {name!r} is already registered")
+        container = ObjectContainer(name, class_name, state,
+                                    n_acceleration_classes=self.preset.acceleration.n_classes)
+        if prior is not None:
+            container.with_prior(prior)
+        self.containers[name] = container
+        return KnowledgeUpdate(objects_changed={name})
+
+    # --------------------------------------------------------------- learning
+    def learn(self, action: ActionRecord) -> KnowledgeUpdate:
+        """Learn one action: areas, acceleration class, Object Container and map edge.
+
+        Parameters
+        ----------
+        action : ActionRecord
+            Classified (mode, path, rotation, max_acceleration, pickup_speed,
+            positions set); its areas and acceleration class are assigned here.
+            An object not yet registered is registered without a prior.
+
+        Returns
+        -------
+        KnowledgeUpdate
+
+        Raises
+        ------
+        ConfigurationError, TrajectoryError
+            A malformed action. The knowledge may then be partly updated: the
+            caller (the Working Memory) discards it and reloads from the store.
+        """
+        update = KnowledgeUpdate()
+        if action.object not in self.containers:
+            update.objects_changed |= self.register_object(action.object,
+                                                           class_name=action.class_name).objects_changed
+        # Validate the object-centric fields before touching the areas.
+        probe = ObjectContainer(action.object)
+        probe.add(replace(action, class_name=None, acceleration_class=None))
+
+        added_to: list[str] = []
+        for point in (action.start_position, action.end_position):
+            events = self.areas.add_point(np.asarray(point, dtype=float))
+            added_to.append(events[0].area)
+            self._apply_area_events(events, update)
+        start, end = (self._current_id(a, update) for a in added_to)
+        start = self.areas.assign(np.asarray(action.start_position, float)) or start
+        end = self.areas.assign(np.asarray(action.end_position, float)) or end
+
+        self.acceleration.partial_fit(float(action.max_acceleration))
+        acc_class = int(self.acceleration.predict(float(action.max_acceleration)))
+        record = replace(action, start_area=start, end_area=end, acceleration_class=acc_class)
+        container = self.containers[action.object]
+        if record.class_name is None:
+            record = replace(record, class_name=container.class_name)
+        container.add(record)
+        update.objects_changed.add(action.object)
+        edge = count_connection(self.graph, record)
+        if edge is not None:
+            update.edges_changed.add(edge)
+        self.n_actions += 1
+
+        # Fuse close areas with equal connection properties (paper II-C-2a).
+        touched = {start, end}
+        signatures = area_signatures(self.graph)
+        near = {a.id for a in self.areas.areas_ for t in touched
+                if t in signatures and a.id in signatures
+                and np.linalg.norm(a.center - self.areas.area(t).center) < self.areas.fuse_distance_m}
+        if len(near) > 1:
+            events = self.areas.fuse_by_signature({a: signatures[a] for a in near})
+            self._apply_area_events(events, update)
+            if update.areas_retired:
+                record = replace(record, start_area=self._current_id(record.start_area, update),
+                                 end_area=self._current_id(record.end_area, update))
+        update.record = record
+        update.edges_changed -= update.edges_removed
+        return update
+
+    def _current_id(self, area: str | None, update: KnowledgeUpdate) -> str | None:
+        """The id an area goes by now (following fusions)."""
+        seen = set()
+        while area in update.areas_retired and area not in seen:
+            seen.add(area)
+            area = update.areas_retired[area]
+        return area
+
+    def _apply_area_events(self, events: Iterable[AreaEvent], update: KnowledgeUpdate) -> None:
+        for ev in events:
+            update.area_events.append(ev)
+            if ev.kind == "fused":
+                kept, retired = ev.area, ev.other
+                add_area(self.graph, self.areas.area(kept))
+                if retired in self.graph:
+                    removed, changed = relabel_area(self.graph, retired, kept)
+                    update.edges_removed |= set(removed)
+                    update.edges_changed |= set(changed)
+                update.areas_retired[retired] = kept
+                update.areas_changed.discard(retired)
+                update.areas_changed.add(kept)
+                logger.info("scene %s: Location Area %s fused into %s", self.scene, retired, kept)
+            else:
+                ids = [ev.area] + ([ev.other] if ev.kind == "split" and ev.other else [])
+                for i in ids:
+                    add_area(self.graph, self.areas.area(i))
+                    update.areas_changed.add(i)
+                if ev.kind == "split":
+                    logger.info("scene %s: Location Area %s split off %s", self.scene, ev.area, ev.other)
+
+    # ---------------------------------------------------------------- export
+    def functionality_map(self, revision: int | None = None) -> nx.MultiDiGraph:
+        """A copy of the map with the contract's graph attributes filled in.
+
+        Graph attributes: ``scene``, ``revision``, ``actions``,
+        ``unassigned_actions`` and ``objects`` (per object the container's record).
+        """
+        G = self.graph.copy()
+        G.graph = dict(self.graph.graph)
+        G.graph["scene"] = self.scene
+        G.graph["revision"] = revision
+        G.graph["actions"] = self.n_actions
+        G.graph["objects"] = {name: c.to_dict() for name, c in self.containers.items()}
+        return G
+
+    def container(self, name: str) -> ObjectContainer:
+        """The Object Container of ``name``.
+
+        Raises
+        ------
+        UnknownNameError
+            No such object in the scene.
+        """
+        try:
+            return self.containers[name]
+        except KeyError:
+            raise UnknownNameError(
+                f"scene {self.scene!r} has no object {name!r}; known: "
+                f"{', '.join(sorted(self.containers)) or 'none'}") from None
+
+    def edge_data(self, edge: EdgeId) -> dict[str, Any]:
+        """Attributes of one edge of the map (detached copy)."""
+        s, t, k = edge
+        return dict(self.graph.edges[s, t, k])
+
+    @classmethod
+    def from_state(cls, scene: str, preset: Preset, *, areas_state: Mapping[str, Any] | None,
+                   acceleration_state: Mapping[str, Any] | None,
+                   containers: Iterable[Mapping[str, Any]], edges: Iterable[Mapping[str, Any]],
+                   n_actions: int, unassigned_actions: int = 0) -> SceneKnowledge:
+        """Rebuild the knowledge from stored parts (the inverse of the store's writes).
+
+        Parameters
+        ----------
+        areas_state : mapping or None
+            :meth:`OnlineLocationAreas.to_dict` record (``None``: no area yet).
+        acceleration_state : mapping or None
+            :meth:`StreamingAccelerationClasses.to_dict` record.
+        containers : iterable of mapping
+            :meth:`ObjectContainer.to_dict` records.
+        edges : iterable of mapping
+            Edge attribute records (with ``source``, ``target``, ``object``, ``grasp``).
+        n_actions, unassigned_actions : int
+        """
+        k = cls(scene, preset)
+        if areas_state is not None:
+            k.areas = OnlineLocationAreas.from_dict(areas_state)
+        if acceleration_state is not None:
+            k.acceleration = StreamingAccelerationClasses.from_dict(acceleration_state)
+        for a in k.areas.areas_:
+            add_area(k.graph, a)
+        for d in containers:
+            c = ObjectContainer.from_dict(d)
+            k.containers[c.object] = c
+        from knowledge.functionality_map import edge_key
+        for d in edges:
+            d = dict(d)
+            k.graph.add_edge(d["source"], d["target"], edge_key(d["object"], d.get("grasp")), **d)
+        k.n_actions = int(n_actions)
+        k.graph.graph["actions"] = int(n_actions)
+        k.graph.graph["unassigned_actions"] = int(unassigned_actions)
+        return k

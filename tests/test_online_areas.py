@@ -1,0 +1,229 @@
+"""Incremental Location Areas (paper II-C-2a learned one point at a time)."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from knowledge.errors import ConfigurationError, TrajectoryError, UnknownNameError
+from knowledge.location_areas import LocationAreaModel
+from knowledge.online_areas import AreaEvent, OnlineLocationAreas
+
+PLACES = np.array([[0.0, 0.0, 0.8], [0.5, 0.0, 0.8], [0.0, 0.5, 0.8]])
+
+
+def three_places(n: int, seed: int = 0, noise: float = 0.02) -> np.ndarray:
+    """``n`` points cycling through the three places (2 cm noise per axis), shape (n, 3)."""
+    rng = np.random.default_rng(seed)
+    return PLACES[np.arange(n) % 3] + rng.normal(0.0, noise, (n, 3))
+
+
+def feed(model: OnlineLocationAreas, points) -> list[AreaEvent]:
+    events: list[AreaEvent] = []
+    for p in points:
+        events.extend(model.add_point(p))
+    return events
+
+
+def split_sequence(seed: int = 0) -> np.ndarray:
+    """One area grown along a 0.3 m line, then points concentrated at both ends."""
+    rng = np.random.default_rng(seed)
+    line = np.array([[0.01 * k, 0.0, 0.0] for k in range(31)]) + rng.normal(0, 0.003, (31, 3))
+    ends = np.array([[0.3 * (k % 2), 0.0, 0.0] for k in range(200)]) + rng.normal(0, 0.01, (200, 3))
+    return np.vstack([line, ends])
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_three_places_give_three_areas_in_order_of_appearance(seed):
+    pts = three_places(600, seed)
+    m = OnlineLocationAreas()
+    events = feed(m, pts)
+    assert [a.id for a in m.areas_] == ["LA1", "LA2", "LA3"]
+    for a, truth in zip(m.areas_, PLACES):
+        assert np.linalg.norm(a.center - truth) < 0.01
+    assert sum(a.count for a in m.areas_) == 600
+    assert events[0] == AreaEvent("created", "LA1")
+    assert [e.area for e in events[:3]] == ["LA1", "LA2", "LA3"]
+    # the batch model on the same points agrees
+    batch = LocationAreaModel().fit(pts)
+    assert len(batch.areas_) == len(m.areas_)
+    for a, b in zip(m.areas_, batch.areas_):
+        assert np.linalg.norm(a.center - b.center) < 0.01
+        assert a.count == b.count
+    # exact moments: the online covariance is that of the members
+    members = pts[np.arange(600) % 3 == 1]
+    np.testing.assert_allclose(m.area("LA2").covariance, np.cov(members.T, ddof=0), atol=1e-12)
+    assert m.area("LA2").radius >= np.linalg.norm(members - members.mean(axis=0), axis=1).max() - 1e-12
+
+
+def test_assign_model_and_far_point():
+    m = OnlineLocationAreas()
+    feed(m, three_places(90))
+    assert m.assign(PLACES[1]) == "LA2"
+    assert m.assign([3.0, 3.0, 3.0]) is None
+    q = m.normalized_distance(PLACES[2])
+    assert q.shape == (3,) and int(np.argmin(q)) == 2 and q[2] <= 1
+    fitted = m.model()
+    assert fitted.area_ids(fitted.predict(PLACES)) == ["LA1", "LA2", "LA3"]
+    np.testing.assert_allclose(fitted.normalized_distance(PLACES[2])[0], q)
+    before = m.to_dict()
+    m.assign(PLACES[0])
+    assert m.to_dict() == before  # assign does not learn
+    events = m.add_point([2.0, 0.0, 0.8])
+    assert events == [AreaEvent("created", "LA4")]
+    assert m.area("LA4").count == 1 and m.area("LA4").radius == 0.0
+    np.testing.assert_array_equal(m.area("LA4").covariance, np.zeros((3, 3)))
+    assert m.next_index_ == 4
+    with pytest.raises(UnknownNameError, match="LA9"):
+        m.area("LA9")
+
+
+def test_first_point_on_an_empty_model():
+    m = OnlineLocationAreas()
+    assert m.areas_ == [] and m.assign([0, 0, 0]) is None
+    assert m.normalized_distance([0, 0, 0]).shape == (0,)
+    assert m.add_point([0.1, 0.2, 0.3]) == [AreaEvent("created", "LA1")]
+    assert m.add_point([0.11, 0.2, 0.3]) == [AreaEvent("moved", "LA1")]
+    np.testing.assert_allclose(m.area("LA1").center, [0.105, 0.2, 0.3])
+
+
+def test_areas_drifting_together_fuse_and_the_retired_id_is_never_reused():
+    rng = np.random.default_rng(0)
+    m = OnlineLocationAreas()
+    pts = []
+    for _ in range(20):
+        pts += [rng.normal([0.0, 0, 0], 0.01), rng.normal([0.3, 0, 0], 0.01)]
+    for k in range(200):
+        x = min(0.15, 0.002 * k)
+        pts += [rng.normal([x, 0, 0], 0.01), rng.normal([0.3 - x, 0, 0], 0.01)]
+    events = feed(m, pts)
+    fused = [e for e in events if e.kind == "fused"]
+    assert fused and fused[0] == AreaEvent("fused", "LA1", "LA2")
+    assert [a.id for a in m.areas_] == ["LA1"]
+    assert np.linalg.norm(m.areas_[0].center - [0.15, 0, 0]) < 0.03
+    assert m.areas_[0].count == len(pts)
+    assert "LA2" in m.areas_[0].merged_from
+    assert m.has_area("LA1") and not m.has_area("LA2") and not m.has_area("LA99")
+    new = m.add_point([2.0, 2.0, 0.0])[0]
+    assert new.kind == "created" and new.area == f"LA{m.next_index_}"
+    created = [e.area for e in events + [new] if e.kind == "created"] + \
+              [e.other for e in events if e.kind == "split"]
+    assert len(created) == len(set(created))  # no id is ever given out twice
+    retired = {e.other for e in events if e.kind == "fused"}
+    assert new.area not in retired
+
+
+def test_area_covering_two_places_splits():
+    m = OnlineLocationAreas()
+    events = feed(m, split_sequence())
+    assert [e.as_tuple() for e in events if e.kind != "moved"] == [
+        ("created", "LA1", None), ("split", "LA1", "LA2")]
+    assert len(m.areas_) == 2
+    xs = sorted(a.center[0] for a in m.areas_)
+    assert xs[0] < 0.05 and xs[1] > 0.25
+    assert sum(a.count for a in m.areas_) == len(split_sequence())
+    assert m.assign([0.0, 0.0, 0.0]) != m.assign([0.3, 0.0, 0.0])
+    assert m.area("LA2").first_index > 31  # created by the split, after the line
+    # no split without enough separation between the parts
+    tight = OnlineLocationAreas(cluster_distance_m=0.5)
+    assert not [e for e in feed(tight, split_sequence()) if e.kind == "split"]
+
+
+def test_fuse_by_signature():
+    m = OnlineLocationAreas()
+    # 9.5 cm apart: outside each other's membership bound (9 cm) but closer than fuse_distance_m
+    feed(m, [[0.0, 0, 0], [0.095, 0, 0], [0.5, 0, 0], [0.595, 0, 0], [0.0, 0.095, 0]])
+    ids = [a.id for a in m.areas_]
+    assert ids == ["LA1", "LA2", "LA3", "LA4", "LA5"]
+    counts = {a.id: a.count for a in m.areas_}
+    sig = {"LA1": "a", "LA2": "a", "LA3": "b", "LA4": "c", "LA5": "a"}
+    events = m.fuse_by_signature(sig)
+    assert [e.as_tuple() for e in events] == [("fused", "LA1", "LA2"), ("fused", "LA1", "LA5")]
+    assert [a.id for a in m.areas_] == ["LA1", "LA3", "LA4"]  # different signatures: kept apart
+    la1 = m.area("LA1")
+    assert la1.count == counts["LA1"] + counts["LA2"] + counts["LA5"]
+    members = np.array([[0, 0, 0], [0.095, 0, 0], [0, 0.095, 0]])
+    np.testing.assert_allclose(la1.center, members.mean(axis=0))
+    np.testing.assert_allclose(la1.covariance, np.cov(members.T, ddof=0), atol=1e-15)
+    assert la1.merged_from == ("LA1", "LA2", "LA5")
+    assert m.fuse_by_signature({"LA3": "b"}) == []
+    assert m.add_point([5.0, 0, 0])[0].area == "LA6"
+
+
+def test_no_fuse_of_areas_missing_a_signature():
+    m = OnlineLocationAreas()
+    feed(m, [[0.0, 0, 0], [0.095, 0, 0]])
+    assert len(m.areas_) == 2
+    assert m.fuse_by_signature({"LA1": "a"}) == []
+
+
+def test_state_is_bounded_and_json_safe():
+    pts = three_places(20_000, seed=3)
+    m = OnlineLocationAreas()
+    sizes, leaves = {}, {}
+    for i, p in enumerate(pts, start=1):
+        m.add_point(p)
+        if i in (2_000, 20_000):
+            d = m.to_dict()
+            text = json.dumps(d)
+            assert json.loads(text) == d
+            sizes[i] = len(text)
+            leaves[i] = sum(len(a["reservoir"]) for a in d["areas"]), len(d["areas"])
+    assert sizes[20_000] < 50_000
+    # the same amount of state after 2 000 and 20 000 points (only float digits differ)
+    assert leaves[2_000] == leaves[20_000] == (3 * 64, 3)
+    assert abs(sizes[20_000] - sizes[2_000]) < 0.02 * sizes[2_000]
+
+
+@pytest.mark.parametrize("cut", [5, 40, 60, 300, 383])
+def test_round_trip_mid_sequence_is_deterministic(cut):
+    # a split (point 47), three new places, then two areas 9.5 cm apart pulled together (fuse)
+    pts = np.vstack([split_sequence(1), three_places(150, seed=4) + [1.0, 0, 0],
+                     [[2.0, 0.0, 0.0], [2.095, 0.0, 0.0]], [[2.05, 0.0, 0.0]] * 20])
+    whole = OnlineLocationAreas(seed=3)
+    events_whole = feed(whole, pts)
+    first = OnlineLocationAreas(seed=3)
+    events = feed(first, pts[:cut])
+    restored = OnlineLocationAreas.from_dict(json.loads(json.dumps(first.to_dict())))
+    assert restored.get_params() == first.get_params()
+    assert restored.to_dict() == first.to_dict()
+    events += feed(restored, pts[cut:])
+    assert events == events_whole
+    assert restored.to_dict() == whole.to_dict()
+    assert {e.kind for e in events_whole} == {"created", "moved", "split", "fused"}
+
+
+def test_bad_input_is_rejected_with_the_problem_named():
+    m = OnlineLocationAreas()
+    m.add_point([0.0, 0.0, 0.0])
+    with pytest.raises(TrajectoryError, match=r"shape \(2,\)"):
+        m.add_point([0.0, 1.0])
+    with pytest.raises(TrajectoryError, match=r"index 1.*nan"):
+        m.add_point([0.0, float("nan"), 0.0])
+    with pytest.raises(TrajectoryError, match="point 1"):
+        m.add_point([np.inf, 0.0, 0.0])
+    with pytest.raises(TrajectoryError):
+        m.assign([[0.0, 0.0, 0.0]])
+    assert m.n_points_ == 1 and len(m.areas_) == 1
+    with pytest.raises(ConfigurationError, match="metric"):
+        OnlineLocationAreas(metric="manhattan").add_point([0, 0, 0])
+    with pytest.raises(ConfigurationError, match="reservoir_size"):
+        OnlineLocationAreas(reservoir_size=1).add_point([0, 0, 0])
+    with pytest.raises(ConfigurationError, match="min_split_fraction"):
+        OnlineLocationAreas(min_split_fraction=0.7).add_point([0, 0, 0])
+    d = m.to_dict()
+    with pytest.raises(ConfigurationError, match="next_index"):
+        OnlineLocationAreas.from_dict({k: v for k, v in d.items() if k != "next_index"})
+    bad = json.loads(json.dumps(d))
+    bad["areas"][0]["scatter"] = [[0.0]]
+    with pytest.raises(ConfigurationError, match="scatter"):
+        OnlineLocationAreas.from_dict(bad)
+
+
+def test_euclidean_metric():
+    m = OnlineLocationAreas(metric="euclidean")
+    feed(m, three_places(60))
+    assert [a.id for a in m.areas_] == ["LA1", "LA2", "LA3"]
+    assert m.model().metric == "euclidean"
