@@ -293,7 +293,7 @@ def relabel_area(G: nx.MultiDiGraph, old: str, new: str) -> tuple[list[tuple[str
     return removed, sorted(set(changed))
 
 
-def area_signatures(G: nx.MultiDiGraph) -> dict[str, frozenset]:
+def area_signatures(G: nx.MultiDiGraph, areas: Iterable[str] | None = None) -> dict[str, frozenset]:
     """Connection properties each Location Area takes part in (for fusing).
 
     The map-side counterpart of :func:`knowledge.location_areas.connection_signature`:
@@ -301,11 +301,20 @@ def area_signatures(G: nx.MultiDiGraph) -> dict[str, frozenset]:
     ``"out"`` for edges leaving the area and ``"in"`` for edges entering it, and
     ``mode`` / ``path`` the majority over those edges' counts (ties: ``lift``
     before ``push``, ``constrained`` before ``arbitrary``). Areas without edges
-    are absent.
+    are absent. ``areas`` restricts the result (and the work) to those areas.
     """
     tallies: dict[tuple[str, str, str], tuple[dict[str, int], dict[str, int]]] = {}
-    for u, v, d in G.edges(data=True):
+    if areas is None:
+        selected = G.edges(data=True)
+    else:
+        wanted = {a for a in areas if a in G}
+        selected = {(u, v, k): d for a in wanted for u, v, k, d in
+                    (*G.out_edges(a, keys=True, data=True), *G.in_edges(a, keys=True, data=True))}
+        selected = [(u, v, d) for (u, v, _), d in selected.items()]
+    for u, v, d in selected:
         for area, direction in ((u, "out"), (v, "in")):
+            if areas is not None and area not in wanted:
+                continue
             modes, paths = tallies.setdefault((area, d["object"], direction),
                                               (dict.fromkeys(MODES, 0), dict.fromkeys(PATHS, 0)))
             for m in MODES:

@@ -368,6 +368,30 @@ class ObjectContainer:
         return min(self.grasps, key=lambda g: (-self.grasps[g], g))
 
     # ----------------------------------------------------------------- export
+    def summary(self) -> dict[str, Any]:
+        """The contract's per-object fields and the planner's estimates (JSON-safe).
+
+        Keys: ``class``, ``state``, ``max_acceleration``, ``allow_rotation``,
+        ``acceleration_classes``, ``n_actions``, ``acceleration_limit``,
+        ``rotation_fraction``, ``grasp``, ``evidence``.
+        """
+        frac = self.rotation_fraction
+        return {
+            "class": self.class_name,
+            "state": self.state,
+            "max_acceleration": self.max_acceleration,
+            "allow_rotation": self.allow_rotation,
+            "acceleration_classes": [
+                {"class": i + 1, "no_rotation": int(row[NO_ROTATION]), "rotation": int(row[ROTATION])}
+                for i, row in enumerate(self._table)
+            ],
+            "n_actions": int(self.n_actions),
+            "acceleration_limit": self.acceleration_limit,
+            "rotation_fraction": None if frac is None else float(frac),
+            "grasp": self.grasp,
+            "evidence": self.evidence,
+        }
+
     def to_dict(self) -> dict[str, Any]:
         """JSON-safe record: the contract's keys plus what :meth:`from_dict` needs.
 

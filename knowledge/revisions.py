@@ -30,10 +30,6 @@ from knowledge.object_container import ObjectContainer
 REVISION_KINDS = ("scene_created", "object_registered", "area_created", "area_fused",
                   "area_split", "action")
 
-#: The Object Container fields a revision keeps (the contract's ``objects`` entries).
-OBJECT_SUMMARY_FIELDS = ("class", "state", "max_acceleration", "allow_rotation",
-                         "acceleration_classes", "n_actions", "acceleration_limit",
-                         "rotation_fraction", "grasp", "evidence")
 
 
 def area_summary(area: LocationArea) -> dict[str, Any]:
@@ -57,9 +53,8 @@ def edge_summary(source: str, target: str, key: str, data: Mapping[str, Any]) ->
 
 
 def object_summary(container: ObjectContainer) -> dict[str, Any]:
-    """The contract's per-object fields of an Object Container."""
-    d = container.to_dict()
-    return {k: d.get(k) for k in OBJECT_SUMMARY_FIELDS}
+    """The contract's per-object fields of an Object Container (:meth:`ObjectContainer.summary`)."""
+    return container.summary()
 
 
 def _relevance(edge: Mapping[str, Any]) -> dict[str, dict[str, float]]:

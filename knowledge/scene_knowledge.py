@@ -38,6 +38,7 @@ from knowledge.functionality_map import (
     add_area,
     area_signatures,
     count_connection,
+    edge_key,
     new_functionality_map,
     relabel_area,
 )
@@ -193,13 +194,13 @@ class SceneKnowledge:
         self.n_actions += 1
 
         # Fuse close areas with equal connection properties (paper II-C-2a).
-        touched = {start, end}
-        signatures = area_signatures(self.graph)
-        near = {a.id for a in self.areas.areas_ for t in touched
-                if t in signatures and a.id in signatures
-                and np.linalg.norm(a.center - self.areas.area(t).center) < self.areas.fuse_distance_m}
-        if len(near) > 1:
-            events = self.areas.fuse_by_signature({a: signatures[a] for a in near})
+        touched = [self.areas.area(a) for a in {start, end} if a is not None]
+        near = {a.id for a in self.areas.areas_ for t in touched if a.id != t.id
+                and np.linalg.norm(a.center - t.center) < self.areas.fuse_distance_m}
+        if near:
+            near |= {t.id for t in touched}
+            signatures = area_signatures(self.graph, near)
+            events = self.areas.fuse_by_signature({a: signatures[a] for a in near if a in signatures})
             self._apply_area_events(events, update)
             if update.areas_retired:
                 record = replace(record, start_area=self._current_id(record.start_area, update),
@@ -302,7 +303,6 @@ class SceneKnowledge:
         for d in containers:
             c = ObjectContainer.from_dict(d)
             k.containers[c.object] = c
-        from knowledge.functionality_map import edge_key
         for d in edges:
             d = dict(d)
             k.graph.add_edge(d["source"], d["target"], edge_key(d["object"], d.get("grasp")), **d)

@@ -28,24 +28,23 @@ from __future__ import annotations
 
 import logging
 from collections.abc import Iterator, Sequence
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 from datetime import datetime, timezone
 from typing import Any
 
 import networkx as nx
-from sqlalchemy import Engine, delete, func, select
+from sqlalchemy import Engine, func, select
 from sqlalchemy.exc import IntegrityError
 from sqlalchemy.orm import Session
 
 from atlas import Atlas, default_atlas
 from knowledge.action import ActionRecord
 from knowledge.errors import ConfigurationError, UnknownNameError
-from knowledge.functionality_map import jsonable
 from knowledge.handling_prior import HandlingPrior
 from knowledge.presets import get_preset
-from knowledge.revisions import area_summary, edge_summary, map_as_of, object_summary
+from knowledge.revisions import map_as_of
 from knowledge.scene import Scene
-from knowledge.scene_knowledge import KnowledgeUpdate, SceneKnowledge
+from knowledge.scene_knowledge import SceneKnowledge
 from knowledge.trajectory import Trajectory
 from working_memory.engine import StoreError, lock_scene, open_database
 from working_memory.models import (
@@ -56,9 +55,9 @@ from working_memory.models import (
     Revision,
     SceneObject,
     Surface,
-    encode_trajectory,
 )
 from working_memory.models import Scene as SceneRow
+from working_memory.writer import BatchWriter, SceneRows
 
 logger = logging.getLogger(__name__)
 
@@ -129,19 +128,15 @@ class LearnedAction:
 
 @dataclass
 class _Cached:
+    """A scene's knowledge and row keys as of head revision ``revision``."""
+
     knowledge: SceneKnowledge
+    rows: SceneRows
     revision: int
 
 
 def _now() -> datetime:
     return datetime.now(timezone.utc)
-
-
-def _area_state_parts(k: SceneKnowledge) -> tuple[dict[str, Any], dict[str, dict[str, Any]]]:
-    """Split the online area state into the scene-level part and one part per area."""
-    state = k.areas.to_dict()
-    per_area = {a["id"]: a for a in state.pop("areas")}
-    return state, per_area
 
 
 class WorkingMemory:
@@ -241,7 +236,15 @@ class WorkingMemory:
             except IntegrityError:  # another process created it meanwhile
                 if attempt:
                     raise
+        if any(n not in self._registered_names(scene.name) for n in scene.objects):
+            self.register_objects(scene)
         return self.scene_info(scene.name)
+
+    def _registered_names(self, scene: str) -> set[str]:
+        with Session(self.engine) as s:
+            row = self._scene_row(s, scene)
+            return set(s.execute(select(SceneObject.name).where(SceneObject.scene_id == row.id))
+                       .scalars())
 
     def scene_info(self, name: str) -> dict[str, Any]:
         """``name``, ``preset``, ``revision``, ``actions``, ``objects``, ``areas``, ``recordings``."""
@@ -311,31 +314,31 @@ class WorkingMemory:
     def _load(self, s: Session, row: SceneRow) -> SceneKnowledge:
         preset = get_preset(row.preset)
         state = dict(row.state or {})
-        area_rows = s.execute(select(AreaRow).where(AreaRow.scene_id == row.id,
-                                                    AreaRow.active.is_(True))
-                              .order_by(AreaRow.id)).scalars().all()
         areas_state = None
         if "areas" in state:
+            area_rows = s.execute(select(AreaRow.label, AreaRow.data).where(
+                AreaRow.scene_id == row.id, AreaRow.active.is_(True))).all()
             areas_state = dict(state["areas"])
-            areas_state["areas"] = [dict(a.data) for a in
-                                    sorted(area_rows, key=lambda a: int(a.label[len("LA"):]))]
-        containers = [o.container for o in s.execute(
-            select(SceneObject).where(SceneObject.scene_id == row.id).order_by(SceneObject.id)).scalars()]
-        edges = [e.data for e in s.execute(
-            select(EdgeRow).where(EdgeRow.scene_id == row.id).order_by(EdgeRow.id)).scalars()]
+            areas_state["areas"] = [dict(data) for _, data in
+                                    sorted(area_rows, key=lambda r: int(r[0][len("LA"):]))]
+        containers = [c for (c,) in s.execute(select(SceneObject.container).where(
+            SceneObject.scene_id == row.id).order_by(SceneObject.id))]
+        edges = [d for (d,) in s.execute(select(EdgeRow.data).where(
+            EdgeRow.scene_id == row.id).order_by(EdgeRow.id))]
         return SceneKnowledge.from_state(
             row.name, preset, areas_state=areas_state, acceleration_state=state.get("acceleration"),
             containers=containers, edges=edges, n_actions=int(row.n_actions),
             unassigned_actions=int(state.get("unassigned_actions", 0)))
 
-    def _knowledge_for(self, s: Session, row: SceneRow) -> SceneKnowledge:
-        cached = self._cache.get(row.name)
+    def _cached_for(self, s: Session, row: SceneRow) -> _Cached:
+        """The process's copy of the scene if it is current, else a fresh load."""
+        cached = self._cache.pop(row.name, None)
         if cached is not None and cached.revision == row.revision:
-            return cached.knowledge
+            return cached
         if cached is not None:
             logger.debug("scene %s moved from revision %d to %d meanwhile: reloading",
                          row.name, cached.revision, row.revision)
-        return self._load(s, row)
+        return _Cached(self._load(s, row), SceneRows.load(s, row.id), int(row.revision))
 
     def knowledge(self, scene: str) -> SceneKnowledge:
         """The scene's knowledge as stored now (a fresh, detached copy)."""
@@ -355,6 +358,55 @@ class WorkingMemory:
             return cls.prior(None, grasp)
         except UnknownNameError:  # a grasp the Atlas does not know for the class
             return cls.prior(None)
+
+    def _transaction(self, scene: str, work) -> Any:
+        """Run ``work(session, writer)`` in one transaction on the locked scene.
+
+        The cached knowledge is handed to ``work`` and mutated by it; it is kept
+        for the next transaction only when this one committed.
+        """
+        try:
+            with Session(self.engine, expire_on_commit=False) as s, s.begin():
+                row = self._scene_row(s, scene, lock=True)
+                cached = self._cached_for(s, row)
+                writer = BatchWriter(row, cached.knowledge, cached.rows)
+                result = work(s, writer)
+                cached.revision = writer.flush(s)
+            self._cache[scene] = cached
+            return result
+        except BaseException:
+            self._cache.pop(scene, None)
+            raise
+
+    def _register(self, s: Session, w: BatchWriter, name: str, class_name: str | None,
+                  grasp: str | None) -> None:
+        prior = self._prior(class_name, grasp)
+        w.k.register_object(name, class_name=class_name,
+                            state=prior.state if prior else "default", prior=prior)
+        reason = f"{name!r} first seen" + (
+            f"; priors of Atlas class {prior.class_name!r}, state {prior.state!r}" if prior else "")
+        w.add_registration(s, name, reason)
+
+    def register_objects(self, scene: Scene) -> list[str]:
+        """Register the scene file's objects that the memory does not know yet.
+
+        Each gets its Object Container seeded with its Atlas class's priors (one
+        ``object_registered`` revision each), so it is answered from the Atlas
+        before anything is observed.
+
+        Returns
+        -------
+        list of str
+            The objects registered now.
+        """
+        def work(s: Session, w: BatchWriter) -> list[str]:
+            new = [n for n in scene.objects if n not in w.k.containers]
+            for name in new:
+                spec = scene.objects[name]
+                self._register(s, w, name, spec.class_name, spec.grasp)
+            return new
+
+        return self._transaction(scene.name, work)
 
     # --------------------------------------------------------------- learning
     def learn(self, scene: str, actions: Sequence[ObservedAction]) -> list[LearnedAction]:
@@ -380,39 +432,16 @@ class WorkingMemory:
         StoreError
             An action index beyond the recording's progress (a gap).
         """
-        try:
-            with Session(self.engine, expire_on_commit=False) as s, s.begin():
-                row = self._scene_row(s, scene, lock=True)
-                k = self._knowledge_for(s, row)
-                self._cache.pop(scene, None)  # k is mutated from here on
-                recordings: dict[int, Recording] = {}
-                out = [self._learn_one(s, row, k, item, recordings) for item in actions]
-                area_meta, _ = _area_state_parts(k)
-                row.state = {"areas": area_meta, "acceleration": k.acceleration.to_dict(),
-                             "unassigned_actions": int(k.graph.graph.get("unassigned_actions", 0))}
-                row.n_actions = k.n_actions
-                head = int(row.revision)
-            self._cache[scene] = _Cached(k, head)
-            return out
-        except BaseException:
-            self._cache.pop(scene, None)
-            raise
+        def work(s: Session, w: BatchWriter) -> list[LearnedAction]:
+            return [self._learn_one(s, w, item) for item in actions]
 
-    def _next_revision(self, s: Session, row: SceneRow, kind: str, reason: str,
-                       changes: dict[str, Any], action_id: int | None = None) -> int:
-        row.revision = int(row.revision) + 1
-        s.add(Revision(scene_id=row.id, number=row.revision, kind=kind, reason=reason,
-                       action_id=action_id, changes=changes))
-        return int(row.revision)
+        return self._transaction(scene, work)
 
-    def _learn_one(self, s: Session, row: SceneRow, k: SceneKnowledge, item: ObservedAction,
-                   recordings: dict[int, Recording]) -> LearnedAction:
-        rec = recordings.get(item.recording_id)
+    def _learn_one(self, s: Session, w: BatchWriter, item: ObservedAction) -> LearnedAction:
+        rec = w.recording(s, item.recording_id)
         if rec is None:
-            rec = s.get(Recording, item.recording_id)
-            if rec is None or rec.scene_id != row.id:
-                raise UnknownNameError(f"no recording with id {item.recording_id} in scene {row.name!r}")
-            recordings[item.recording_id] = rec
+            raise UnknownNameError(f"no recording with id {item.recording_id} in scene "
+                                   f"{w.scene.name!r}")
         if item.index < rec.actions_done:
             return LearnedAction(item.record, skipped=True)
         if item.index != rec.actions_done:
@@ -420,136 +449,11 @@ class WorkingMemory:
                              f"{rec.actions_done} of its actions are in memory (actions must come "
                              f"in order)")
         action = item.record
-        obj = s.execute(select(SceneObject).where(SceneObject.scene_id == row.id,
-                                                  SceneObject.name == action.object)).scalar_one_or_none()
-        if obj is None:
-            prior = self._prior(action.class_name, action.grasp)
-            upd = k.register_object(action.object, class_name=action.class_name,
-                                    state=prior.state if prior else "default", prior=prior)
-            c = k.container(action.object)
-            number = self._next_revision(
-                s, row, "object_registered",
-                f"{action.object!r} first seen" + (f"; priors of Atlas class {prior.class_name!r}, "
-                                                   f"state {prior.state!r}" if prior else ""),
-                {"objects": {action.object: object_summary(c)}})
-            obj = SceneObject(scene_id=row.id, name=action.object, class_name=c.class_name,
-                              state=c.state, grasp=action.grasp, container=c.to_dict(),
-                              n_actions=0, registered_revision=number)
-            s.add(obj)
-            s.flush()
-            del upd
-        upd = k.learn(action)
-        record = upd.record
-        # Structural area changes are revisions of their own, before the action's.
-        for ev in upd.area_events:
-            if ev.kind == "moved":
-                continue
-            kind = {"created": "area_created", "fused": "area_fused", "split": "area_split"}[ev.kind]
-            areas: dict[str, Any] = {}
-            if ev.kind == "fused":
-                areas[ev.other] = None
-                areas[ev.area] = area_summary(k.areas.area(self._alive(k, ev.area, upd)))
-            else:
-                for a in (ev.area, ev.other):
-                    if a is not None and k.areas.has_area(a):
-                        areas[a] = area_summary(k.areas.area(a))
-            reason = {"created": f"an end of the action on {action.object!r} at t={action.t_start:.3f} s "
-                                 f"is in no known Location Area",
-                      "fused": f"{ev.other} and {ev.area} came together",
-                      "split": f"the points of {ev.area} form two places"}[ev.kind]
-            self._next_revision(s, row, kind, reason, {"areas": areas})
-        traj = item.trajectory
-        t_bytes, pose_bytes = encode_trajectory(traj.t, traj.position, traj.orientation)
-        act = Action(scene_id=row.id, recording_id=rec.id, object_id=obj.id, index=item.index,
-                     t_start=float(record.t_start), t_end=float(record.t_end),
-                     start_area=record.start_area, end_area=record.end_area, mode=record.mode,
-                     path=record.path, rotation=bool(record.rotation),
-                     max_acceleration=float(record.max_acceleration),
-                     acceleration_class=record.acceleration_class,
-                     pickup_speed=float(record.pickup_speed), grasp=record.grasp,
-                     start_position=[float(v) for v in record.start_position],
-                     end_position=[float(v) for v in record.end_position],
-                     n_samples=len(traj.t), trajectory_t=t_bytes, trajectory_pose=pose_bytes,
-                     revision=int(row.revision) + 1)
-        s.add(act)
-        s.flush()
-        changes = self._write_state(s, row, k, upd)
-        number = self._next_revision(
-            s, row, "action",
-            f"action on {action.object!r} from {record.start_area} to {record.end_area} "
-            f"({rec.source}, action {item.index})", changes, action_id=act.id)
-        obj.container = k.container(action.object).to_dict()
-        obj.n_actions = int(obj.n_actions) + 1
-        obj.class_name = k.container(action.object).class_name
-        rec.actions_done = int(rec.actions_done) + 1
-        if rec.n_actions is not None and rec.actions_done >= rec.n_actions:
-            rec.complete = True
-            rec.completed_at = _now()
-        return LearnedAction(replace(record, revision=number))
-
-    @staticmethod
-    def _alive(k: SceneKnowledge, area: str, upd: KnowledgeUpdate) -> str:
-        seen = set()
-        while area in upd.areas_retired and area not in seen:
-            seen.add(area)
-            area = upd.areas_retired[area]
-        return area
-
-    def _write_state(self, s: Session, row: SceneRow, k: SceneKnowledge,
-                     upd: KnowledgeUpdate) -> dict[str, Any]:
-        """Write the areas, edges and containers an update changed; return its change record."""
-        _, per_area = _area_state_parts(k)
-        areas: dict[str, Any] = {}
-        for label in sorted(upd.areas_changed):
-            if label in upd.areas_retired or label not in per_area:
-                continue
-            a = k.areas.area(label)
-            ar = s.execute(select(AreaRow).where(AreaRow.scene_id == row.id,
-                                                 AreaRow.label == label)).scalar_one_or_none()
-            if ar is None:
-                ar = AreaRow(scene_id=row.id, label=label, created_revision=int(row.revision) + 1)
-                s.add(ar)
-            ar.center = [float(v) for v in a.center]
-            ar.covariance = [[float(v) for v in r] for r in a.covariance]
-            ar.radius = float(a.radius)
-            ar.count = int(a.count)
-            ar.data = per_area[label]
-            ar.active = True
-            areas[label] = area_summary(a)
-        for retired, kept in sorted(upd.areas_retired.items()):
-            ar = s.execute(select(AreaRow).where(AreaRow.scene_id == row.id,
-                                                 AreaRow.label == retired)).scalar_one_or_none()
-            if ar is not None:
-                ar.active = False
-                ar.retired_revision = int(row.revision) + 1
-                ar.merged_into = self._alive(k, kept, upd)
-            areas[retired] = None
-        edges: list[dict[str, Any]] = []
-        for src, tgt, key in sorted(upd.edges_removed):
-            s.execute(delete(EdgeRow).where(EdgeRow.scene_id == row.id, EdgeRow.source == src,
-                                            EdgeRow.target == tgt, EdgeRow.key == key))
-            edges.append({"source": src, "target": tgt, "key": key, "removed": True})
-        s.flush()
-        for src, tgt, key in sorted(upd.edges_changed):
-            d = k.edge_data((src, tgt, key))
-            er = s.execute(select(EdgeRow).where(EdgeRow.scene_id == row.id, EdgeRow.source == src,
-                                                 EdgeRow.target == tgt, EdgeRow.key == key)) \
-                .scalar_one_or_none()
-            if er is None:
-                er = EdgeRow(scene_id=row.id, source=src, target=tgt, key=key,
-                             object=d["object"], grasp=d.get("grasp"))
-                s.add(er)
-            er.count = int(d["count"])
-            er.mode_lift, er.mode_push = int(d["mode"]["lift"]), int(d["mode"]["push"])
-            er.path_constrained = int(d["path"]["constrained"])
-            er.path_arbitrary = int(d["path"]["arbitrary"])
-            er.rotation_true = int(d["rotation"]["true"])
-            er.rotation_false = int(d["rotation"]["false"])
-            er.data = jsonable(d)
-            edges.append(edge_summary(src, tgt, key, d))
-        objects = {name: object_summary(k.container(name)) for name in sorted(upd.objects_changed)}
-        return {"areas": areas, "edges": edges, "objects": objects, "actions": k.n_actions,
-                "unassigned_actions": int(k.graph.graph.get("unassigned_actions", 0))}
+        if action.object not in w.k.containers:
+            self._register(s, w, action.object, action.class_name, action.grasp)
+        update = w.k.learn(action)
+        record = w.add_action(s, rec, item.index, update, item.trajectory, rec.source)
+        return LearnedAction(record)
 
     # ---------------------------------------------------------------- reading
     def functionality_map(self, scene: str, revision: int | None = None) -> nx.MultiDiGraph:
