@@ -89,6 +89,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", metavar="DIR", default=".", help="where recordings and pictures go")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--preset", default="default")
+    _add_db(p)
     _add_common(p)
 
     p = sub.add_parser("train-rotation", help="train the rotation HMMs (labelled recordings or generated)")

@@ -214,73 +214,68 @@ def write_protocol_recordings(protocol, out_dir: Path) -> list[Path]:
 
 
 def demo(args: argparse.Namespace) -> int:
-    """``knowledge demo``: generate, record, read back, learn, show."""
+    """``knowledge demo``: generate, record, replay into the Working Memory, show."""
     import yaml
 
+    from atlas import default_atlas
     from integration.experiment import PROTOCOLS, protocol_scene
+    from integration.memory_commands import print_knowledge, write_map
+    from integration.replay import replay
     from integration.scene_file import scene_to_dict
+    from working_memory.engine import resolve_url
+    from working_memory.store import WorkingMemory
 
     preset = get_preset(args.preset)
     out = _output_dir(args.out, "the demo's pictures")
     rec_dir = _output_dir(out / "recordings", "the demo's recordings")
-    with Progress(3, "generating, writing, reading", enabled=not args.json) as bar:
+    with Progress(2, "generating, writing", enabled=not args.json) as bar:
         protocol = PROTOCOLS["tracking"](args.seed)
         scene = protocol_scene(protocol)
         bar.update()
         paths = write_protocol_recordings(protocol, rec_dir)
-        (rec_dir / "scene.yaml").write_text(yaml.safe_dump(scene_to_dict(scene), sort_keys=False))
-        bar.update()
-        recordings = _read_all(paths, strict=True)
+        scene_file = rec_dir / "scene.yaml"
+        scene_file.write_text(yaml.safe_dump(scene_to_dict(scene), sort_keys=False))
         bar.update()
     if not args.json:
         print(f"Generated the paper's tracking protocol ({len(protocol.demonstrations)} demonstrations, "
               f"{len(paths)} objects) as CSV logs in {rec_dir}")
+    url = resolve_url(args.db)
     model = RotationClassifier.load_packaged(preset.rotation_model)
-    segments = _segments(recordings, scene, preset)
-    with Progress(len(segments), "learning", enabled=not args.json) as bar:
-        features = []
-        for s in segments:
-            features.append(extract_features(s, preset, scene))
-            bar.update()
-    from knowledge.analysis import classify_features
+    with WorkingMemory(url, atlas=default_atlas()) as memory:
+        bar = Progress(1, f"replaying into {scene.name}", enabled=not args.json)
 
-    analysis = classify_features(features, preset, model, scene=scene)
-    pictures = export_map(analysis, out, f"functionality-map-{scene.name}")
+        def progress(done: int, total: int) -> None:
+            bar.total = max(1, total)
+            bar.update(done - bar.done)
+
+        with bar:
+            summary = replay([str(p) for p in paths], scene, preset, model, memory,
+                             on_progress=progress)
+        G = memory.functionality_map(scene.name)
+        info = memory.scene_info(scene.name)
+    stem = f"functionality-map-{scene.name}"
+    pictures = [write_map(G, fmt, str(out / f"{stem}.{fmt}"), title=f"{scene.name} "
+                          f"(revision {info['revision']})") for fmt in ("json", "graphml", "dot", "png")]
     if args.json:
-        for r in analysis.records:
-            _emit(r.to_json_dict())
-        for obj, c in analysis.containers.items():
-            _emit({"object_container": obj, **c.to_dict()})
+        for a in summary.learned:
+            _emit(a.record.to_json_dict())
+        for obj, c in sorted(G.graph["objects"].items()):
+            _emit({"object_container": obj, **c})
         return 0
-    print(f"Learned from {len(analysis.records)} actions with preset {preset.name}.\n")
-    rows = []
-    for obj, c in analysis.containers.items():
-        d = c.to_dict()
-        max_acc = d.get("max_acceleration")
-        rows.append((obj, d.get("class") or "-", "-" if max_acc is None else f"{max_acc:.2f}",
-                     "yes" if d.get("allow_rotation") else "no",
-                     " ".join(f"{a}/{b}" for a, b in c.acceleration_table()),
-                     ", ".join(f"{k}:{v}" for k, v in (d.get("grasps") or {}).items()) or "-"))
-    print(format_table(["object", "class", "max_acc m/s2", "rotation allowed",
-                        "acc classes 1..3 (noR/R)", "grasps"], rows, title="Object Containers"))
-    print()
-    g = analysis.graph
-    print(format_table(["area", "center x,y,z (m)", "radius (m)", "points"],
-                       [(n, ", ".join(f"{v:.3f}" for v in a["center"]), f"{a.get('radius', 0):.3f}",
-                         a.get("count")) for n, a in g.nodes(data=True)],
-                       title=f"Functionality Map {scene.name}: Location Areas"))
-    print()
-    rows = []
-    for u, v, data in g.edges(data=True):
-        rows.append((data["object"], data.get("grasp") or "-", f"{u} -> {v}", data["count"],
-                     "/".join(str(data["mode"].get(k, 0)) for k in ("lift", "push")),
-                     "/".join(str(data["path"].get(k, 0)) for k in ("constrained", "arbitrary")),
-                     "/".join(str(data["rotation"].get(k, 0)) for k in ("true", "false"))))
-    print(format_table(["object", "grasp", "connection", "n", "lift/push", "constr/arbitr", "rot yes/no"],
-                       rows, title="Functionality Map: connections"))
+    if summary.learned:
+        print(f"Replayed {len(summary.learned)} actions into the Working Memory at {url} "
+              f"(preset {preset.name}, one transaction per action).")
+    if summary.already_in_memory:
+        print(f"{len(summary.already_in_memory)} recording(s) were already in the memory: "
+              f"nothing added.")
+    print(f"Scene {scene.name}: {info['actions']} actions, {info['areas']} Location Areas, "
+          f"{info['objects']} objects, revision {info['revision']}.\n")
+    print_knowledge(G)
     print()
     for p in pictures:
         print(f"wrote {p}")
+    print(f"\nTry: knowledge show {scene.name} --db {url}   |   knowledge show {scene.name} "
+          f"--revision 10 --db {url}")
     return 0
 
 

@@ -468,7 +468,8 @@ def demo_objects():
 
 
 def test_demo_json(capsys, tmp_path, demo_objects):
-    rc, out, err = run(capsys, "demo", "--out", tmp_path, "--json")
+    db = f"sqlite:///{tmp_path / 'memory.db'}"
+    rc, out, err = run(capsys, "demo", "--out", tmp_path, "--json", "--db", db)
     assert rc == 0, err
     lines = json_lines(out)
     actions = [o for o in lines if "object_container" not in o]
@@ -490,14 +491,24 @@ def test_demo_json(capsys, tmp_path, demo_objects):
                        tmp_path / "recordings" / "scene.yaml", "--json")
     assert rc == 0, err
     assert len(json_lines(out)) == 90
+    # the demo learned into the Working Memory; running it again adds nothing
+    assert all(isinstance(a["revision"], int) for a in actions)
+    rc, out, err = run(capsys, "demo", "--out", tmp_path, "--json", "--db", db)
+    assert rc == 0, err
+    again = json_lines(out)
+    assert [o for o in again if "object_container" not in o] == []
+    assert [o for o in again if "object_container" in o] == containers
 
 
-def test_demo_text(capsys, tmp_path, demo_objects):
+def test_demo_text(capsys, tmp_path, demo_objects, monkeypatch):
+    monkeypatch.chdir(tmp_path)  # the embedded default memory: ./knowledge.db
+    monkeypatch.delenv("KNOWLEDGE_DB", raising=False)
     rc, out, err = run(capsys, "demo", "--out", tmp_path)
     assert rc == 0, err
+    assert (tmp_path / "knowledge.db").is_file()
     assert "Object Containers" in out
     assert "Functionality Map" in out and "Location Areas" in out and "connections" in out
-    containers = out[out.index("Object Containers"):out.index("Location Areas")]
+    containers = out[out.index("Object Containers"):out.index("Functionality Map")]
     for name in demo_objects:
         assert name in containers
     assert "LA1" in out

@@ -13,7 +13,12 @@ def test_readme_python_examples_run(tmp_path, monkeypatch):
     for block in blocks:
         namespace: dict = {}
         exec(compile(block, str(README), "exec"), namespace)
-        assert namespace["analysis"].records, "the example found no action"
+        if "analysis" in namespace:
+            assert namespace["analysis"].records, "the example found no action"
+        else:  # the Working Memory example
+            assert namespace["summary"].learned, "the example learned no action"
+            assert namespace["G"].graph["actions"] == len(namespace["summary"].learned)
+            assert namespace["G_then"].graph["revision"] == 10
 
 
 def test_readme_opens_with_the_two_setup_commands():

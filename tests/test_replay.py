@@ -400,3 +400,38 @@ def test_concurrent_replays_into_one_scene_lose_no_update(db_url, tracking_logs,
             assert s.scalar(select(func.count()).select_from(models.Recording)) == len(paths)
     finally:
         memory.close()
+
+
+def test_replay_of_ros_bags_and_again(tmp_path, capsys):
+    """A ROS 1 bag and a ROS 2 bag folder, each one action of a cup: both learned, once."""
+    from integration.demonstrations import continuous_log
+    from tests.test_cli import _write_pose_bag
+
+    rec, truth = continuous_log(1, 1, 60.0, with_grasp_flag=False)
+    (body,) = rec.bodies.values()
+    tr = body.trajectory
+    paths = []
+    for i, flavour in enumerate(("ros1", "ros2")):
+        gt = truth[i]
+        lo = truth[i - 1].t_end if i else tr.t[0]
+        t0 = max(lo, gt.t_start - 3.0)
+        t1 = min(gt.t_end + 3.0, 0.5 * (gt.t_end + truth[i + 1].t_start))
+        keep = (tr.t >= t0) & (tr.t <= t1)
+        path = tmp_path / ("take.bag" if flavour == "ros1" else "take_ros2")
+        _write_pose_bag(path, flavour, "/cup/pose", tr.t[keep], tr.position[keep], tr.orientation[keep])
+        paths.append(str(path))
+    scene = tmp_path / "scene.yaml"
+    scene.write_text("scene: bags\nobjects:\n  cup: {class: cup, grasp: handle}\n", encoding="utf-8")
+    url = f"sqlite:///{tmp_path / 'm.db'}"
+    code, lines, err = run(["replay", *paths, "--scene", str(scene), "--db", url, "--json"], capsys)
+    assert code == 0, err
+    assert len(lines) == 2
+    for line, gt in zip(lines, truth):
+        assert line["object"] == "cup" and line["class"] == "cup"
+        assert line["mode"] == gt.mode and line["path"] == gt.path
+        assert gt.t_start - 0.25 <= line["t_start"] < line["t_end"] <= gt.t_end + 0.25
+    code, again, err = run(["replay", *paths, "--scene", str(scene), "--db", url, "--json"], capsys)
+    assert code == 0 and again == [], err
+    data = show_json(url, "bags", capsys)
+    assert data["graph"]["actions"] == 2
+    assert data["graph"]["objects"]["cup"]["n_actions"] == 2

@@ -1,0 +1,153 @@
+"""The Working Memory's other faces: Atlas registration, ``knowledge atlas``, ``knowledge db``."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from atlas import load_atlas
+from integration.cli import main
+from knowledge.action import ActionRecord
+from knowledge.scene import ObjectSpec, Scene
+from knowledge.trajectory import Trajectory
+from working_memory.store import ObservedAction, WorkingMemory
+
+
+def _action(i: int, obj: str, rotation: bool, acc: float) -> tuple[ActionRecord, Trajectory]:
+    start, end = np.array([0.0, 0.0, 0.8]), np.array([0.5, 0.0, 0.8])
+    rec = ActionRecord(object=obj, class_name="cup", t_start=10.0 * i, t_end=10.0 * i + 2.0,
+                       mode="lift", path="constrained", rotation=rotation, max_acceleration=acc,
+                       pickup_speed=0.1, start_position=tuple(start), end_position=tuple(end),
+                       grasp="handle")
+    t = np.linspace(rec.t_start, rec.t_end, 20)
+    traj = Trajectory(t, np.linspace(start, end, 20), np.tile([0.0, 0.0, 0.0, 1.0], (20, 1)))
+    return rec, traj
+
+
+def test_scene_objects_are_answered_from_the_atlas_until_observations_take_over(db_url):
+    atlas = load_atlas()
+    prior = atlas["cup"].prior()
+    assert prior.weight > 0
+    scene = Scene(name="kitchen", objects={"cup-7": ObjectSpec("cup", "handle")})
+    with WorkingMemory(db_url, atlas=atlas) as memory:
+        memory.create_scene(scene)
+        k = memory.knowledge("kitchen")
+        c = k.container("cup-7")
+        assert c.evidence == 0
+        assert c.class_name == "cup" and c.state == prior.state
+        assert c.allow_rotation == prior.allow_rotation
+        assert c.acceleration_limit == pytest.approx(prior.max_acceleration)
+        revs = memory.revisions("kitchen")
+        assert [r["kind"] for r in revs] == ["object_registered"]
+        assert "Atlas class 'cup'" in revs[0]["reason"]
+        # Creating the scene again registers nothing twice.
+        memory.create_scene(scene)
+        assert len(memory.revisions("kitchen")) == 1
+
+        # Observations that contradict the prior: gentle, always the opposite rotation habit.
+        status = memory.add_recording("kitchen", "d" * 64, source="synthetic", format="synthetic",
+                                      n_actions=30)
+        gentle = prior.max_acceleration / 4
+        items = [ObservedAction(status.id, i, *_action(i, "cup-7", not prior.allow_rotation, gentle))
+                 for i in range(30)]
+        limits = []
+        for i in range(0, 30, 5):
+            memory.learn("kitchen", items[i:i + 5])
+            limits.append(memory.knowledge("kitchen").container("cup-7").acceleration_limit)
+        c = memory.knowledge("kitchen").container("cup-7")
+        assert c.evidence == 30
+        assert c.allow_rotation == (not prior.allow_rotation)  # the evidence has taken over
+        assert all(b < a for a, b in zip(limits, limits[1:]))  # moving towards the observations
+        assert gentle < limits[-1] < gentle + 0.2 * (prior.max_acceleration - gentle)
+
+
+def test_object_of_unknown_class_is_learned_without_priors(tmp_path):
+    with WorkingMemory(f"sqlite:///{tmp_path / 'm.db'}") as memory:
+        memory.create_scene(Scene(name="s"))
+        st = memory.add_recording("s", "e" * 64, source="x", format="synthetic", n_actions=1)
+        rec, traj = _action(0, "thing", True, 2.0)
+        memory.learn("s", [ObservedAction(st.id, 0, ActionRecord(**{**rec.__dict__,
+                                                                     "class_name": None}), traj)])
+        c = memory.knowledge("s").container("thing")
+        assert c.prior is None and c.evidence == 1 and c.allow_rotation is True
+
+
+def test_atlas_check_cli(tmp_path, capsys):
+    good = tmp_path / "good.yaml"
+    good.write_text("classes:\n  my_cup:\n    parent: cup\n    mass_kg: [0.2, 0.3]\n", encoding="utf-8")
+    assert main(["atlas", "check", str(good)]) == 0
+    out = capsys.readouterr().out
+    assert out.startswith("ok: ")
+
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("classes:\n  heavy_cup:\n    parent: cup\n    mass_kg: [0.2, 300]\n"
+                   "    colour: red\n", encoding="utf-8")
+    assert main(["atlas", "check", str(bad)]) == 2
+    lines = capsys.readouterr().out.strip().splitlines()
+    assert len(lines) == 2  # both problems, one line each
+    assert any(line.startswith(f"{bad}:4:") and "heavy_cup.mass_kg" in line for line in lines)
+    assert any("colour" in line and f"{bad}:5:" in line for line in lines)
+
+    assert main(["atlas", "check", str(bad), "--json"]) == 2
+    errors = [json.loads(line) for line in capsys.readouterr().out.splitlines()]
+    assert {e["line"] for e in errors} == {4, 5}
+
+    assert main(["atlas", "list", "--json"]) == 0
+    names = {json.loads(line)["name"] for line in capsys.readouterr().out.splitlines()}
+    assert {"cup", "spoon", "vase", "milk_carton"} <= names
+
+
+def test_bad_user_atlas_fails_replay_before_anything_is_written(tmp_path, capsys, monkeypatch):
+    folder = tmp_path / "atlas"
+    folder.mkdir()
+    (folder / "mine.yaml").write_text("classes:\n  my_mug:\n    parent: cup\n    mass_kg: [0.3, 300]\n",
+                                      encoding="utf-8")
+    monkeypatch.setenv("KNOWLEDGE_ATLAS_PATH", str(folder))
+    scene = tmp_path / "scene.yaml"
+    scene.write_text("scene: s\n", encoding="utf-8")
+    log = tmp_path / "log.csv"
+    log.write_text("t,object,x,y,z,qx,qy,qz,qw\n0,a,0,0,0,0,0,0,1\n", encoding="utf-8")
+    db = tmp_path / "m.db"
+    code = main(["replay", str(log), "--scene", str(scene), "--db", f"sqlite:///{db}"])
+    err = capsys.readouterr().err
+    assert code == 2
+    assert "mine.yaml" in err and "my_mug.mass_kg" in err and len(err.strip().splitlines()) == 1
+    assert not db.exists() or _scene_count(f"sqlite:///{db}") == 0
+
+
+def _scene_count(url: str) -> int:
+    from sqlalchemy import create_engine, func, inspect, select
+
+    from working_memory.models import Scene as SceneRow
+
+    engine = create_engine(url)
+    try:
+        if "scenes" not in inspect(engine).get_table_names():
+            return 0
+        with engine.connect() as c:
+            return int(c.scalar(select(func.count()).select_from(SceneRow)))
+    finally:
+        engine.dispose()
+
+
+def test_db_commands_and_default_url(tmp_path, capsys, monkeypatch):
+    url = f"sqlite:///{tmp_path / 'fresh.db'}"
+    assert main(["db", "current", "--db", url, "--json"]) == 0
+    assert json.loads(capsys.readouterr().out) == {"current": None, "head": "0001"}
+    assert main(["db", "upgrade", "--db", url, "--json"]) == 0
+    assert json.loads(capsys.readouterr().out) == {"before": None, "after": "0001"}
+    assert main(["db", "current", "--db", url, "--json"]) == 0
+    assert json.loads(capsys.readouterr().out)["current"] == "0001"
+    # Without --db: $KNOWLEDGE_DB, else ./knowledge.db
+    monkeypatch.chdir(tmp_path)
+    monkeypatch.setenv("KNOWLEDGE_DB", url)
+    assert main(["show", "nothing"]) == 2
+    assert "no scene 'nothing'" in capsys.readouterr().err
+    assert not Path("knowledge.db").exists()
+    monkeypatch.delenv("KNOWLEDGE_DB")
+    assert main(["show", "nothing"]) == 2
+    capsys.readouterr()
+    assert Path("knowledge.db").exists()
