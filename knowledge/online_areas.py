@@ -13,8 +13,9 @@ One step (:meth:`OnlineLocationAreas.add_point`):
    contains it with the smallest normalised distance -- exactly the test of
    :meth:`LocationAreaModel.predict` (``n_sigma``, ``min_radius_m``,
    ``assign_margin_m``, ``metric``). The area's count, centre and ML covariance
-   are updated exactly (Welford), its extent as an upper bound, its reservoir
-   by reservoir sampling. A point in no area founds a new area (radius 0, zero
+   are updated exactly (Welford), its extent as an upper bound, and its
+   reservoir -- a window of its ``reservoir_size`` most recent points -- takes
+   the point. A point in no area founds a new area (radius 0, zero
    covariance).
 2. **Merge.** When the touched area's centre now lies inside another area's
    ellipsoid, or closer to another centre than ``cluster_distance_m / 2``, the
@@ -22,7 +23,7 @@ One step (:meth:`OnlineLocationAreas.add_point`):
    while it applies. Two areas that appeared for one place (an early point
    outside the young area's ellipsoid) grow together and merge this way.
 3. **Split.** Every ``split_check_every`` points added to an area (once it has
-   ``2 * split_check_every`` points), 2-means on its reservoir; the area is
+   ``2 * split_check_every`` points), 2-means on its recent points; the area is
    split when the two sub-centres are farther apart than
    ``cluster_distance_m``, the smaller part holds at least
    ``min_split_fraction`` of the reservoir, and neither sub-centre lies inside
@@ -33,7 +34,7 @@ retired by a merge stays retired, and a split-off part gets a new one. Every
 structural change is reported as an :class:`AreaEvent`, so the caller (the
 Working Memory) can rename the areas of stored actions and edges.
 
-Randomness (reservoir sampling, subsampling of fused reservoirs) is derived
+Randomness (subsampling the reservoirs of fused areas) is derived
 from ``(seed, point number)`` by a counter-based generator, and 2-means uses
 ``random_state=seed``: the same point sequence gives the same areas and ids,
 also when the state is saved with :meth:`OnlineLocationAreas.to_dict` and
@@ -64,20 +65,6 @@ EVENT_KINDS = ("created", "moved", "fused", "split")
 #: retired ones), which keeps the state bounded; the events are the full record.
 MAX_MERGED_FROM = 16
 
-_MASK64 = (1 << 64) - 1
-
-
-def _splitmix64(x: int) -> int:
-    x = (x + 0x9E3779B97F4A7C15) & _MASK64
-    x = ((x ^ (x >> 30)) * 0xBF58476D1CE4E5B9) & _MASK64
-    x = ((x ^ (x >> 27)) * 0x94D049BB133111EB) & _MASK64
-    return x ^ (x >> 31)
-
-
-def _uniform(seed: int, step: int, salt: int = 0) -> float:
-    """A reproducible uniform number in [0, 1) for ``(seed, step, salt)``; no state."""
-    h = _splitmix64(_splitmix64(_splitmix64(seed & _MASK64) ^ (step & _MASK64)) ^ salt)
-    return (h >> 11) / float(1 << 53)
 
 
 @dataclass(frozen=True)
@@ -160,13 +147,13 @@ class OnlineLocationAreas(BaseEstimator):
     min_radius_m, assign_margin_m, n_sigma, metric
         The membership test, as :class:`LocationAreaModel`.
     reservoir_size : int
-        Member points kept per area (uniform sample), >= 2.
+        Most recent member points kept per area (the split test's evidence), >= 2.
     split_check_every : int
         Points added to an area between two split checks, >= 1.
     min_split_fraction : float
         Smallest share of the reservoir the smaller part of a split must hold, in (0, 0.5].
     seed : int
-        Seeds the reservoir sampling and 2-means, >= 0.
+        Seeds the subsampling of fused reservoirs and 2-means, >= 0.
 
     Attributes
     ----------
@@ -377,15 +364,14 @@ class OnlineLocationAreas(BaseEstimator):
         a.center = center
         a.count = n
         a.covariance = s.scatter / n
-        # Reservoir sampling (Algorithm R) over the points the area represents.
+        # The reservoir is a window of the area's most recent points: a split is decided
+        # on where the area is used now, not on where it was used long ago (after two
+        # areas drifted together and fused, their old places must not split them again).
         size = int(self.reservoir_size)
         if len(s.reservoir) < size:
             s.reservoir = np.vstack([s.reservoir, p[None, :]])
         else:
-            j = int(_uniform(int(self.seed), step) * n)
-            if j < size:
-                s.reservoir = s.reservoir.copy()
-                s.reservoir[j] = p
+            s.reservoir = np.vstack([s.reservoir[1:], p[None, :]])
 
     # ----------------------------------------------------------------- merge
     def _merge_touched(self, s: _AreaState, step: int, events: list[AreaEvent]) -> _AreaState:

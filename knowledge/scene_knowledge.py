@@ -234,6 +234,8 @@ class SceneKnowledge:
             else:
                 ids = [ev.area] + ([ev.other] if ev.kind == "split" and ev.other else [])
                 for i in ids:
+                    if not self.areas.has_area(i):  # fused away later in the same step
+                        continue
                     add_area(self.graph, self.areas.area(i))
                     update.areas_changed.add(i)
                 if ev.kind == "split":
