@@ -81,7 +81,8 @@ def _where(action: ActionRecord) -> str:
     return f"action on {action.object!r} at t={action.t_start!r} s"
 
 
-def _check_action(action: ActionRecord) -> None:
+def check_action(action: ActionRecord) -> None:
+    """Raise :class:`ConfigurationError` naming the field when a connection property is malformed."""
     if action.mode not in MODES:
         raise ConfigurationError(
             f"{_where(action)}: field 'mode' expected one of {MODES}, got {action.mode!r}"
@@ -188,7 +189,7 @@ def count_connection(G: nx.MultiDiGraph, action: ActionRecord) -> tuple[str, str
     tuple of (source, target, key) or None
         The edge counted, ``None`` when the start or end is in no area.
     """
-    _check_action(action)
+    check_action(action)
     s, t = action.start_area, action.end_area
     for end, name in ((s, "start_area"), (t, "end_area")):
         if end is not None and end not in G:
@@ -200,6 +201,21 @@ def count_connection(G: nx.MultiDiGraph, action: ActionRecord) -> tuple[str, str
     if s is None or t is None:
         G.graph["unassigned_actions"] = int(G.graph.get("unassigned_actions", 0)) + 1
         return None
+    return count_in_edge(G, action)
+
+
+def count_in_edge(G: nx.MultiDiGraph, action: ActionRecord) -> tuple[str, str, str]:
+    """Add one action to the counts and statistics of its edge (created when new).
+
+    Unlike :func:`count_connection` it leaves the graph's action counters alone:
+    for recounting edges from actions already counted (e.g. after a Location
+    Area split). ``start_area`` and ``end_area`` must be set and be nodes.
+
+    Returns
+    -------
+    tuple of (source, target, key)
+    """
+    s, t = action.start_area, action.end_area
     key = edge_key(action.object, action.grasp)
     if not G.has_edge(s, t, key):
         G.add_edge(s, t, key, **_new_edge(s, t, action.object, action.grasp))

@@ -24,7 +24,7 @@ its history, and serialises to plain JSON.
 from __future__ import annotations
 
 import logging
-from collections.abc import Iterable, Mapping
+from collections.abc import Callable, Iterable, Mapping
 from dataclasses import dataclass, field, replace
 from typing import Any
 
@@ -37,7 +37,9 @@ from knowledge.errors import ConfigurationError, UnknownNameError
 from knowledge.functionality_map import (
     add_area,
     area_signatures,
+    check_action,
     count_connection,
+    count_in_edge,
     edge_key,
     new_functionality_map,
     relabel_area,
@@ -51,6 +53,13 @@ logger = logging.getLogger(__name__)
 
 #: An edge of the map: (source area, target area, key ``"object|grasp"``).
 EdgeId = tuple[str, str, str]
+
+#: Earlier actions whose start or end area is one of the given ids, as
+#: ``(reference, record)`` pairs: the record as stored (area ids of that time or
+#: of the last split, positions in metres), the reference an opaque handle the
+#: caller uses to find the action again. Used to divide an area's connections
+#: when it splits; a store answers it from its action rows.
+History = Callable[[set[str]], Iterable[tuple[Any, ActionRecord]]]
 
 
 @dataclass
@@ -74,6 +83,11 @@ class KnowledgeUpdate:
         Edges that no longer exist (folded into others by a fusion).
     objects_changed : set of str
         Objects whose Object Container changed.
+    reassigned : list of (reference, field, area)
+        Earlier actions whose end now lies in another area after a split:
+        the :data:`History` reference, ``"start_area"`` or ``"end_area"``, and
+        the new id. A store writes them back, so that every stored action's
+        area (through :attr:`SceneKnowledge.aliases`) is the one it is counted in.
     """
 
     record: ActionRecord | None = None
@@ -83,6 +97,7 @@ class KnowledgeUpdate:
     edges_changed: set[EdgeId] = field(default_factory=set)
     edges_removed: set[EdgeId] = field(default_factory=set)
     objects_changed: set[str] = field(default_factory=set)
+    reassigned: list[tuple[Any, str, str]] = field(default_factory=list)
 
 
 def online_area_params(preset: Preset) -> dict[str, Any]:
@@ -112,6 +127,9 @@ class SceneKnowledge:
         The Functionality Map; nodes are the active areas.
     n_actions : int
         Actions learned.
+    aliases : dict of str to str
+        Retired area id -> the id it was fused into (follow the chain with
+        :meth:`current_area`); stored actions keep the ids of their time.
     """
 
     def __init__(self, scene: str, preset: Preset):
@@ -122,6 +140,15 @@ class SceneKnowledge:
         self.containers: dict[str, ObjectContainer] = {}
         self.graph = new_functionality_map(scene)
         self.n_actions = 0
+        self.aliases: dict[str, str] = {}
+
+    def current_area(self, area: str | None) -> str | None:
+        """The id an area goes by now (following fusions); ``None`` stays ``None``."""
+        seen: set[str] = set()
+        while area in self.aliases and area not in seen:
+            seen.add(area)
+            area = self.aliases[area]
+        return area
 
     # ---------------------------------------------------------- registration
     def register_object(self, name: str, *, class_name: str | None = None, state: str = "default",
@@ -143,7 +170,7 @@ class SceneKnowledge:
         return KnowledgeUpdate(objects_changed={name})
 
     # --------------------------------------------------------------- learning
-    def learn(self, action: ActionRecord) -> KnowledgeUpdate:
+    def learn(self, action: ActionRecord, history: History | None = None) -> KnowledgeUpdate:
         """Learn one action: areas, acceleration class, Object Container and map edge.
 
         Parameters
@@ -152,6 +179,11 @@ class SceneKnowledge:
             Classified (mode, path, rotation, max_acceleration, pickup_speed,
             positions set); its areas and acceleration class are assigned here.
             An object not yet registered is registered without a prior.
+        history : callable, optional
+            Earlier actions by area (:data:`History`). When an area splits, the
+            connections of the area are recounted from these, each end going to
+            the part it lies in; without it they stay with the part that keeps
+            the id.
 
         Returns
         -------
@@ -160,23 +192,28 @@ class SceneKnowledge:
         Raises
         ------
         ConfigurationError, TrajectoryError
-            A malformed action. The knowledge may then be partly updated: the
-            caller (the Working Memory) discards it and reloads from the store.
+            A malformed action, found before anything is changed.
         """
         update = KnowledgeUpdate()
+        # Validate everything before touching any state.
+        check_action(action)
+        ObjectContainer(action.object).add(replace(action, class_name=None, acceleration_class=None))
+        for name, point in (("start_position", action.start_position),
+                            ("end_position", action.end_position)):
+            p = np.asarray(point, dtype=float)
+            if p.shape != (3,) or not np.isfinite(p).all():
+                raise ConfigurationError(f"action on {action.object!r} at t={action.t_start!r} s: "
+                                         f"field {name!r} expected 3 finite numbers (m), got {point!r}")
         if action.object not in self.containers:
             update.objects_changed |= self.register_object(action.object,
                                                            class_name=action.class_name).objects_changed
-        # Validate the object-centric fields before touching the areas.
-        probe = ObjectContainer(action.object)
-        probe.add(replace(action, class_name=None, acceleration_class=None))
 
         added_to: list[str] = []
         for point in (action.start_position, action.end_position):
             events = self.areas.add_point(np.asarray(point, dtype=float))
             added_to.append(events[0].area)
-            self._apply_area_events(events, update)
-        start, end = (self._current_id(a, update) for a in added_to)
+            self._apply_area_events(events, update, history)
+        start, end = (self.current_area(a) for a in added_to)
         start = self.areas.assign(np.asarray(action.start_position, float)) or start
         end = self.areas.assign(np.asarray(action.end_position, float)) or end
 
@@ -201,23 +238,16 @@ class SceneKnowledge:
             near |= {t.id for t in touched}
             signatures = area_signatures(self.graph, near)
             events = self.areas.fuse_by_signature({a: signatures[a] for a in near if a in signatures})
-            self._apply_area_events(events, update)
+            self._apply_area_events(events, update, history)
             if update.areas_retired:
-                record = replace(record, start_area=self._current_id(record.start_area, update),
-                                 end_area=self._current_id(record.end_area, update))
+                record = replace(record, start_area=self.current_area(record.start_area),
+                                 end_area=self.current_area(record.end_area))
         update.record = record
         update.edges_changed -= update.edges_removed
         return update
 
-    def _current_id(self, area: str | None, update: KnowledgeUpdate) -> str | None:
-        """The id an area goes by now (following fusions)."""
-        seen = set()
-        while area in update.areas_retired and area not in seen:
-            seen.add(area)
-            area = update.areas_retired[area]
-        return area
-
-    def _apply_area_events(self, events: Iterable[AreaEvent], update: KnowledgeUpdate) -> None:
+    def _apply_area_events(self, events: Iterable[AreaEvent], update: KnowledgeUpdate,
+                           history: History | None) -> None:
         for ev in events:
             update.area_events.append(ev)
             if ev.kind == "fused":
@@ -228,18 +258,56 @@ class SceneKnowledge:
                     update.edges_removed |= set(removed)
                     update.edges_changed |= set(changed)
                 update.areas_retired[retired] = kept
+                self.aliases[retired] = kept
                 update.areas_changed.discard(retired)
                 update.areas_changed.add(kept)
                 logger.info("scene %s: Location Area %s fused into %s", self.scene, retired, kept)
-            else:
-                ids = [ev.area] + ([ev.other] if ev.kind == "split" and ev.other else [])
-                for i in ids:
-                    if not self.areas.has_area(i):  # fused away later in the same step
-                        continue
-                    add_area(self.graph, self.areas.area(i))
-                    update.areas_changed.add(i)
-                if ev.kind == "split":
-                    logger.info("scene %s: Location Area %s split off %s", self.scene, ev.area, ev.other)
+                continue
+            ids = [ev.area] + ([ev.other] if ev.kind == "split" and ev.other else [])
+            for i in ids:
+                if not self.areas.has_area(i):  # fused away later in the same step
+                    continue
+                add_area(self.graph, self.areas.area(i))
+                update.areas_changed.add(i)
+            if ev.kind == "split":
+                logger.info("scene %s: Location Area %s split off %s", self.scene, ev.area, ev.other)
+                if history is not None and self.areas.has_area(ev.area) \
+                        and self.areas.has_area(ev.other):
+                    self._divide_connections(ev.area, ev.other, history, update)
+
+    def _divide_connections(self, kept: str, new: str, history: History,
+                            update: KnowledgeUpdate) -> None:
+        """Recount the connections of a split area from the earlier actions that touch it."""
+        names = {kept} | {a for a in self.aliases if self.current_area(a) == kept}
+        G = self.graph
+        old = [(u, v, k) for u, v, k in G.edges(keys=True) if kept in (u, v) or new in (u, v)]
+        for e in old:
+            G.remove_edge(*e)
+        index = {a.id: i for i, a in enumerate(self.areas.areas_)}
+        parts = [index[kept], index[new]]
+
+        def where(area: str | None, position) -> str | None:
+            area = self.current_area(area)
+            if area != kept:
+                return area
+            q = self.areas.normalized_distance(np.asarray(position, dtype=float))
+            return (kept, new)[int(np.argmin(q[parts]))]
+
+        recounted = set()
+        for ref, a in history(names):
+            s = where(a.start_area, a.start_position)
+            t = where(a.end_area, a.end_position)
+            for name, stored, now in (("start_area", a.start_area, s), ("end_area", a.end_area, t)):
+                if now == new and self.current_area(stored) != new:
+                    update.reassigned.append((ref, name, new))
+            if s is None or t is None or s not in G or t not in G:
+                continue
+            recounted.add(count_in_edge(G, replace(a, start_area=s, end_area=t)))
+        update.edges_removed |= set(old) - recounted
+        update.edges_changed -= set(old) - recounted
+        update.edges_changed |= recounted
+        logger.info("scene %s: recounted %d connection(s) of %s and %s after the split",
+                    self.scene, len(recounted), kept, new)
 
     # ---------------------------------------------------------------- export
     def functionality_map(self, revision: int | None = None) -> nx.MultiDiGraph:
@@ -280,7 +348,8 @@ class SceneKnowledge:
     def from_state(cls, scene: str, preset: Preset, *, areas_state: Mapping[str, Any] | None,
                    acceleration_state: Mapping[str, Any] | None,
                    containers: Iterable[Mapping[str, Any]], edges: Iterable[Mapping[str, Any]],
-                   n_actions: int, unassigned_actions: int = 0) -> SceneKnowledge:
+                   n_actions: int, unassigned_actions: int = 0,
+                   aliases: Mapping[str, str] | None = None) -> SceneKnowledge:
         """Rebuild the knowledge from stored parts (the inverse of the store's writes).
 
         Parameters
@@ -294,6 +363,8 @@ class SceneKnowledge:
         edges : iterable of mapping
             Edge attribute records (with ``source``, ``target``, ``object``, ``grasp``).
         n_actions, unassigned_actions : int
+        aliases : mapping of str to str, optional
+            Retired area id -> id it was fused into.
         """
         k = cls(scene, preset)
         if areas_state is not None:
@@ -309,6 +380,7 @@ class SceneKnowledge:
             d = dict(d)
             k.graph.add_edge(d["source"], d["target"], edge_key(d["object"], d.get("grasp")), **d)
         k.n_actions = int(n_actions)
+        k.aliases = {str(a): str(b) for a, b in dict(aliases or {}).items()}
         k.graph.graph["actions"] = int(n_actions)
         k.graph.graph["unassigned_actions"] = int(unassigned_actions)
         return k

@@ -16,6 +16,7 @@ import textwrap
 from dataclasses import replace
 from pathlib import Path
 
+import numpy as np
 import pytest
 import yaml
 from sqlalchemy import func, select
@@ -435,3 +436,28 @@ def test_replay_of_ros_bags_and_again(tmp_path, capsys):
     data = show_json(url, "bags", capsys)
     assert data["graph"]["actions"] == 2
     assert data["graph"]["objects"]["cup"]["n_actions"] == 2
+
+
+def test_stored_trajectories_are_the_segments(tracking_logs, reference):
+    """The actions keep their trajectories (for re-learning): as segmented, at float32 precision."""
+    from integration.commands import _load_scene
+    from integration.readers import read_recording
+    from knowledge.presets import get_preset
+    from knowledge.segmentation import segment_recording
+
+    scene = _load_scene(tracking_logs["scene"])
+    path = tracking_logs["paths"][0]
+    segments = segment_recording(read_recording(path), scene, get_preset("default").segmentation)
+    memory = WorkingMemory(reference["url"])
+    try:
+        stored = [a for a in memory.iter_actions(scene.name, trajectories=True)
+                  if a["recording"] == path]
+    finally:
+        memory.close()
+    assert len(stored) == len(segments)
+    for a, seg in zip(sorted(stored, key=lambda a: a["index"]), segments):
+        tr, ref = a["trajectory"], seg.trajectory
+        assert a["n_samples"] == len(ref.t)
+        np.testing.assert_array_equal(tr.t, ref.t)
+        np.testing.assert_allclose(tr.position, ref.position, atol=1e-6)
+        np.testing.assert_allclose(tr.orientation, ref.orientation, atol=1e-6)

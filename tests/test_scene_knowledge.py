@@ -9,6 +9,8 @@ folded from the revisions equals the live map.
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 
@@ -147,3 +149,65 @@ def test_structural_changes_are_stored_revisions(db_url, pairs, kind):
             assert retired and all(r.merged_into in rows and rows[r.merged_into].active
                                    for r in retired)
             assert all(r.retired_revision > r.created_revision for r in retired)
+
+
+def test_split_divides_the_connections_by_where_the_actions_ended():
+    """With the earlier actions at hand, a split recounts the area's edges exactly."""
+    k = SceneKnowledge("s", get_preset("default"))
+    learned: list[ActionRecord] = []
+
+    def history(areas):
+        for i, a in enumerate(learned):
+            if a.start_area in areas or a.end_area in areas:
+                yield i, a
+
+    split_seen = False
+    for i, (s, e) in enumerate(split_actions()):
+        u = k.learn(record(i, s, e), history=history)
+        for ref, name, area in u.reassigned:
+            learned[ref] = replace(learned[ref], **{name: area})
+        learned.append(u.record)
+        split_seen |= any(ev.kind == "split" for ev in u.area_events)
+    assert split_seen
+    # Every action is counted in the edge of the areas it is recorded in -- no more, no fewer.
+    counts: dict = {}
+    for a in learned:
+        s, t = k.current_area(a.start_area), k.current_area(a.end_area)
+        if s is not None and t is not None:
+            key = (s, t, f"{a.object}|None")
+            counts[key] = counts.get(key, 0) + 1
+    assert counts == {(u, v, key): d["count"] for u, v, key, d in k.graph.edges(keys=True, data=True)}
+    # ... and each end lies in the part it is counted in.
+    parts = {a.id: a.center[0] for a in k.areas.areas_ if abs(a.center[1]) < 0.5}
+    assert len(parts) == 2
+    near_zero = min(parts, key=parts.get)
+    for a in learned:
+        x = a.end_position[0]
+        if x < 0.05 or x > 0.25:
+            assert k.current_area(a.end_area) == (near_zero if x < 0.05 else
+                                                  max(parts, key=parts.get))
+
+
+def test_split_in_the_store_rewrites_the_moved_actions(db_url):
+    pairs = split_actions()
+    with WorkingMemory(db_url) as memory:
+        memory.create_scene(Scene(name="s"))
+        st = memory.add_recording("s", "a" * 64, source="synthetic", format="synthetic",
+                                  n_actions=len(pairs))
+        items = []
+        for i, (s, e) in enumerate(pairs):
+            t = np.linspace(i, i + 0.5, 5)
+            traj = Trajectory(t, np.linspace(s, e, 5), np.tile([0.0, 0, 0, 1], (5, 1)))
+            items.append(ObservedAction(st.id, i, record(i, s, e), traj))
+        for i in range(0, len(items), 10):
+            memory.learn("s", items[i:i + 10])
+        k = memory.knowledge("s")
+        counts: dict = {}
+        for a in memory.iter_actions("s"):
+            s, t = k.current_area(a["start_area"]), k.current_area(a["end_area"])
+            if s is not None and t is not None:
+                key = (s, t, f"{a['object']}|None")
+                counts[key] = counts.get(key, 0) + 1
+        G = memory.functionality_map("s")
+        assert counts == {(u, v, key): d["count"] for u, v, key, d in G.edges(keys=True, data=True)}
+        assert len({v for _, v in G.edges()}) == 2  # the two parts both receive actions

@@ -55,6 +55,7 @@ from working_memory.models import (
     Revision,
     SceneObject,
     Surface,
+    decode_trajectory,
 )
 from working_memory.models import Scene as SceneRow
 from working_memory.writer import BatchWriter, SceneRows
@@ -328,7 +329,8 @@ class WorkingMemory:
         return SceneKnowledge.from_state(
             row.name, preset, areas_state=areas_state, acceleration_state=state.get("acceleration"),
             containers=containers, edges=edges, n_actions=int(row.n_actions),
-            unassigned_actions=int(state.get("unassigned_actions", 0)))
+            unassigned_actions=int(state.get("unassigned_actions", 0)),
+            aliases=state.get("aliases"))
 
     def _cached_for(self, s: Session, row: SceneRow) -> _Cached:
         """The process's copy of the scene if it is current, else a fresh load."""
@@ -451,7 +453,7 @@ class WorkingMemory:
         action = item.record
         if action.object not in w.k.containers:
             self._register(s, w, action.object, action.class_name, action.grasp)
-        update = w.k.learn(action)
+        update = w.k.learn(action, history=lambda areas: w.history(s, areas))
         record = w.add_action(s, rec, item.index, update, item.trajectory, rec.source)
         return LearnedAction(record)
 
@@ -501,18 +503,39 @@ class WorkingMemory:
             return [{"number": r.number, "kind": r.kind, "reason": r.reason,
                      "action_id": r.action_id, "changes": r.changes} for r in rows]
 
-    def iter_actions(self, scene: str) -> Iterator[dict[str, Any]]:
-        """The scene's stored actions in the order they were learned (contract fields)."""
+    def iter_actions(self, scene: str, *, trajectories: bool = False) -> Iterator[dict[str, Any]]:
+        """The scene's stored actions in the order they were learned.
+
+        Parameters
+        ----------
+        scene : str
+        trajectories : bool
+            Also decode each action's trajectory (key ``trajectory``, a
+            :class:`Trajectory`; positions and quaternions at float32 precision,
+            times exact), e.g. to re-learn with another preset.
+
+        Yields
+        ------
+        dict
+            The contract's action fields plus ``revision``, ``n_samples``,
+            ``recording`` (source) and ``index`` (within the recording).
+        """
         with Session(self.engine) as s:
             row = self._scene_row(s, scene)
-            q = (select(Action, SceneObject.name, SceneObject.class_name)
+            q = (select(Action, SceneObject.name, SceneObject.class_name, Recording.source)
                  .join(SceneObject, Action.object_id == SceneObject.id)
+                 .join(Recording, Action.recording_id == Recording.id)
                  .where(Action.scene_id == row.id).order_by(Action.revision))
-            for a, name, cls in s.execute(q):
-                yield {"object": name, "class": cls, "t_start": a.t_start, "t_end": a.t_end,
+            for a, name, cls, source in s.execute(q):
+                out = {"object": name, "class": cls, "t_start": a.t_start, "t_end": a.t_end,
                        "start_area": a.start_area, "end_area": a.end_area, "mode": a.mode,
                        "path": a.path, "rotation": a.rotation,
                        "max_acceleration": a.max_acceleration,
                        "acceleration_class": a.acceleration_class, "pickup_speed": a.pickup_speed,
-                       "grasp": a.grasp, "revision": a.revision, "n_samples": a.n_samples}
-
+                       "grasp": a.grasp, "start_position": a.start_position,
+                       "end_position": a.end_position, "revision": a.revision,
+                       "n_samples": a.n_samples, "recording": source, "index": a.index}
+                if trajectories:
+                    t, position, orientation = decode_trajectory(a.trajectory_t, a.trajectory_pose)
+                    out["trajectory"] = Trajectory(t, position, orientation, name=name)
+                yield out

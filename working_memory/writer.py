@@ -14,11 +14,12 @@ scene has learned before.
 
 from __future__ import annotations
 
+from collections.abc import Iterator
 from dataclasses import dataclass, field, replace
 from datetime import datetime, timezone
 from typing import Any
 
-from sqlalchemy import delete, insert, select, update
+from sqlalchemy import delete, insert, or_, select, update
 from sqlalchemy.orm import Session
 
 from knowledge.action import ActionRecord
@@ -128,6 +129,45 @@ class BatchWriter:
             self.rows.objects[name] = int(i)
         return int(i)
 
+    def history(self, s: Session, areas: set[str]) -> Iterator[tuple[Any, ActionRecord]]:
+        """Earlier actions of the scene that start or end in one of ``areas``.
+
+        The :data:`knowledge.scene_knowledge.History` of this transaction: the
+        stored actions, then those of this batch not written yet. References are
+        ``("row", id)`` and ``("batch", position)``.
+        """
+        names = {v: k for k, v in self.rows.objects.items()}
+        q = (select(Action.id, Action.object_id, Action.t_start, Action.t_end, Action.start_area,
+                    Action.end_area, Action.mode, Action.path, Action.rotation,
+                    Action.max_acceleration, Action.pickup_speed, Action.grasp,
+                    Action.start_position, Action.end_position)
+             .where(Action.scene_id == self.scene.id,
+                    or_(Action.start_area.in_(sorted(areas)), Action.end_area.in_(sorted(areas))))
+             .order_by(Action.id))
+        rows = [(("row", int(r.id)), r._asdict()) for r in s.execute(q)]
+        rows += [(("batch", i), d) for i, d in enumerate(self._actions)
+                 if d["start_area"] in areas or d["end_area"] in areas]
+        for ref, d in rows:
+            yield ref, ActionRecord(
+                object=names.get(d["object_id"], str(d["object_id"])), class_name=None,
+                t_start=d["t_start"], t_end=d["t_end"], mode=d["mode"], path=d["path"],
+                rotation=bool(d["rotation"]), max_acceleration=d["max_acceleration"],
+                pickup_speed=d["pickup_speed"], start_position=tuple(d["start_position"]),
+                end_position=tuple(d["end_position"]), start_area=d["start_area"],
+                end_area=d["end_area"], grasp=d["grasp"])
+
+    def _reassign(self, s: Session, reassigned: list[tuple[Any, str, str]]) -> None:
+        """Write back the areas of earlier actions that a split moved to the new part."""
+        by_row: dict[int, dict[str, Any]] = {}
+        for (kind, i), name, area in reassigned:
+            if kind == "batch":
+                self._actions[i][name] = area
+            else:
+                by_row.setdefault(i, {"id": i})[name] = area
+        for values in by_row.values():  # few columns per row: one UPDATE each
+            s.execute(update(Action).where(Action.id == values["id"]).values(
+                **{k: v for k, v in values.items() if k != "id"}))
+
     # ---------------------------------------------------------------- updates
     def add_registration(self, s: Session, name: str, reason: str) -> int:
         """Account for a newly registered object; returns its revision."""
@@ -142,6 +182,8 @@ class BatchWriter:
         k = self.k
         record = update.record
         assert record is not None
+        if update.reassigned:
+            self._reassign(s, update.reassigned)
         for ev in update.area_events:  # structural changes: revisions of their own, first
             if ev.kind == "moved":
                 continue
@@ -286,7 +328,7 @@ class BatchWriter:
         # Scene head.
         s.execute(update(SceneRow).where(SceneRow.id == scene_id).values(
             revision=self.revision, n_actions=k.n_actions,
-            state={"areas": state, "acceleration": k.acceleration.to_dict(),
+            state={"areas": state, "acceleration": k.acceleration.to_dict(), "aliases": k.aliases,
                    "unassigned_actions": int(k.graph.graph.get("unassigned_actions", 0))}))
         s.flush()  # the recordings' progress (ORM objects)
         return self.revision
