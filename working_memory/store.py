@@ -46,7 +46,7 @@ from knowledge.revisions import map_as_of
 from knowledge.scene import Scene
 from knowledge.scene_knowledge import SceneKnowledge
 from knowledge.trajectory import Trajectory
-from working_memory.engine import StoreError, lock_scene, open_database
+from working_memory.engine import StoreError, open_database
 from working_memory.models import (
     Action,
     AreaRow,
@@ -178,14 +178,20 @@ class WorkingMemory:
 
     # ----------------------------------------------------------------- scenes
     def _scene_row(self, s: Session, name: str, *, lock: bool = False) -> SceneRow:
-        row = s.execute(select(SceneRow).where(SceneRow.name == name)).scalar_one_or_none()
+        """The scene's row; with ``lock``, locked for this transaction.
+
+        The lock is ``SELECT ... FOR UPDATE`` on PostgreSQL (writers of one
+        scene queue there); SQLite has no row locks and needs none, every
+        transaction having taken the database's write lock (``BEGIN IMMEDIATE``).
+        """
+        q = select(SceneRow).where(SceneRow.name == name)
+        if lock:
+            q = q.with_for_update().execution_options(populate_existing=True)
+        row = s.execute(q).scalar_one_or_none()
         if row is None:
             known = s.execute(select(SceneRow.name).order_by(SceneRow.name)).scalars().all()
             raise UnknownNameError(f"no scene {name!r} in the Working Memory; known: "
                                    f"{', '.join(known) or 'none'}")
-        if lock:
-            lock_scene(s, row.id)
-            s.refresh(row)
         return row
 
     def scene_names(self) -> list[str]:
