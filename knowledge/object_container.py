@@ -405,31 +405,18 @@ class ObjectContainer:
         maxima), ``prior`` (:meth:`HandlingPrior.to_dict` or ``None``),
         ``acceleration_limit`` and ``evidence``.
         """
-        frac = self.rotation_fraction
         return {
             "object": self.object,
-            "class": self.class_name,
-            "state": self.state,
-            "max_acceleration": self.max_acceleration,
-            "allow_rotation": self.allow_rotation,
-            "acceleration_classes": [
-                {"class": i + 1, "no_rotation": int(row[NO_ROTATION]), "rotation": int(row[ROTATION])}
-                for i, row in enumerate(self._table)
-            ],
+            **self.summary(),
             "max_acceleration_robust": self.max_acceleration_robust,
             "acceleration_quantile": self.acceleration_quantile,
             "max_acceleration_class": self.max_acceleration_class,
-            "rotation_fraction": None if frac is None else float(frac),
             "rotation_threshold": self.rotation_threshold,
             "rotation_count": int(self.rotation_count),
-            "n_actions": int(self.n_actions),
             "unclassified_acceleration": int(self.unclassified_acceleration),
             "grasps": {str(g): int(n) for g, n in sorted(self.grasps.items())},
-            "grasp": self.grasp,
             "acceleration_sketch": self.acceleration_sketch.to_dict(),
             "prior": None if self.prior is None else self.prior.to_dict(),
-            "acceleration_limit": self.acceleration_limit,
-            "evidence": self.evidence,
         }
 
     @classmethod

@@ -51,6 +51,18 @@ def record(i: int, start, end, mode: str = "lift") -> ActionRecord:
                         end_position=tuple(float(v) for v in end), grasp=None)
 
 
+def observed(memory: WorkingMemory, pairs) -> list[ObservedAction]:
+    """The actions of ``pairs`` as one synthetic recording of scene ``s``, ready to learn."""
+    st = memory.add_recording("s", "f" * 64, source="synthetic", format="synthetic",
+                              n_actions=len(pairs))
+    items = []
+    for i, (s, e) in enumerate(pairs):
+        t = np.linspace(i, i + 0.5, 5)
+        traj = Trajectory(t, np.linspace(s, e, 5), np.tile([0.0, 0, 0, 1], (5, 1)))
+        items.append(ObservedAction(st.id, i, record(i, s, e), traj))
+    return items
+
+
 def learn_all(pairs) -> tuple[SceneKnowledge, list]:
     k = SceneKnowledge("s", get_preset("default"))
     updates = [k.learn(record(i, s, e)) for i, (s, e) in enumerate(pairs)]
@@ -115,13 +127,7 @@ def test_structural_changes_are_stored_revisions(db_url, pairs, kind):
     pairs = pairs()
     with WorkingMemory(db_url) as memory:
         memory.create_scene(Scene(name="s"))
-        st = memory.add_recording("s", "f" * 64, source="synthetic", format="synthetic",
-                                  n_actions=len(pairs))
-        items = []
-        for i, (s, e) in enumerate(pairs):
-            t = np.linspace(i, i + 0.5, 5)
-            traj = Trajectory(t, np.linspace(s, e, 5), np.tile([0.0, 0, 0, 1], (5, 1)))
-            items.append(ObservedAction(st.id, i, record(i, s, e), traj))
+        items = observed(memory, pairs)
         for i in range(0, len(items), 7):  # transactions of 7 actions, or of 1 then 6
             memory.learn("s", items[i:i + 7] if i % 2 else items[i:i + 1])
             if i % 2 == 0:
@@ -192,13 +198,7 @@ def test_split_in_the_store_rewrites_the_moved_actions(db_url):
     pairs = split_actions()
     with WorkingMemory(db_url) as memory:
         memory.create_scene(Scene(name="s"))
-        st = memory.add_recording("s", "a" * 64, source="synthetic", format="synthetic",
-                                  n_actions=len(pairs))
-        items = []
-        for i, (s, e) in enumerate(pairs):
-            t = np.linspace(i, i + 0.5, 5)
-            traj = Trajectory(t, np.linspace(s, e, 5), np.tile([0.0, 0, 0, 1], (5, 1)))
-            items.append(ObservedAction(st.id, i, record(i, s, e), traj))
+        items = observed(memory, pairs)
         for i in range(0, len(items), 10):
             memory.learn("s", items[i:i + 10])
         k = memory.knowledge("s")
