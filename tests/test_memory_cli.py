@@ -13,6 +13,7 @@ from integration.cli import main
 from knowledge.action import ActionRecord
 from knowledge.scene import ObjectSpec, Scene
 from knowledge.trajectory import Trajectory
+from working_memory.engine import head_revision
 from working_memory.store import ObservedAction, WorkingMemory
 
 
@@ -136,11 +137,13 @@ def _scene_count(url: str) -> int:
 def test_db_commands_and_default_url(tmp_path, capsys, monkeypatch):
     url = f"sqlite:///{tmp_path / 'fresh.db'}"
     assert main(["db", "current", "--db", url, "--json"]) == 0
-    assert json.loads(capsys.readouterr().out) == {"current": None, "head": "0001"}
+    head = head_revision()
+    assert head == "0002"  # the migrations shipped: 0001 initial, 0002 action area indexes
+    assert json.loads(capsys.readouterr().out) == {"current": None, "head": head}
     assert main(["db", "upgrade", "--db", url, "--json"]) == 0
-    assert json.loads(capsys.readouterr().out) == {"before": None, "after": "0001"}
+    assert json.loads(capsys.readouterr().out) == {"before": None, "after": head}
     assert main(["db", "current", "--db", url, "--json"]) == 0
-    assert json.loads(capsys.readouterr().out)["current"] == "0001"
+    assert json.loads(capsys.readouterr().out)["current"] == head
     # Without --db: $KNOWLEDGE_DB, else ./knowledge.db
     monkeypatch.chdir(tmp_path)
     monkeypatch.setenv("KNOWLEDGE_DB", url)
@@ -151,3 +154,45 @@ def test_db_commands_and_default_url(tmp_path, capsys, monkeypatch):
     assert main(["show", "nothing"]) == 2
     capsys.readouterr()
     assert Path("knowledge.db").exists()
+
+
+def test_a_memory_made_by_an_older_schema_is_upgraded_with_its_knowledge(db_url, capsys):
+    """A database at migration 0001 holding knowledge: refused without upgrade, upgraded intact."""
+    from alembic import command
+    from sqlalchemy import inspect
+
+    from working_memory.engine import (
+        StoreError,
+        alembic_config,
+        current_revision,
+        make_engine,
+        open_database,
+        resolve_url,
+    )
+
+    engine = make_engine(resolve_url(db_url))
+    with engine.begin() as c:
+        command.upgrade(alembic_config(c), "0001")  # what an older release created
+    assert current_revision(engine) == "0001"
+    with WorkingMemory(engine=engine) as memory:  # the older release wrote some knowledge
+        memory.create_scene(Scene(name="old", objects={"cup-7": ObjectSpec("cup", "handle")}))
+        st = memory.add_recording("old", "c" * 64, source="x", format="synthetic", n_actions=3)
+        memory.learn("old", [ObservedAction(st.id, i, *_action(i, "cup-7", False, 1.0))
+                             for i in range(3)])
+    engine = make_engine(resolve_url(db_url))
+    before = WorkingMemory(engine=engine).functionality_map("old")
+    engine.dispose()
+
+    with pytest.raises(StoreError, match="knowledge db upgrade"):
+        open_database(db_url, upgrade=False)
+    assert main(["show", "old", "--db", db_url, "--format", "json"]) == 0  # opening upgrades it
+    after = json.loads(capsys.readouterr().out)
+    assert after["graph"]["actions"] == 3 == before.graph["actions"]
+    assert after["graph"]["revision"] == before.graph["revision"]
+    engine = make_engine(resolve_url(db_url))
+    try:
+        assert current_revision(engine) == head_revision()
+        names = {ix["name"] for ix in inspect(engine).get_indexes("actions")}
+        assert {"ix_actions_scene_id_start_area", "ix_actions_scene_id_end_area"} <= names
+    finally:
+        engine.dispose()

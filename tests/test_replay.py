@@ -8,6 +8,7 @@ the code under test.
 
 from __future__ import annotations
 
+import io
 import json
 import os
 import subprocess
@@ -461,3 +462,22 @@ def test_stored_trajectories_are_the_segments(tracking_logs, reference):
         np.testing.assert_array_equal(tr.t, ref.t)
         np.testing.assert_allclose(tr.position, ref.position, atol=1e-6)
         np.testing.assert_allclose(tr.orientation, ref.orientation, atol=1e-6)
+
+
+class _Terminal(io.StringIO):
+    def isatty(self) -> bool:
+        return True
+
+
+def test_progress_bar_on_a_terminal_only_without_json(tracking_logs, tmp_path, monkeypatch, capsys):
+    argv = ["replay", tracking_logs["paths"][0], "--scene", tracking_logs["scene"]]
+    term = _Terminal()
+    monkeypatch.setattr(sys, "stderr", term)
+    assert main([*argv, "--db", f"sqlite:///{tmp_path / 'a.db'}"]) == 0
+    assert "replaying into" in term.getvalue() and "#" in term.getvalue()
+    assert f"/{tracking_logs['per_object'][next(iter(tracking_logs['per_object']))]}" in term.getvalue()
+    term = _Terminal()
+    monkeypatch.setattr(sys, "stderr", term)
+    assert main([*argv, "--db", f"sqlite:///{tmp_path / 'b.db'}", "--json"]) == 0
+    assert "replaying into" not in term.getvalue()
+    capsys.readouterr()

@@ -206,6 +206,8 @@ class Action(Base):
     __table_args__ = (
         UniqueConstraint("recording_id", "index"),
         Index(None, "scene_id", "object_id"),
+        Index(None, "scene_id", "start_area"),  # migration 0002: a split reads an area's actions
+        Index(None, "scene_id", "end_area"),
     )
 
     id: Mapped[int] = mapped_column(primary_key=True)
