@@ -481,3 +481,17 @@ def test_progress_bar_on_a_terminal_only_without_json(tracking_logs, tmp_path, m
     assert main([*argv, "--db", f"sqlite:///{tmp_path / 'b.db'}", "--json"]) == 0
     assert "replaying into" not in term.getvalue()
     capsys.readouterr()
+
+
+def test_a_scene_keeps_its_preset(tracking_logs, reference, tmp_path, capsys):
+    import shutil
+
+    db = tmp_path / "m.db"
+    shutil.copy(reference["url"][len("sqlite:///"):], db)
+    url = f"sqlite:///{db}"
+    before = _dump(url)
+    code, lines, err = run(["replay", tracking_logs["paths"][0], "--scene", tracking_logs["scene"],
+                            "--db", url, "--preset", "paper-tracking", "--json"], capsys)
+    assert code == 2 and lines == []
+    assert "preset 'default'" in err and "--preset default" in err
+    assert _dump(url) == before
