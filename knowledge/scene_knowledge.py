@@ -48,6 +48,7 @@ from knowledge.handling_prior import HandlingPrior
 from knowledge.object_container import ObjectContainer
 from knowledge.online_areas import AreaEvent, OnlineLocationAreas
 from knowledge.presets import Preset
+from knowledge.revisions import area_summary, edge_summary
 
 logger = logging.getLogger(__name__)
 
@@ -62,6 +63,28 @@ EdgeId = tuple[str, str, str]
 History = Callable[[set[str]], Iterable[tuple[Any, ActionRecord]]]
 
 
+@dataclass(frozen=True)
+class StructuralChange:
+    """One structural change of the Location Areas, with the state it left.
+
+    Attributes
+    ----------
+    event : AreaEvent
+        ``created``, ``fused`` or ``split``.
+    changes : dict
+        A revision change record (:mod:`knowledge.revisions`) of what the
+        change touched, taken right when it happened: the areas' after-state
+        (``None`` for a retired area) and the edges it relabelled or recounted.
+    after_action : bool
+        It happened after the action was counted (a fusion by connection
+        properties), so its revision follows the action's.
+    """
+
+    event: AreaEvent
+    changes: dict[str, Any]
+    after_action: bool = False
+
+
 @dataclass
 class KnowledgeUpdate:
     """What one learned action (or one registration) changed.
@@ -73,6 +96,8 @@ class KnowledgeUpdate:
         set (``None`` for a registration).
     area_events : list of AreaEvent
         Structural and metric changes of Location Areas, in the order they happened.
+    structural : list of StructuralChange
+        The structural ones (areas created, fused, split) with their change records.
     areas_changed : set of str
         Active areas whose state changed (created, moved, fused into, split).
     areas_retired : dict of str to str
@@ -92,6 +117,7 @@ class KnowledgeUpdate:
 
     record: ActionRecord | None = None
     area_events: list[AreaEvent] = field(default_factory=list)
+    structural: list[StructuralChange] = field(default_factory=list)
     areas_changed: set[str] = field(default_factory=set)
     areas_retired: dict[str, str] = field(default_factory=dict)
     edges_changed: set[EdgeId] = field(default_factory=set)
@@ -238,29 +264,52 @@ class SceneKnowledge:
             near |= {t.id for t in touched}
             signatures = area_signatures(self.graph, near)
             events = self.areas.fuse_by_signature({a: signatures[a] for a in near if a in signatures})
-            self._apply_area_events(events, update, history)
+            self._apply_area_events(events, update, history, after_action=True)
             if update.areas_retired:
                 record = replace(record, start_area=self.current_area(record.start_area),
                                  end_area=self.current_area(record.end_area))
         update.record = record
-        update.edges_changed -= update.edges_removed
+        touched_edges = update.edges_changed | update.edges_removed
+        update.edges_changed = {e for e in touched_edges if self.graph.has_edge(*e)}
+        update.edges_removed = touched_edges - update.edges_changed
         return update
 
+    def _areas_state(self, *ids: str | None) -> dict[str, Any]:
+        return {i: area_summary(self.areas.area(i)) for i in ids
+                if i is not None and self.areas.has_area(i)}
+
+    def _edges_state(self, edges: Iterable[EdgeId]) -> list[dict[str, Any]]:
+        out = []
+        for e in sorted(set(edges)):
+            if self.graph.has_edge(*e):
+                out.append(edge_summary(*e, self.graph.edges[e]))
+            else:
+                out.append({"source": e[0], "target": e[1], "key": e[2], "removed": True})
+        return out
+
     def _apply_area_events(self, events: Iterable[AreaEvent], update: KnowledgeUpdate,
-                           history: History | None) -> None:
+                           history: History | None, *, after_action: bool = False) -> None:
         for ev in events:
             update.area_events.append(ev)
             if ev.kind == "fused":
                 kept, retired = ev.area, ev.other
-                add_area(self.graph, self.areas.area(kept))
+                if self.areas.has_area(kept):  # else fused on into another, later in this step
+                    add_area(self.graph, self.areas.area(kept))
+                touched: list[EdgeId] = []
                 if retired in self.graph:
+                    if kept not in self.graph:  # never shown as a node: take over the retired one's
+                        self.graph.add_node(kept, **{**self.graph.nodes[retired], "id": kept})
                     removed, changed = relabel_area(self.graph, retired, kept)
+                    touched = [*removed, *changed]
                     update.edges_removed |= set(removed)
                     update.edges_changed |= set(changed)
                 update.areas_retired[retired] = kept
                 self.aliases[retired] = kept
                 update.areas_changed.discard(retired)
                 update.areas_changed.add(kept)
+                update.structural.append(StructuralChange(
+                    ev, {"areas": {retired: None, **self._areas_state(kept)},
+                         "edges": self._edges_state(touched)}, after_action))
                 logger.info("scene %s: Location Area %s fused into %s", self.scene, retired, kept)
                 continue
             ids = [ev.area] + ([ev.other] if ev.kind == "split" and ev.other else [])
@@ -269,15 +318,25 @@ class SceneKnowledge:
                     continue
                 add_area(self.graph, self.areas.area(i))
                 update.areas_changed.add(i)
-            if ev.kind == "split":
+            if ev.kind == "created" and self.areas.has_area(ev.area):
+                update.structural.append(StructuralChange(
+                    ev, {"areas": self._areas_state(ev.area)}, after_action))
+            elif ev.kind == "split":
                 logger.info("scene %s: Location Area %s split off %s", self.scene, ev.area, ev.other)
+                touched = []
                 if history is not None and self.areas.has_area(ev.area) \
                         and self.areas.has_area(ev.other):
-                    self._divide_connections(ev.area, ev.other, history, update)
+                    touched = self._divide_connections(ev.area, ev.other, history, update)
+                update.structural.append(StructuralChange(
+                    ev, {"areas": self._areas_state(ev.area, ev.other),
+                         "edges": self._edges_state(touched)}, after_action))
 
     def _divide_connections(self, kept: str, new: str, history: History,
-                            update: KnowledgeUpdate) -> None:
-        """Recount the connections of a split area from the earlier actions that touch it."""
+                            update: KnowledgeUpdate) -> list[EdgeId]:
+        """Recount the connections of a split area from the earlier actions that touch it.
+
+        Returns the edges removed or recounted.
+        """
         names = {kept} | {a for a in self.aliases if self.current_area(a) == kept}
         G = self.graph
         old = [(u, v, k) for u, v, k in G.edges(keys=True) if kept in (u, v) or new in (u, v)]
@@ -303,11 +362,11 @@ class SceneKnowledge:
             if s is None or t is None or s not in G or t not in G:
                 continue
             recounted.add(count_in_edge(G, replace(a, start_area=s, end_area=t)))
-        update.edges_removed |= set(old) - recounted
-        update.edges_changed -= set(old) - recounted
+        update.edges_removed |= set(old)
         update.edges_changed |= recounted
         logger.info("scene %s: recounted %d connection(s) of %s and %s after the split",
                     self.scene, len(recounted), kept, new)
+        return sorted(set(old) | recounted)
 
     # ---------------------------------------------------------------- export
     def functionality_map(self, revision: int | None = None) -> nx.MultiDiGraph:

@@ -25,7 +25,7 @@ from sqlalchemy.orm import Session
 from knowledge.action import ActionRecord
 from knowledge.functionality_map import jsonable
 from knowledge.revisions import area_summary, edge_summary, object_summary
-from knowledge.scene_knowledge import EdgeId, KnowledgeUpdate, SceneKnowledge
+from knowledge.scene_knowledge import EdgeId, KnowledgeUpdate, SceneKnowledge, StructuralChange
 from knowledge.trajectory import Trajectory
 from working_memory.models import (
     Action,
@@ -168,6 +168,27 @@ class BatchWriter:
             s.execute(update(Action).where(Action.id == values["id"]).values(
                 **{k: v for k, v in values.items() if k != "id"}))
 
+    def _known_area(self, label: str) -> bool:
+        """Whether the area has a row or a revision (an area that lived within one step has neither)."""
+        return label in self.rows.areas or label in self._area_last
+
+    def _add_structural(self, change: StructuralChange, record: ActionRecord) -> None:
+        ev = change.event
+        if ev.kind == "fused":
+            known = self._known_area(ev.other)
+            reason = f"{ev.other} and {ev.area} came together"
+        else:
+            reason = (f"an end of the action on {record.object!r} at t={record.t_start:.3f} s "
+                      f"is in no known Location Area" if ev.kind == "created"
+                      else f"the points of {ev.area} form two places")
+        kind = {"created": "area_created", "fused": "area_fused", "split": "area_split"}[ev.kind]
+        number = self._revise(kind, reason, change.changes)
+        for a, state in change.changes.get("areas", {}).items():
+            if state is not None:
+                self._area_created.setdefault(a, number)
+        if ev.kind == "fused" and known:
+            self._retired[ev.other] = (ev.area, number)
+
     # ---------------------------------------------------------------- updates
     def add_registration(self, s: Session, name: str, reason: str) -> int:
         """Account for a newly registered object; returns its revision."""
@@ -184,29 +205,12 @@ class BatchWriter:
         assert record is not None
         if update.reassigned:
             self._reassign(s, update.reassigned)
-        for ev in update.area_events:  # structural changes: revisions of their own, first
-            if ev.kind == "moved":
-                continue
-            if ev.kind == "fused":
-                areas = {ev.other: None}
-                kept = _alive(ev.area, update)
-                areas[kept] = area_summary(k.areas.area(kept))
-                reason = f"{ev.other} and {ev.area} came together"
-            else:
-                areas = {a: area_summary(k.areas.area(a)) for a in (ev.area, ev.other)
-                         if a is not None and k.areas.has_area(a)}
-                reason = (f"an end of the action on {record.object!r} at t={record.t_start:.3f} s "
-                          f"is in no known Location Area" if ev.kind == "created"
-                          else f"the points of {ev.area} form two places")
-            kind = {"created": "area_created", "fused": "area_fused", "split": "area_split"}[ev.kind]
-            number = self._revise(kind, reason, {"areas": areas})
-            for a in areas:
-                self._area_created.setdefault(a, number)
-            if ev.kind == "fused":
-                self._retired[ev.other] = (_alive(ev.area, update), number)
+        for change in update.structural:  # structural changes: revisions of their own
+            if not change.after_action:
+                self._add_structural(change, record)
         areas_after = {a: area_summary(k.areas.area(a)) for a in sorted(update.areas_changed)
                        if a not in update.areas_retired and k.areas.has_area(a)}
-        areas_after.update({a: None for a in update.areas_retired})
+        areas_after.update({a: None for a in update.areas_retired if self._known_area(a)})
         edges = [{"source": s_, "target": t_, "key": key, "removed": True}
                  for s_, t_, key in sorted(update.edges_removed)]
         edges += [edge_summary(s_, t_, key, k.edge_data((s_, t_, key)))
@@ -232,6 +236,9 @@ class BatchWriter:
         number = self._revise(
             "action", f"action on {record.object!r} from {record.start_area} to {record.end_area} "
                       f"({source}, action {index})", changes, action_pos=len(self._actions) - 1)
+        for change in update.structural:
+            if change.after_action:
+                self._add_structural(change, record)
         self._areas |= set(areas_after)
         self._edges |= update.edges_changed
         self._edges -= update.edges_removed
@@ -277,7 +284,7 @@ class BatchWriter:
                           "retired_revision": None, "merged_into": None}
             else:
                 values = {"active": False, "retired_revision": retired[1],
-                          "merged_into": _final(retired[0], self._retired)}
+                          "merged_into": k.current_area(label)}
             if label in rows.areas:
                 updates.append({"id": rows.areas[label], **values})
             else:
@@ -333,19 +340,3 @@ class BatchWriter:
         s.flush()  # the recordings' progress (ORM objects)
         return self.revision
 
-
-def _alive(area: str, update: KnowledgeUpdate) -> str:
-    """The id ``area`` goes by after the update's fusions."""
-    seen: set[str] = set()
-    while area in update.areas_retired and area not in seen:
-        seen.add(area)
-        area = update.areas_retired[area]
-    return area
-
-
-def _final(area: str, retired: dict[str, tuple[str, int]]) -> str:
-    seen: set[str] = set()
-    while area in retired and area not in seen:
-        seen.add(area)
-        area = retired[area][0]
-    return area
