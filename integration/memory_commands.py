@@ -46,25 +46,36 @@ def check_scene_classes(scene: Scene, atlas, source: str) -> None:
                                  source=source)
 
 
-def _open_memory(args):
+def _open_memory(args, *, create: bool = True):
     from atlas import default_atlas
     from working_memory.store import WorkingMemory
 
-    return WorkingMemory(args.db, atlas=default_atlas())
+    return WorkingMemory(args.db, atlas=default_atlas(), create=create)
 
 
 def replay(args: argparse.Namespace) -> int:
     """``knowledge replay``: learn recordings into a scene's Working Memory."""
+    from atlas import default_atlas
     from integration.commands import _load_scene, _rotation_model
-    from integration.replay import replay as run_replay
+    from integration.replay import learn_planned, plan_recordings
+    from working_memory.engine import database_exists
 
     if args.batch < 1:
         raise CommandError(f"--batch must be >= 1, got {args.batch}")
     preset = get_preset(args.preset)
     scene = _load_scene(args.scene)
+    check_scene_classes(scene, default_atlas(), args.scene)
     model = _rotation_model(args, preset)
-    with _open_memory(args) as memory:
-        check_scene_classes(scene, memory.atlas, args.scene)
+    # Read and check every recording before the database is created or written.
+    known = _open_memory(args) if database_exists(args.db) else None
+    try:
+        planned, complete = plan_recordings(args.recordings, scene, preset, model, known,
+                                            strict=args.strict)
+    except BaseException:
+        if known is not None:
+            known.close()
+        raise
+    with known if known is not None else _open_memory(args) as memory:
         bar = Progress(1, f"replaying into {scene.name}", enabled=not args.json)
 
         def progress(done: int, total: int) -> None:
@@ -77,8 +88,8 @@ def replay(args: argparse.Namespace) -> int:
                 sys.stdout.flush()
 
         with bar:
-            summary = run_replay(args.recordings, scene, preset, model, memory, strict=args.strict,
-                                 batch_size=args.batch, on_learned=learned, on_progress=progress)
+            summary = learn_planned(planned, complete, scene, preset, memory, batch_size=args.batch,
+                                    on_learned=learned, on_progress=progress)
         if args.json:
             return 0
         rows = [(a.record.object, f"{a.record.t_start:.2f}", a.record.start_area or "unknown",
@@ -128,8 +139,13 @@ def print_knowledge(G: nx.MultiDiGraph) -> None:
                         "rot yes/no"], rows, title="Functionality Map: connections"))
 
 
-def write_map(G: nx.MultiDiGraph, fmt: str, output: str | None, *, title: str) -> Path | None:
-    """Write the map as ``fmt`` to ``output`` (stdout when ``None``; PNG needs a file)."""
+def write_map(G: nx.MultiDiGraph, fmt: str, output: str | None, *, title: str,
+              as_json: bool = False) -> Path | None:
+    """Write the map as ``fmt`` to ``output`` (stdout when ``None``; PNG needs a file).
+
+    With ``as_json`` a GraphML or DOT text bound for stdout is wrapped in one
+    JSON object (``scene``, ``revision``, ``format``, ``content``).
+    """
     from integration.drawing import draw_functionality_map
     from knowledge.functionality_map import to_dot, to_graphml_graph, to_node_link
 
@@ -152,13 +168,17 @@ def write_map(G: nx.MultiDiGraph, fmt: str, output: str | None, *, title: str) -
         except OSError as exc:
             raise CommandError(f"{output}: cannot write: {exc.strerror or exc}") from None
         return Path(output)
-    sys.stdout.write(text)
+    if as_json and fmt != "json":  # --json: nothing but JSON on stdout
+        _emit({"scene": G.graph.get("scene"), "revision": G.graph.get("revision"), "format": fmt,
+               "content": text})
+    else:
+        sys.stdout.write(text)
     return None
 
 
 def show(args: argparse.Namespace) -> int:
     """``knowledge show``: a scene's Functionality Map and Object Containers."""
-    with _open_memory(args) as memory:
+    with _open_memory(args, create=False) as memory:
         G = memory.functionality_map(args.scene, revision=args.revision)
     fmt = args.format or ("json" if args.json or args.output else None)
     if fmt is None:
@@ -166,7 +186,8 @@ def show(args: argparse.Namespace) -> int:
               f"{G.graph.get('actions', 0)} actions, preset {G.graph.get('preset')}\n")
         print_knowledge(G)
         return 0
-    path = write_map(G, fmt, args.output, title=f"{args.scene} (revision {G.graph.get('revision')})")
+    path = write_map(G, fmt, args.output, title=f"{args.scene} (revision {G.graph.get('revision')})",
+                     as_json=args.json)
     if path is not None:
         if args.json:
             _emit({"scene": args.scene, "revision": G.graph.get("revision"), "format": fmt,

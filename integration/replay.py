@@ -112,9 +112,11 @@ def _format_of(path: Path) -> str:
 
 
 def plan_recordings(paths: Sequence[str], scene: Scene, preset: Preset,
-                    rotation_model: RotationClassifier, memory: WorkingMemory, *,
+                    rotation_model: RotationClassifier, memory: WorkingMemory | None, *,
                     strict: bool = False) -> tuple[list[PlannedRecording], list[str]]:
     """Read, segment and classify the recordings the scene does not hold completely.
+
+    ``memory`` ``None`` (no database yet) holds nothing.
 
     Returns
     -------
@@ -138,7 +140,7 @@ def plan_recordings(paths: Sequence[str], scene: Scene, preset: Preset,
             logger.warning("%s has the same content as %s: replayed once", path, seen[digest])
             continue
         seen[digest] = path
-        status = memory.recording(scene.name, digest)
+        status = memory.recording(scene.name, digest) if memory is not None else None
         if status is not None and status.complete:
             logger.info("%s is already in the memory of scene %s: nothing to add", path, scene.name)
             complete.append(path)
@@ -199,6 +201,21 @@ def replay(paths: Sequence[str], scene: Scene, preset: Preset, rotation_model: R
     if batch_size < 1:
         raise ValueError(f"batch_size must be >= 1, got {batch_size}")
     planned, complete = plan_recordings(paths, scene, preset, rotation_model, memory, strict=strict)
+    return learn_planned(planned, complete, scene, preset, memory, batch_size=batch_size,
+                         on_learned=on_learned, on_progress=on_progress)
+
+
+def learn_planned(planned: Sequence[PlannedRecording], complete: Sequence[str], scene: Scene,
+                  preset: Preset, memory: WorkingMemory, *, batch_size: int = 1,
+                  on_learned: Callable[[LearnedAction], None] | None = None,
+                  on_progress: Callable[[int, int], None] | None = None) -> ReplaySummary:
+    """The writing half of :func:`replay`: register the planned recordings, feed their actions.
+
+    Parameters are those of :func:`replay`; ``planned`` and ``complete`` come
+    from :func:`plan_recordings`.
+    """
+    if batch_size < 1:
+        raise ValueError(f"batch_size must be >= 1, got {batch_size}")
     memory.create_scene(scene, preset.name)  # only once every recording has been read
     summary = ReplaySummary(already_in_memory=list(complete))
     todo: list[ObservedAction] = []

@@ -151,9 +151,17 @@ def test_db_commands_and_default_url(tmp_path, capsys, monkeypatch):
     assert "no scene 'nothing'" in capsys.readouterr().err
     assert not Path("knowledge.db").exists()
     monkeypatch.delenv("KNOWLEDGE_DB")
-    assert main(["show", "nothing"]) == 2
-    capsys.readouterr()
-    assert Path("knowledge.db").exists()
+    assert main(["show", "nothing"]) == 2  # reading a memory that is not there creates none
+    err = capsys.readouterr().err
+    assert "no Working Memory at sqlite:///knowledge.db" in err and len(err.splitlines()) == 1
+    assert not Path("knowledge.db").exists()
+    log = tmp_path / "bad.csv"
+    log.write_text("t,object,x,y,z,qx,qy,qz,qw\n", encoding="utf-8")
+    scene = tmp_path / "scene.yaml"
+    scene.write_text("scene: s\n", encoding="utf-8")
+    assert main(["replay", str(log), "--scene", str(scene)]) == 2  # bad input: no memory made
+    assert "bad.csv" in capsys.readouterr().err
+    assert not Path("knowledge.db").exists()
 
 
 def test_a_memory_made_by_an_older_schema_is_upgraded_with_its_knowledge(db_url, capsys):
@@ -196,3 +204,29 @@ def test_a_memory_made_by_an_older_schema_is_upgraded_with_its_knowledge(db_url,
         assert {"ix_actions_scene_id_start_area", "ix_actions_scene_id_end_area"} <= names
     finally:
         engine.dispose()
+
+
+def test_readers_do_not_wait_for_a_writer_on_sqlite(tmp_path):
+    """While another connection holds the write lock, the memory still answers reads."""
+    from sqlalchemy import text
+
+    from working_memory.engine import StoreError, make_engine
+
+    url = f"sqlite:///{tmp_path / 'm.db'}"
+    with WorkingMemory(url) as memory:
+        memory.create_scene(Scene(name="s", objects={"cup-7": ObjectSpec("cup", "handle")}))
+    impatient = make_engine(url, busy_timeout_s=0.2)
+    holder = make_engine(url)
+    try:
+        with holder.connect() as c:
+            tx = c.begin()  # BEGIN IMMEDIATE: a writer in the middle of a long batch
+            c.execute(text("UPDATE scenes SET n_actions = n_actions"))
+            memory = WorkingMemory(engine=impatient)
+            assert memory.scene_info("s")["objects"] == 1
+            assert memory.functionality_map("s").graph["objects"]["cup-7"]["class"] == "cup"
+            with pytest.raises(StoreError, match="lock"):  # a write must wait, and gives up
+                memory.create_scene(Scene(name="t"))
+            tx.rollback()
+    finally:
+        impatient.dispose()
+        holder.dispose()

@@ -221,6 +221,11 @@ def test_show_exports_every_format(tracking_logs, reference, tmp_path, capsys):
     code = main(["show", scene, "--db", url])  # tables
     out = capsys.readouterr().out
     assert code == 0 and "Object Containers" in out and "LA1" in out
+    for fmt in ("dot", "graphml"):  # --json: the text comes wrapped in one JSON object
+        code, lines, err = run(["show", scene, "--db", url, "--format", fmt, "--json"], capsys)
+        assert code == 0 and len(lines) == 1, err
+        assert lines[0]["format"] == fmt and lines[0]["scene"] == scene
+        assert lines[0]["content"] == (tmp_path / f"map.{fmt}").read_text(encoding="utf-8")
     code, _, err = run(["show", "no-such-scene", "--db", url], capsys)
     assert code == 2 and "no scene 'no-such-scene'" in err and scene in err
     code, _, err = run(["show", scene, "--db", url, "--format", "png"], capsys)

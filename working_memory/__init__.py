@@ -32,7 +32,9 @@ rolls back (leaving no rows) when an exception leaves it::
         ...
 
 On SQLite every transaction begins with ``BEGIN IMMEDIATE`` (writers queue for
-up to 30 s instead of deadlocking) and every commit is durable.
+up to 30 s instead of deadlocking) and every commit is durable; sessions on
+:func:`reading` (the same engine with the :data:`READ_ONLY_OPTION`) begin
+deferred and never wait for a writer.
 
 Storage rules
 -------------
@@ -45,6 +47,7 @@ raises :class:`StoreError`.
 from working_memory.engine import (
     DEFAULT_URL,
     ENV_VAR,
+    READ_ONLY_OPTION,
     StoreError,
     alembic_config,
     current_revision,
@@ -52,6 +55,7 @@ from working_memory.engine import (
     lock_scene,
     make_engine,
     open_database,
+    reading,
     resolve_url,
     upgrade_database,
 )
@@ -75,6 +79,7 @@ __all__ = [
     "DEFAULT_URL",
     "ENV_VAR",
     "NAMING_CONVENTION",
+    "READ_ONLY_OPTION",
     "Action",
     "AreaRow",
     "Base",
@@ -94,6 +99,7 @@ __all__ = [
     "lock_scene",
     "make_engine",
     "open_database",
+    "reading",
     "resolve_url",
     "upgrade_database",
 ]

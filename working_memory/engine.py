@@ -142,6 +142,33 @@ def _first_line(exc: BaseException) -> str:
 # ------------------------------------------------------------------------ engines
 
 
+#: Execution option of an engine or connection that only reads: on SQLite its
+#: transactions begin deferred instead of taking the write lock
+#: (``engine.execution_options(**{READ_ONLY_OPTION: True})``, see :func:`reading`).
+READ_ONLY_OPTION = "knowledge_read_only"
+
+
+def database_exists(url: str | None) -> bool:
+    """Whether the database exists: for a SQLite file, whether the file does.
+
+    Server databases (PostgreSQL) are taken to exist; connecting tells.
+    """
+    u = make_url(resolve_url(url))
+    if u.get_backend_name() != "sqlite" or u.database in (None, "", ":memory:"):
+        return True
+    return Path(u.database).exists()
+
+
+def reading(engine: Engine) -> Engine:
+    """The same engine (same pool) for sessions that only read.
+
+    On SQLite, their transactions begin with a plain ``BEGIN``: a WAL reader
+    sees the last committed state and never waits for a writer. Elsewhere it
+    changes nothing.
+    """
+    return engine.execution_options(**{READ_ONLY_OPTION: True})
+
+
 def make_engine(url: str, *, busy_timeout_s: float = 30.0) -> Engine:
     """Make a configured SQLAlchemy engine (no schema check; see :func:`open_database`).
 
@@ -220,8 +247,12 @@ def _make_sqlite_engine(url: URL, *, busy_timeout_s: float) -> Engine:
 
     @event.listens_for(engine, "begin")
     def _begin_immediate(conn: Connection) -> None:
-        # Take the write lock up front: no lock-upgrade deadlock between writers.
-        conn.exec_driver_sql("BEGIN IMMEDIATE")
+        # Take the write lock up front: no lock-upgrade deadlock between writers. A reading
+        # connection (READ_ONLY option) begins deferred: in WAL mode it never waits for writers.
+        if conn.get_execution_options().get(READ_ONLY_OPTION):
+            conn.exec_driver_sql("BEGIN")
+        else:
+            conn.exec_driver_sql("BEGIN IMMEDIATE")
 
     return engine
 

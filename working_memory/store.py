@@ -46,7 +46,7 @@ from knowledge.revisions import map_as_of
 from knowledge.scene import Scene
 from knowledge.scene_knowledge import SceneKnowledge
 from knowledge.trajectory import Trajectory
-from working_memory.engine import StoreError, open_database
+from working_memory.engine import StoreError, database_exists, open_database, reading, resolve_url
 from working_memory.models import (
     Action,
     AreaRow,
@@ -129,11 +129,12 @@ class LearnedAction:
 
 @dataclass
 class _Cached:
-    """A scene's knowledge and row keys as of head revision ``revision``."""
+    """A scene's knowledge and row keys as of head revision ``revision`` of scene row ``scene_id``."""
 
     knowledge: SceneKnowledge
     rows: SceneRows
     revision: int
+    scene_id: int
 
 
 def _now() -> datetime:
@@ -152,6 +153,10 @@ class WorkingMemory:
         plus ``$KNOWLEDGE_ATLAS_PATH``).
     upgrade : bool
         Upgrade an older database schema on opening (else fail saying how).
+    create : bool
+        Create the database when it does not exist. ``False`` makes a missing
+        SQLite file an error (for commands that only read: a mistyped ``--db``
+        must not leave an empty memory behind).
 
     Examples
     --------
@@ -161,8 +166,12 @@ class WorkingMemory:
     """
 
     def __init__(self, url: str | None = None, *, atlas: Atlas | None = None, upgrade: bool = True,
-                 engine: Engine | None = None):
+                 create: bool = True, engine: Engine | None = None):
+        if engine is None and not create and not database_exists(url):
+            raise StoreError(f"no Working Memory at {resolve_url(url)}: nothing has been learned "
+                             f"there (check --db or $KNOWLEDGE_DB)")
         self.engine = engine if engine is not None else open_database(url, upgrade=upgrade)
+        self._reader = reading(self.engine)  # sessions that only read never wait for writers
         self.atlas = atlas if atlas is not None else default_atlas()
         self._cache: dict[str, _Cached] = {}
 
@@ -196,7 +205,7 @@ class WorkingMemory:
 
     def scene_names(self) -> list[str]:
         """Names of the scenes in memory, sorted."""
-        with Session(self.engine) as s:
+        with Session(self._reader) as s:
             return list(s.execute(select(SceneRow.name).order_by(SceneRow.name)).scalars())
 
     def create_scene(self, scene: Scene, preset: str = "default") -> dict[str, Any]:
@@ -248,14 +257,14 @@ class WorkingMemory:
         return self.scene_info(scene.name)
 
     def _registered_names(self, scene: str) -> set[str]:
-        with Session(self.engine) as s:
+        with Session(self._reader) as s:
             row = self._scene_row(s, scene)
             return set(s.execute(select(SceneObject.name).where(SceneObject.scene_id == row.id))
                        .scalars())
 
     def scene_info(self, name: str) -> dict[str, Any]:
         """``name``, ``preset``, ``revision``, ``actions``, ``objects``, ``areas``, ``recordings``."""
-        with Session(self.engine) as s:
+        with Session(self._reader) as s:
             row = self._scene_row(s, name)
             n_obj = s.scalar(select(func.count()).select_from(SceneObject)
                              .where(SceneObject.scene_id == row.id))
@@ -278,7 +287,7 @@ class WorkingMemory:
 
         ``None`` also when the scene does not exist yet.
         """
-        with Session(self.engine) as s:
+        with Session(self._reader) as s:
             row = s.execute(select(SceneRow).where(SceneRow.name == scene)).scalar_one_or_none()
             if row is None:
                 return None
@@ -341,16 +350,16 @@ class WorkingMemory:
     def _cached_for(self, s: Session, row: SceneRow) -> _Cached:
         """The process's copy of the scene if it is current, else a fresh load."""
         cached = self._cache.pop(row.name, None)
-        if cached is not None and cached.revision == row.revision:
+        if cached is not None and cached.revision == row.revision and cached.scene_id == row.id:
             return cached
         if cached is not None:
             logger.debug("scene %s moved from revision %d to %d meanwhile: reloading",
                          row.name, cached.revision, row.revision)
-        return _Cached(self._load(s, row), SceneRows.load(s, row.id), int(row.revision))
+        return _Cached(self._load(s, row), SceneRows.load(s, row.id), int(row.revision), int(row.id))
 
     def knowledge(self, scene: str) -> SceneKnowledge:
         """The scene's knowledge as stored now (a fresh, detached copy)."""
-        with Session(self.engine) as s:
+        with Session(self._reader) as s:
             return self._load(s, self._scene_row(s, scene))
 
     def _prior(self, class_name: str | None, grasp: str | None) -> HandlingPrior | None:
@@ -365,6 +374,8 @@ class WorkingMemory:
         try:
             return cls.prior(None, grasp)
         except UnknownNameError:  # a grasp the Atlas does not know for the class
+            logger.warning("grasp %r is not a grasp of Atlas class %r: its priors use the class's "
+                           "first grasp", grasp, class_name)
             return cls.prior(None)
 
     def _transaction(self, scene: str, work) -> Any:
@@ -482,7 +493,7 @@ class WorkingMemory:
         ConfigurationError
             A revision outside ``0 .. head``.
         """
-        with Session(self.engine) as s:
+        with Session(self._reader) as s:
             row = self._scene_row(s, scene)
             head = int(row.revision)
             if revision is None:
@@ -501,7 +512,7 @@ class WorkingMemory:
 
     def revisions(self, scene: str, *, since: int = 0) -> list[dict[str, Any]]:
         """The scene's revisions after ``since``: ``number``, ``kind``, ``reason``, ``action_id``, ``changes``."""
-        with Session(self.engine) as s:
+        with Session(self._reader) as s:
             row = self._scene_row(s, scene)
             rows = s.execute(select(Revision).where(Revision.scene_id == row.id,
                                                     Revision.number > since)
@@ -526,7 +537,7 @@ class WorkingMemory:
             The contract's action fields plus ``revision``, ``n_samples``,
             ``recording`` (source) and ``index`` (within the recording).
         """
-        with Session(self.engine) as s:
+        with Session(self._reader) as s:
             row = self._scene_row(s, scene)
             q = (select(Action, SceneObject.name, SceneObject.class_name, Recording.source)
                  .join(SceneObject, Action.object_id == SceneObject.id)
