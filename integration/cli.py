@@ -106,7 +106,9 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("replay", help="feed recordings into a scene's Working Memory (stateful)")
     p.add_argument("recordings", nargs="+", metavar="RECORDING", help="CSV logs or ROS bags")
     p.add_argument("--scene", metavar="FILE", required=True, help="scene file (YAML)")
-    p.add_argument("--preset", default="default", help="default | paper-tracking | paper-vision")
+    p.add_argument("--preset", default=None,
+                   help="default | paper-tracking | paper-vision (default: the scene's own, "
+                        "else default)")
     p.add_argument("--rotation-model", metavar="FILE", help="rotation model JSON (default: packaged)")
     p.add_argument("--strict", action="store_true", help="reject a recording with any bad record")
     p.add_argument("--batch", type=int, default=1, metavar="N",

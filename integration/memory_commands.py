@@ -62,13 +62,18 @@ def replay(args: argparse.Namespace) -> int:
 
     if args.batch < 1:
         raise CommandError(f"--batch must be >= 1, got {args.batch}")
-    preset = get_preset(args.preset)
     scene = _load_scene(args.scene)
     check_scene_classes(scene, default_atlas(), args.scene)
-    model = _rotation_model(args, preset)
     # Read and check every recording before the database is created or written.
     known = _open_memory(args) if database_exists(args.db) else None
     try:
+        preset_name = args.preset
+        if preset_name is None:  # an existing scene goes on with its own preset
+            preset_name = "default"
+            if known is not None and scene.name in known.scene_names():
+                preset_name = known.scene_info(scene.name)["preset"]
+        preset = get_preset(preset_name)
+        model = _rotation_model(args, preset)
         planned, complete = plan_recordings(args.recordings, scene, preset, model, known,
                                             strict=args.strict)
     except BaseException:

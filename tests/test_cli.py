@@ -633,7 +633,7 @@ def test_console_script_bad_input(tmp_path):
 def test_console_script_help(tmp_path):
     proc = _script("--help", cwd=tmp_path)
     assert proc.returncode == 0
-    for command in ("analyze", "evaluate", "demo", "train-rotation"):
+    for command in ("analyze", "evaluate", "demo", "train-rotation", "replay", "show", "atlas", "db"):
         assert command in proc.stdout
 
 

@@ -500,3 +500,19 @@ def test_a_scene_keeps_its_preset(tracking_logs, reference, tmp_path, capsys):
     assert code == 2 and lines == []
     assert "preset 'default'" in err and "--preset default" in err
     assert _dump(url) == before
+
+
+def test_an_existing_scene_goes_on_with_its_own_preset(tracking_logs, tmp_path, capsys):
+    url = f"sqlite:///{tmp_path / 'm.db'}"
+    first, second = tracking_logs["paths"][:2]
+    code, lines, err = run(["replay", first, "--scene", tracking_logs["scene"], "--db", url,
+                            "--preset", "paper-tracking", "--json"], capsys)
+    assert code == 0 and lines, err
+    code, lines, err = run(["replay", second, "--scene", tracking_logs["scene"], "--db", url,
+                            "--json"], capsys)  # no --preset: the scene's own
+    assert code == 0 and lines, err
+    memory = WorkingMemory(url)
+    try:
+        assert memory.scene_info(tracking_logs["scene_name"])["preset"] == "paper-tracking"
+    finally:
+        memory.close()
