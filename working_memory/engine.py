@@ -21,6 +21,7 @@ from __future__ import annotations
 import logging
 import os
 import re
+import time
 from pathlib import Path
 from typing import Any
 
@@ -450,13 +451,32 @@ def open_database(url: str | None = None, *, upgrade: bool = True) -> Engine:
     transaction-level advisory lock, on SQLite under ``BEGIN IMMEDIATE``, so
     processes opening a new database at the same moment create the schema once.
     """
-    engine = make_engine(resolve_url(url))
-    try:
-        _bring_to_head(engine, upgrade=upgrade)
-    except BaseException:
-        engine.dispose()
-        raise
-    return engine
+    resolved = resolve_url(url)
+    for attempt in range(_OPEN_ATTEMPTS):
+        engine = make_engine(resolved)
+        try:
+            _bring_to_head(engine, upgrade=upgrade)
+            return engine
+        except (StoreError, sa_exc.OperationalError) as exc:
+            engine.dispose()
+            # A brand-new SQLite file that several processes open at once can report
+            # "database is locked" without waiting (while one of them switches it to WAL);
+            # the schema check is idempotent, so try again after a short, jittered pause.
+            if engine.dialect.name != "sqlite" or "locked" not in str(exc) \
+                    or attempt == _OPEN_ATTEMPTS - 1:
+                raise
+            delay = 0.05 * (2 ** attempt) * (1.0 + (os.getpid() % 11) / 11)  # jitter by process
+            logger.info("SQLite database %s was locked while opening; retrying in %.2f s",
+                        resolved, delay)
+            time.sleep(delay)
+        except BaseException:
+            engine.dispose()
+            raise
+    raise AssertionError("unreachable")  # pragma: no cover
+
+
+#: How often :func:`open_database` tries a SQLite database that reports itself locked.
+_OPEN_ATTEMPTS = 5
 
 
 def upgrade_database(url: str | None = None) -> tuple[str | None, str]:
