@@ -19,6 +19,19 @@ returns a :class:`KnowledgeUpdate` naming exactly what changed, so that a store
 writes only those rows: the cost of an action does not grow with the number of
 earlier actions. Everything here is bounded in size by the scene's map, not by
 its history, and serialises to plain JSON.
+
+Location Areas change structure as evidence grows; each change comes with the
+state it left (:class:`StructuralChange`), for a revision of its own:
+
+* **created** -- an end of the action lies in no known area;
+* **fused** -- two areas came together, or are close and share their
+  connection properties; the retired id's edges are folded into the kept
+  area's and :attr:`SceneKnowledge.aliases` remembers where it went;
+* **split** -- an area's recent points form two places. The one step that
+  looks back: given the earlier actions of the area (a :data:`History`, which
+  the Working Memory answers from its action rows), its connections are
+  recounted, each end going to the part it lies in, and the actions whose end
+  moved to the new part are reported (``KnowledgeUpdate.reassigned``).
 """
 
 from __future__ import annotations
