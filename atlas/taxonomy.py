@@ -12,6 +12,11 @@ Taxonomy of Human Grasp Types", IEEE Transactions on Human-Machine Systems
 
 Names are the taxonomy's, lower case, words joined by ``_`` (``"Sphere 4
 Finger"`` -> ``sphere_4_finger``); ``number`` is the grasp's number in the paper.
+
+Two public transcriptions of the taxonomy's table disagree on two entries; this
+table takes VF2 ``"2-5"`` for ``extension_type`` (the other says ``"2-4"``) and
+an adducted thumb for ``lateral_tripod`` (the other: abducted). Check them
+against Fig. 4 of Feix et al. before relying on those two attributes.
 """
 
 from __future__ import annotations
