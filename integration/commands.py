@@ -242,15 +242,9 @@ def demo(args: argparse.Namespace) -> int:
     url = resolve_url(args.db)
     model = RotationClassifier.load_packaged(preset.rotation_model)
     with WorkingMemory(url, atlas=default_atlas()) as memory:
-        bar = Progress(1, f"replaying into {scene.name}", enabled=not args.json)
-
-        def progress(done: int, total: int) -> None:
-            bar.total = max(1, total)
-            bar.update(done - bar.done)
-
-        with bar:
+        with Progress(1, f"replaying into {scene.name}", enabled=not args.json) as bar:
             summary = replay([str(p) for p in paths], scene, preset, model, memory,
-                             on_progress=progress)
+                             on_progress=bar.set)
         G = memory.functionality_map(scene.name)
         info = memory.scene_info(scene.name)
     stem = f"functionality-map-{scene.name}"

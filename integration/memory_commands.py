@@ -83,10 +83,6 @@ def replay(args: argparse.Namespace) -> int:
     with known if known is not None else _open_memory(args) as memory:
         bar = Progress(1, f"replaying into {scene.name}", enabled=not args.json)
 
-        def progress(done: int, total: int) -> None:
-            bar.total = max(1, total)
-            bar.update(done - bar.done)
-
         def learned(a) -> None:
             if args.json:
                 _emit(a.record.to_json_dict())
@@ -94,7 +90,7 @@ def replay(args: argparse.Namespace) -> int:
 
         with bar:
             summary = learn_planned(planned, complete, scene, preset, memory, batch_size=args.batch,
-                                    on_learned=learned, on_progress=progress)
+                                    on_learned=learned, on_progress=bar.set)
         if args.json:
             return 0
         rows = [(a.record.object, f"{a.record.t_start:.2f}", a.record.start_area or "unknown",

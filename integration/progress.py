@@ -50,6 +50,11 @@ class Progress:
             )
             self.stream.flush()
 
+    def set(self, done: int, total: int) -> None:
+        """Show ``done`` of ``total`` steps (a callback for work that reports its own progress)."""
+        self.total = max(1, int(total))
+        self.update(int(done) - self.done)
+
     def close(self) -> None:
         """End the bar's line."""
         if self.enabled:

@@ -225,9 +225,7 @@ def count_in_edge(G: nx.MultiDiGraph, action: ActionRecord) -> tuple[str, str, s
     e["path"][action.path] += 1
     e["rotation"]["true" if action.rotation else "false"] += 1
     e["kind"][action_kind(action)] += 1
-    n = e["count"]
-    e["relevance"] = {prop: {v: e[prop][v] / n for v in values}
-                      for prop, values in PROPERTIES.items()}
+    e["relevance"] = relevance_of(e)
     ps = e["pickup_speed"]  # Welford's update
     x = float(action.pickup_speed)
     ps["n"] += 1
@@ -241,15 +239,24 @@ def count_in_edge(G: nx.MultiDiGraph, action: ActionRecord) -> tuple[str, str, s
 
 
 
+def relevance_of(edge: Mapping[str, Any]) -> dict[str, dict[str, float]]:
+    """The paper's connection relevance of one edge: each value's count over the edge's ``count``.
+
+    Returns ``{"mode": {"lift": p, "push": p}, "path": ..., "rotation": ..., "kind": ...}``
+    (all 0 for an edge without actions).
+    """
+    n = edge["count"]
+    return {prop: {v: (edge[prop].get(v, 0) / n if n else 0.0) for v in values}
+            for prop, values in PROPERTIES.items()}
+
+
 def _merge_edge_data(a: dict[str, Any], b: Mapping[str, Any]) -> None:
     """Add edge ``b``'s counts and pick-up speed statistics into edge ``a`` (in place)."""
     a["count"] += int(b["count"])
     for prop in PROPERTIES:
         for v in a[prop]:
             a[prop][v] += int(b[prop].get(v, 0))
-    n = a["count"]
-    a["relevance"] = {prop: {v: (a[prop][v] / n if n else 0.0) for v in values}
-                      for prop, values in PROPERTIES.items()}
+    a["relevance"] = relevance_of(a)
     pa, pb = a["pickup_speed"], b["pickup_speed"]
     na, nb = pa["n"], pb["n"]
     if nb:

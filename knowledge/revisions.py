@@ -22,7 +22,7 @@ from typing import Any
 
 import networkx as nx
 
-from knowledge.functionality_map import PROPERTIES, new_functionality_map
+from knowledge.functionality_map import PROPERTIES, new_functionality_map, relevance_of
 from knowledge.location_areas import LocationArea
 from knowledge.object_container import ObjectContainer
 
@@ -57,12 +57,6 @@ def object_summary(container: ObjectContainer) -> dict[str, Any]:
     return container.summary()
 
 
-def _relevance(edge: Mapping[str, Any]) -> dict[str, dict[str, float]]:
-    n = edge["count"]
-    return {prop: {v: (edge[prop].get(v, 0) / n if n else 0.0) for v in values}
-            for prop, values in PROPERTIES.items()}
-
-
 def apply_changes(G: nx.MultiDiGraph, changes: Mapping[str, Any]) -> None:
     """Apply one revision's change record to a map in place.
 
@@ -87,7 +81,7 @@ def apply_changes(G: nx.MultiDiGraph, changes: Mapping[str, Any]) -> None:
                 G.remove_edge(s, t, k)
             continue
         data = {name: v for name, v in e.items() if name != "key"}
-        data["relevance"] = _relevance(e)
+        data["relevance"] = relevance_of(e)
         if G.has_edge(s, t, k):
             G.edges[s, t, k].update(data)
         else:

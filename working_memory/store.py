@@ -471,7 +471,7 @@ class WorkingMemory:
         if action.object not in w.k.containers:
             self._register(s, w, action.object, action.class_name, action.grasp)
         update = w.k.learn(action, history=lambda areas: w.history(s, areas))
-        record = w.add_action(s, rec, item.index, update, item.trajectory, rec.source)
+        record = w.add_action(s, rec, item.index, update, item.trajectory)
         return LearnedAction(record)
 
     # ---------------------------------------------------------------- reading

@@ -198,7 +198,7 @@ class BatchWriter:
         return number
 
     def add_action(self, s: Session, recording: Recording, index: int, update: KnowledgeUpdate,
-                   trajectory: Trajectory, source: str) -> ActionRecord:
+                   trajectory: Trajectory) -> ActionRecord:
         """Account for one learned action; returns its record with ``revision`` set."""
         k = self.k
         record = update.record
@@ -235,7 +235,7 @@ class BatchWriter:
             "revision": self.revision + 1})
         number = self._revise(
             "action", f"action on {record.object!r} from {record.start_area} to {record.end_area} "
-                      f"({source}, action {index})", changes, action_pos=len(self._actions) - 1)
+                      f"({recording.source}, action {index})", changes, action_pos=len(self._actions) - 1)
         for change in update.structural:
             if change.after_action:
                 self._add_structural(change, record)
