@@ -24,9 +24,9 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from atlas.taxonomy import GRASP_TAXONOMY, GRASP_TYPES, GraspType
-from knowledge.action import MODES
 from knowledge.errors import UnknownNameError
-from knowledge.handling_prior import HandlingPrior
+from knowledge.maps.handling_prior import HandlingPrior
+from knowledge.records.action import MODES
 
 #: Keys of one class entry.
 CLASS_KEYS = ("parent", "abstract", "description", "mass_kg", "center_of_mass_m", "fragile",

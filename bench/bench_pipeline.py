@@ -23,16 +23,16 @@ import time
 import numpy as np
 
 from integration.demonstrations import continuous_log
-from knowledge.acceleration import AccelerationClasses
-from knowledge.analysis import location_area_points, rotation_sequences
-from knowledge.extraction import extract_features
-from knowledge.location_areas import LocationAreaModel
-from knowledge.presets import get_preset
-from knowledge.rotation import RotationClassifier
-from knowledge.scene import Scene
-from knowledge.segment import Segment
-from knowledge.segmentation import segment_by_grasp_flag, segment_recording
-from knowledge.trajectory import Trajectory
+from knowledge.acceleration_classes.batch import AccelerationClasses
+from knowledge.areas.batch import LocationAreaModel
+from knowledge.pipeline.analysis import location_area_points, rotation_sequences
+from knowledge.pipeline.extraction import extract_features
+from knowledge.pipeline.presets import get_preset
+from knowledge.records.scene import Scene
+from knowledge.records.segment import Segment
+from knowledge.rotation.classifier import RotationClassifier
+from knowledge.segmentation.segmenters import segment_by_grasp_flag, segment_recording
+from knowledge.trajectories.trajectory import Trajectory
 
 
 def cpu_time(fn, repeat: int) -> float:
@@ -110,7 +110,7 @@ def main() -> None:
     p = np.c_[0.6 * prof, 0.1 * np.sin(np.pi * s), 0.8 + 0.1 * np.sin(np.pi * s)] + rng.normal(0, 3e-4, (600, 3))
     q = np.tile([0, 0, 0, 1.0], (600, 1))
     tr = Trajectory(t, p, q, name="cup")
-    from knowledge.recording import TrackedBody
+    from knowledge.trajectories.recording import TrackedBody
 
     body = TrackedBody("cup", tr, (t >= 1.0) & (t <= 11.0))
 

@@ -69,9 +69,9 @@ from sqlalchemy import (
 )
 from sqlalchemy.engine import make_url
 
-from knowledge.action import ActionRecord
-from knowledge.scene import ObjectSpec, Scene, Surface
-from knowledge.trajectory import Trajectory
+from knowledge.records.action import ActionRecord
+from knowledge.records.scene import ObjectSpec, Scene, Surface
+from knowledge.trajectories.trajectory import Trajectory
 from working_memory.engine import make_engine, resolve_url
 from working_memory.models import encode_trajectory
 from working_memory.store import ObservedAction, WorkingMemory
@@ -483,8 +483,8 @@ def end_to_end(folder: Path, batches: Sequence[int], seed: int) -> EndToEnd:
     from integration.commands import write_protocol_recordings
     from integration.experiment import PROTOCOLS, protocol_scene
     from integration.replay import plan_recordings, replay
-    from knowledge.presets import get_preset
-    from knowledge.rotation import RotationClassifier
+    from knowledge.pipeline.presets import get_preset
+    from knowledge.rotation.classifier import RotationClassifier
 
     protocol = PROTOCOLS["tracking"](seed)
     scene = protocol_scene(protocol)

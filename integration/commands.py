@@ -15,19 +15,19 @@ from integration.cli import CommandError
 from integration.progress import Progress
 from integration.scene_file import load_scene
 from integration.tables import format_table, pct
-from knowledge.analysis import (
+from knowledge.errors import ConfigurationError, RecordingError
+from knowledge.pipeline.analysis import (
     Analysis,
     analyze_segments,
     rotation_sequences,
     train_rotation_classifier,
 )
-from knowledge.errors import ConfigurationError, RecordingError
-from knowledge.evaluation import PAPER_TABLE_III, EvaluationResult
-from knowledge.extraction import extract_features
-from knowledge.presets import get_preset
-from knowledge.rotation import RotationClassifier
-from knowledge.scene import Scene
-from knowledge.segmentation import segment_recording
+from knowledge.pipeline.evaluation import PAPER_TABLE_III, EvaluationResult
+from knowledge.pipeline.extraction import extract_features
+from knowledge.pipeline.presets import get_preset
+from knowledge.records.scene import Scene
+from knowledge.rotation.classifier import RotationClassifier
+from knowledge.segmentation.segmenters import segment_recording
 
 logger = logging.getLogger(__name__)
 
@@ -91,7 +91,7 @@ def _segments(recordings, scene: Scene, preset):
 def export_map(analysis: Analysis, out_dir: Path, stem: str) -> list[Path]:
     """Write the Functionality Map as node-link JSON, GraphML, DOT and PNG; return the paths."""
     from integration.drawing import draw_functionality_map
-    from knowledge.functionality_map import to_dot, to_node_link, write_graphml
+    from knowledge.maps.functionality_map import to_dot, to_node_link, write_graphml
 
     out_dir = _output_dir(out_dir, "the Functionality Map")
     g = analysis.graph
@@ -186,8 +186,8 @@ def evaluate(args: argparse.Namespace) -> int:
 def write_protocol_recordings(protocol, out_dir: Path) -> list[Path]:
     """One CSV log per object of a protocol, its demonstrations one after another in time."""
     from integration.readers.csv_log import write_csv_log
-    from knowledge.recording import Recording, TrackedBody
-    from knowledge.trajectory import Trajectory
+    from knowledge.trajectories.recording import Recording, TrackedBody
+    from knowledge.trajectories.trajectory import Trajectory
 
     by_object: dict[str, list] = {}
     for d in protocol.demonstrations:

@@ -29,7 +29,7 @@ from matplotlib.lines import Line2D
 from matplotlib.patches import Circle, FancyArrowPatch
 
 from knowledge.errors import UnknownNameError
-from knowledge.functionality_map import KIND_COLORS, connection_kind, object_names
+from knowledge.maps.functionality_map import KIND_COLORS, connection_kind, object_names
 
 logger = logging.getLogger(__name__)
 
@@ -137,7 +137,7 @@ def draw_functionality_map(G: nx.MultiDiGraph, path: str | PathLike, *, object: 
     Parameters
     ----------
     G : networkx.MultiDiGraph
-        A map from :mod:`knowledge.functionality_map`.
+        A map from :mod:`knowledge.maps.functionality_map`.
     path : str or PathLike
         Output PNG file.
     object : str, optional

@@ -2,7 +2,7 @@
 
 Turns a :class:`~integration.demonstrations.Protocol` into labelled actions
 (each demonstration cut at its true grasp and release, as the paper's
-sequences were) and runs :func:`knowledge.evaluation.leave_one_out`.
+sequences were) and runs :func:`knowledge.pipeline.evaluation.leave_one_out`.
 """
 
 from __future__ import annotations
@@ -12,11 +12,11 @@ from collections.abc import Callable
 import numpy as np
 
 from integration.demonstrations import Demonstration, Protocol, tracking_protocol, vision_protocol
-from knowledge.evaluation import EvaluationResult, LabelledAction, leave_one_out
-from knowledge.extraction import extract_features
-from knowledge.presets import Preset
-from knowledge.scene import ObjectSpec, Scene
-from knowledge.segment import Segment
+from knowledge.pipeline.evaluation import EvaluationResult, LabelledAction, leave_one_out
+from knowledge.pipeline.extraction import extract_features
+from knowledge.pipeline.presets import Preset
+from knowledge.records.scene import ObjectSpec, Scene
+from knowledge.records.segment import Segment
 
 PROTOCOLS: dict[str, Callable[[int], Protocol]] = {
     "tracking": tracking_protocol,

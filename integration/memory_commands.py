@@ -19,8 +19,8 @@ from integration.cli import CommandError
 from integration.progress import Progress
 from integration.tables import format_table
 from knowledge.errors import RecordingError
-from knowledge.presets import get_preset
-from knowledge.scene import Scene
+from knowledge.pipeline.presets import get_preset
+from knowledge.records.scene import Scene
 
 logger = logging.getLogger(__name__)
 
@@ -148,7 +148,7 @@ def write_map(G: nx.MultiDiGraph, fmt: str, output: str | None, *, title: str,
     JSON object (``scene``, ``revision``, ``format``, ``content``).
     """
     from integration.drawing import draw_functionality_map
-    from knowledge.functionality_map import to_dot, to_graphml_graph, to_node_link
+    from knowledge.maps.functionality_map import to_dot, to_graphml_graph, to_node_link
 
     if fmt == "png":
         if not output:

@@ -25,13 +25,13 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from integration.readers import read_recording
-from knowledge.analysis import classify_actions
 from knowledge.errors import RecordingError
-from knowledge.extraction import extract_features
-from knowledge.presets import Preset
-from knowledge.rotation import RotationClassifier
-from knowledge.scene import Scene
-from knowledge.segmentation import segment_recording
+from knowledge.pipeline.analysis import classify_actions
+from knowledge.pipeline.extraction import extract_features
+from knowledge.pipeline.presets import Preset
+from knowledge.records.scene import Scene
+from knowledge.rotation.classifier import RotationClassifier
+from knowledge.segmentation.segmenters import segment_recording
 from working_memory.store import LearnedAction, ObservedAction, WorkingMemory
 
 logger = logging.getLogger(__name__)

@@ -1,4 +1,4 @@
-"""Reading the YAML scene file of ``interfaces.md`` into a :class:`knowledge.scene.Scene`.
+"""Reading the YAML scene file of ``interfaces.md`` into a :class:`knowledge.records.scene.Scene`.
 
 Errors name the file, the line and the key path (``surfaces[0].normal``) and say
 what was expected. Only safe YAML loading is used.
@@ -12,7 +12,7 @@ from typing import Any
 import yaml
 
 from knowledge.errors import ConfigurationError, RecordingError
-from knowledge.scene import ObjectSpec, Scene, Surface
+from knowledge.records.scene import ObjectSpec, Scene, Surface
 
 _TOP_KEYS = {"scene", "gravity", "surfaces", "objects", "hands"}
 _SURFACE_KEYS = {"name", "center", "normal", "size"}

@@ -13,10 +13,10 @@ from knowledge.errors import (
     TrajectoryError,
     UnknownNameError,
 )
-from knowledge.recording import Recording, RecordingIssue, TrackedBody
-from knowledge.scene import ObjectSpec, Scene, Surface
-from knowledge.segment import Segment
-from knowledge.trajectory import Trajectory, check_trajectory
+from knowledge.records.scene import ObjectSpec, Scene, Surface
+from knowledge.records.segment import Segment
+from knowledge.trajectories.recording import Recording, RecordingIssue, TrackedBody
+from knowledge.trajectories.trajectory import Trajectory, check_trajectory
 
 __all__ = [
     "ConfigurationError",

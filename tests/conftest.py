@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from knowledge.trajectory import Trajectory
+from knowledge.trajectories.trajectory import Trajectory
 
 
 def min_jerk(s: np.ndarray) -> np.ndarray:

@@ -7,8 +7,8 @@ import json
 import numpy as np
 import pytest
 
-from knowledge.acceleration import AccelerationClasses
-from knowledge.acceleration_sketch import LogHistogram, StreamingAccelerationClasses
+from knowledge.acceleration_classes.batch import AccelerationClasses
+from knowledge.acceleration_classes.streaming import LogHistogram, StreamingAccelerationClasses
 from knowledge.errors import ConfigurationError, NotFittedError
 
 

@@ -22,7 +22,7 @@ from atlas import (
 )
 from integration.atlas_check import check_atlas_files, run_atlas_check, summary
 from knowledge.errors import ConfigurationError, KnowledgeError, UnknownNameError
-from knowledge.handling_prior import HandlingPrior
+from knowledge.maps.handling_prior import HandlingPrior
 
 PAPER_CLASSES = ("milk_carton", "spoon", "cup", "vase")
 

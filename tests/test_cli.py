@@ -24,8 +24,8 @@ import pytest
 from integration.cli import main
 from integration.demonstrations import continuous_log, continuous_log_scene, tracking_protocol
 from integration.readers.csv_log import write_csv_log
-from knowledge.recording import Recording, TrackedBody
-from knowledge.trajectory import Trajectory
+from knowledge.trajectories.recording import Recording, TrackedBody
+from knowledge.trajectories.trajectory import Trajectory
 
 SEED = 0
 N_OBJECTS = 3
@@ -555,7 +555,7 @@ def test_train_rotation_on_labelled_recordings(capsys, labelled):
     doc = json.loads(model.read_text(encoding="utf-8"))
     assert {"format", "version", "params", "codebook", "models"} <= set(doc)
     assert set(doc["models"]) == {"rotation", "no_rotation"}
-    from knowledge.rotation import RotationClassifier
+    from knowledge.rotation.classifier import RotationClassifier
 
     RotationClassifier.load(model)  # a valid model file
 

@@ -8,8 +8,8 @@ import pytest
 from integration.readers import read_recording
 from integration.readers.csv_log import read_csv_log, write_csv_log
 from knowledge.errors import RecordingError
-from knowledge.recording import Recording, TrackedBody
-from knowledge.trajectory import Trajectory
+from knowledge.trajectories.recording import Recording, TrackedBody
+from knowledge.trajectories.trajectory import Trajectory
 
 HEADER = "t,object,x,y,z,qx,qy,qz,qw"
 S = 0.7071067811865476  # sin(45 deg) = cos(45 deg)

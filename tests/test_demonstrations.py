@@ -17,7 +17,7 @@ from integration.demonstrations import (
     vision_protocol,
 )
 from knowledge.errors import ConfigurationError
-from knowledge.quaternion import inverse_rotate, multiply
+from knowledge.trajectories.quaternion import inverse_rotate, multiply
 
 UP = np.array([0.0, 0.0, 1.0])
 

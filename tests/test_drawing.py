@@ -7,10 +7,10 @@ import numpy as np
 import pytest
 
 from integration.drawing import draw_functionality_map
-from knowledge.action import ActionRecord
+from knowledge.areas.batch import LocationArea
 from knowledge.errors import UnknownNameError
-from knowledge.functionality_map import build_functionality_map, new_functionality_map
-from knowledge.location_areas import LocationArea
+from knowledge.maps.functionality_map import build_functionality_map, new_functionality_map
+from knowledge.records.action import ActionRecord
 
 AREAS = [
     LocationArea("LA1", np.array([0.0, 0.0, 0.75]), 0.03, np.eye(3) * 1e-4, 8),

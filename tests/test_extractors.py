@@ -3,13 +3,14 @@
 import numpy as np
 import pytest
 
-from knowledge.acceleration import AccelerationClasses, AccelerationParams, max_acceleration
+from knowledge.acceleration_classes.batch import AccelerationClasses
 from knowledge.errors import NotFittedError
-from knowledge.path_shape import PathParams, classify_path, window_starts
-from knowledge.pickup import PickupParams, pickup_speed
-from knowledge.scene import Surface
-from knowledge.segment import Segment
-from knowledge.support import SupportParams, classify_support, find_support, noise_sigma
+from knowledge.features.acceleration import AccelerationParams, max_acceleration
+from knowledge.features.path_shape import PathParams, classify_path, window_starts
+from knowledge.features.pickup import PickupParams, pickup_speed
+from knowledge.features.support import SupportParams, classify_support, find_support, noise_sigma
+from knowledge.records.scene import Surface
+from knowledge.records.segment import Segment
 from tests.conftest import make_trajectory, min_jerk
 
 RATE = 50.0

@@ -7,13 +7,13 @@ import math
 import numpy as np
 import pytest
 
-from knowledge import quaternion as quat
-from knowledge.orientation_features import gravity_tilt_features
-from knowledge.rotation import RotationClassifier
-from knowledge.segmentation import SegmentationParams, _run_excursions, _Smoothed
+from knowledge.features.orientation import gravity_tilt_features
+from knowledge.features.support import rest_bounds
+from knowledge.rotation.classifier import RotationClassifier
+from knowledge.segmentation.segmenters import SegmentationParams, _run_excursions, _Smoothed
 from knowledge.statistics import median, quantile_nearest
-from knowledge.support import rest_bounds
-from knowledge.trajectory import Trajectory
+from knowledge.trajectories import quaternion as quat
+from knowledge.trajectories.trajectory import Trajectory
 
 
 @pytest.fixture(scope="module")

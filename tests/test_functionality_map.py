@@ -9,9 +9,9 @@ import networkx as nx
 import numpy as np
 import pytest
 
-from knowledge.action import ActionRecord
+from knowledge.areas.batch import LocationArea
 from knowledge.errors import ConfigurationError, UnknownNameError
-from knowledge.functionality_map import (
+from knowledge.maps.functionality_map import (
     add_action,
     build_functionality_map,
     connection_kind,
@@ -25,8 +25,8 @@ from knowledge.functionality_map import (
     to_node_link,
     write_graphml,
 )
-from knowledge.location_areas import LocationArea
-from knowledge.object_container import ObjectContainer
+from knowledge.maps.object_container import ObjectContainer
+from knowledge.records.action import ActionRecord
 
 AREAS = [
     LocationArea("LA1", np.array([0.0, 0.0, 0.75]), 0.03, np.eye(3) * 1e-4, 8),

@@ -5,9 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from knowledge.action import ActionRecord
-from knowledge.errors import ConfigurationError, NotFittedError, TrajectoryError, UnknownNameError
-from knowledge.location_areas import (
+from knowledge.areas.batch import (
     LocationArea,
     LocationAreaModel,
     action_points,
@@ -15,6 +13,8 @@ from knowledge.location_areas import (
     connection_signature,
     learn_location_areas,
 )
+from knowledge.errors import ConfigurationError, NotFittedError, TrajectoryError, UnknownNameError
+from knowledge.records.action import ActionRecord
 
 CENTERS = np.array([[0.0, 0.0, 0.75], [0.6, 0.0, 0.75], [0.3, 0.5, 0.90]])
 

@@ -10,9 +10,9 @@ import pytest
 
 from atlas import load_atlas
 from integration.cli import main
-from knowledge.action import ActionRecord
-from knowledge.scene import ObjectSpec, Scene
-from knowledge.trajectory import Trajectory
+from knowledge.records.action import ActionRecord
+from knowledge.records.scene import ObjectSpec, Scene
+from knowledge.trajectories.trajectory import Trajectory
 from working_memory.engine import head_revision
 from working_memory.store import ObservedAction, WorkingMemory
 

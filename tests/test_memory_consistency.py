@@ -22,9 +22,9 @@ from collections import Counter
 import numpy as np
 import pytest
 
-from knowledge.action import ActionRecord
-from knowledge.scene import Scene
-from knowledge.trajectory import Trajectory
+from knowledge.records.action import ActionRecord
+from knowledge.records.scene import Scene
+from knowledge.trajectories.trajectory import Trajectory
 from working_memory.store import ObservedAction, WorkingMemory
 
 

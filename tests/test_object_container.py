@@ -7,10 +7,10 @@ import json
 import numpy as np
 import pytest
 
-from knowledge.action import ActionRecord
 from knowledge.errors import ConfigurationError
-from knowledge.handling_prior import HandlingPrior
-from knowledge.object_container import ObjectContainer, build_containers
+from knowledge.maps.handling_prior import HandlingPrior
+from knowledge.maps.object_container import ObjectContainer, build_containers
+from knowledge.records.action import ActionRecord
 
 
 def act(acc_class, rotation, acc=1.0, obj="milk", cls="carton", grasp=None):

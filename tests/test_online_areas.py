@@ -7,9 +7,9 @@ import json
 import numpy as np
 import pytest
 
+from knowledge.areas.batch import LocationAreaModel
+from knowledge.areas.online import AreaEvent, OnlineLocationAreas
 from knowledge.errors import ConfigurationError, TrajectoryError, UnknownNameError
-from knowledge.location_areas import LocationAreaModel
-from knowledge.online_areas import AreaEvent, OnlineLocationAreas
 
 PLACES = np.array([[0.0, 0.0, 0.8], [0.5, 0.0, 0.8], [0.0, 0.5, 0.8]])
 

@@ -7,15 +7,15 @@ import math
 import numpy as np
 import pytest
 
-from knowledge import quaternion as quat
 from knowledge.errors import ConfigurationError, NotFittedError, TrajectoryError
-from knowledge.orientation_features import (
+from knowledge.features.orientation import (
     PerObjectAngleScale,
     axis_angle_features,
     gravity_tilt_features,
     window_bounds,
 )
-from knowledge.trajectory import Trajectory
+from knowledge.trajectories import quaternion as quat
+from knowledge.trajectories.trajectory import Trajectory
 
 RATE_HZ = 50.0
 

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from integration.cli import main
-from knowledge.rotation import RotationClassifier
+from knowledge.rotation.classifier import RotationClassifier
 
 
 @pytest.mark.parametrize("preset", ["default", "paper-vision"])

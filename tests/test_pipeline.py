@@ -26,13 +26,13 @@ from integration.demonstrations import (
     vision_protocol,
 )
 from integration.experiment import labelled_actions
-from knowledge.action import ActionRecord
-from knowledge.analysis import Analysis, analyze_segments
-from knowledge.evaluation import leave_one_out
-from knowledge.extraction import extract_features
-from knowledge.presets import get_preset
-from knowledge.rotation import RotationClassifier
-from knowledge.segmentation import segment_recording
+from knowledge.pipeline.analysis import Analysis, analyze_segments
+from knowledge.pipeline.evaluation import leave_one_out
+from knowledge.pipeline.extraction import extract_features
+from knowledge.pipeline.presets import get_preset
+from knowledge.records.action import ActionRecord
+from knowledge.rotation.classifier import RotationClassifier
+from knowledge.segmentation.segmenters import segment_recording
 
 SEEDS = (0, 1)
 N_OBJECTS = 4

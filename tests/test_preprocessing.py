@@ -2,7 +2,7 @@ import numpy as np
 import pytest
 
 from knowledge.errors import ConfigurationError
-from knowledge.preprocessing import (
+from knowledge.features.preprocessing import (
     PreprocessingParams,
     drop_repeated_samples,
     moving_average,

@@ -107,7 +107,7 @@ def reference(tracking_logs, tmp_path_factory):
     memory = WorkingMemory(url)
     G = memory.functionality_map(tracking_logs["scene_name"])
     memory.close()
-    from knowledge.functionality_map import to_node_link
+    from knowledge.maps.functionality_map import to_node_link
     del write_map
     return {"url": url, "map": to_node_link(G)}
 
@@ -251,8 +251,8 @@ def _dump(url: str) -> dict:
 def test_a_failing_action_leaves_the_store_as_it_was(db_url, tracking_logs):
     from integration.commands import _load_scene
     from integration.replay import plan_recordings
-    from knowledge.presets import get_preset
-    from knowledge.rotation import RotationClassifier
+    from knowledge.pipeline.presets import get_preset
+    from knowledge.rotation.classifier import RotationClassifier
 
     scene = _load_scene(tracking_logs["scene"])
     preset = get_preset("default")
@@ -312,8 +312,8 @@ def test_interrupted_replay_resumes(tracking_logs, reference, tmp_path, capsys):
     """Half of the actions learned (by the Python API), then the CLI finishes the job."""
     from integration.commands import _load_scene
     from integration.replay import plan_recordings
-    from knowledge.presets import get_preset
-    from knowledge.rotation import RotationClassifier
+    from knowledge.pipeline.presets import get_preset
+    from knowledge.rotation.classifier import RotationClassifier
 
     url = f"sqlite:///{tmp_path / 'm.db'}"
     scene = _load_scene(tracking_logs["scene"])
@@ -448,8 +448,8 @@ def test_stored_trajectories_are_the_segments(tracking_logs, reference):
     """The actions keep their trajectories (for re-learning): as segmented, at float32 precision."""
     from integration.commands import _load_scene
     from integration.readers import read_recording
-    from knowledge.presets import get_preset
-    from knowledge.segmentation import segment_recording
+    from knowledge.pipeline.presets import get_preset
+    from knowledge.segmentation.segmenters import segment_recording
 
     scene = _load_scene(tracking_logs["scene"])
     path = tracking_logs["paths"][0]

@@ -10,11 +10,11 @@ import pytest
 from hmmlearn.hmm import CategoricalHMM
 from sklearn.base import clone
 
-from knowledge import quaternion as quat
 from knowledge.errors import ConfigurationError, NotFittedError, TrajectoryError
-from knowledge.orientation_features import gravity_tilt_features
-from knowledge.rotation import RotationClassifier, halton_points
-from knowledge.trajectory import Trajectory
+from knowledge.features.orientation import gravity_tilt_features
+from knowledge.rotation.classifier import RotationClassifier, halton_points
+from knowledge.trajectories import quaternion as quat
+from knowledge.trajectories.trajectory import Trajectory
 
 RATE_HZ = 50.0
 

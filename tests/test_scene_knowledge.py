@@ -14,12 +14,12 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from knowledge.action import ActionRecord
-from knowledge.functionality_map import area_signatures, relabel_area, to_node_link
-from knowledge.presets import get_preset
-from knowledge.scene import Scene
-from knowledge.scene_knowledge import SceneKnowledge
-from knowledge.trajectory import Trajectory
+from knowledge.maps.functionality_map import area_signatures, relabel_area, to_node_link
+from knowledge.maps.scene_knowledge import SceneKnowledge
+from knowledge.pipeline.presets import get_preset
+from knowledge.records.action import ActionRecord
+from knowledge.records.scene import Scene
+from knowledge.trajectories.trajectory import Trajectory
 from tests.test_online_areas import split_sequence
 from working_memory.store import ObservedAction, WorkingMemory
 

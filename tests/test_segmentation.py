@@ -1,4 +1,4 @@
-"""Tests of knowledge.segmentation on synthetic rest / min-jerk transport / rest logs."""
+"""Tests of knowledge.segmentation.segmenters on synthetic rest / min-jerk transport / rest logs."""
 
 from __future__ import annotations
 
@@ -6,16 +6,16 @@ import numpy as np
 import pytest
 
 from knowledge.errors import ConfigurationError, RecordingError
-from knowledge.recording import Recording, TrackedBody
-from knowledge.scene import ObjectSpec, Scene
-from knowledge.segmentation import (
+from knowledge.records.scene import ObjectSpec, Scene
+from knowledge.segmentation.segmenters import (
     SegmentationParams,
     segment_by_grasp_flag,
     segment_by_hands,
     segment_by_motion,
     segment_recording,
 )
-from knowledge.trajectory import Trajectory
+from knowledge.trajectories.recording import Recording, TrackedBody
+from knowledge.trajectories.trajectory import Trajectory
 
 P0 = np.array([0.4, -0.2, 0.75])  # a resting place on a table, metres
 # (rate Hz, position noise per axis m, start / end tolerance s)

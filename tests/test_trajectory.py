@@ -2,7 +2,13 @@ import numpy as np
 import pytest
 
 from knowledge import KnowledgeError, Trajectory, TrajectoryError
-from knowledge.quaternion import as_matrix, from_axis_angle, inverse_rotate, multiply, rotate
+from knowledge.trajectories.quaternion import (
+    as_matrix,
+    from_axis_angle,
+    inverse_rotate,
+    multiply,
+    rotate,
+)
 
 
 def _arrays(n=5):

@@ -1,6 +1,6 @@
 """The Working Memory: a scene's explored knowledge, persistent and learned action by action.
 
-:class:`WorkingMemory` connects the learning core (:class:`knowledge.scene_knowledge.SceneKnowledge`)
+:class:`WorkingMemory` connects the learning core (:class:`knowledge.maps.scene_knowledge.SceneKnowledge`)
 to the database (:mod:`working_memory.models`):
 
 * **One transaction per learning step.** :meth:`WorkingMemory.learn` writes a
@@ -17,7 +17,7 @@ to the database (:mod:`working_memory.models`):
 * **Incremental.** Only the rows an action touches are read and written, so
   the cost of an action does not grow with the number of earlier actions.
 * **Revisions** are append-only; the map as of any revision is rebuilt from
-  their change records (:mod:`knowledge.revisions`).
+  their change records (:mod:`knowledge.maps.revisions`).
 * **Idempotent replay.** A recording is identified by its content digest;
   each action of a recording has an index, and a recording's ``actions_done``
   says how far it got, so replaying it again adds nothing and an interrupted
@@ -38,14 +38,14 @@ from sqlalchemy.exc import IntegrityError
 from sqlalchemy.orm import Session
 
 from atlas import Atlas, default_atlas
-from knowledge.action import ActionRecord
 from knowledge.errors import ConfigurationError, UnknownNameError
-from knowledge.handling_prior import HandlingPrior
-from knowledge.presets import get_preset
-from knowledge.revisions import map_as_of
-from knowledge.scene import Scene
-from knowledge.scene_knowledge import SceneKnowledge
-from knowledge.trajectory import Trajectory
+from knowledge.maps.handling_prior import HandlingPrior
+from knowledge.maps.revisions import map_as_of
+from knowledge.maps.scene_knowledge import SceneKnowledge
+from knowledge.pipeline.presets import get_preset
+from knowledge.records.action import ActionRecord
+from knowledge.records.scene import Scene
+from knowledge.trajectories.trajectory import Trajectory
 from working_memory.engine import StoreError, database_exists, open_database, reading, resolve_url
 from working_memory.models import (
     Action,

@@ -1,6 +1,6 @@
 """Writing one learning transaction of a scene: the rows a batch of knowledge updates touched.
 
-:class:`BatchWriter` sits between :class:`knowledge.scene_knowledge.SceneKnowledge`
+:class:`BatchWriter` sits between :class:`knowledge.maps.scene_knowledge.SceneKnowledge`
 (which learns in memory) and the database. For each learned action or
 registered object it numbers the revisions and keeps their change records;
 :meth:`BatchWriter.flush` then writes, in the caller's transaction and with a
@@ -22,11 +22,11 @@ from typing import Any
 from sqlalchemy import delete, insert, or_, select, update
 from sqlalchemy.orm import Session
 
-from knowledge.action import ActionRecord
-from knowledge.functionality_map import jsonable
-from knowledge.revisions import area_summary, edge_summary, object_summary
-from knowledge.scene_knowledge import EdgeId, KnowledgeUpdate, SceneKnowledge, StructuralChange
-from knowledge.trajectory import Trajectory
+from knowledge.maps.functionality_map import jsonable
+from knowledge.maps.revisions import area_summary, edge_summary, object_summary
+from knowledge.maps.scene_knowledge import EdgeId, KnowledgeUpdate, SceneKnowledge, StructuralChange
+from knowledge.records.action import ActionRecord
+from knowledge.trajectories.trajectory import Trajectory
 from working_memory.models import (
     Action,
     AreaRow,
@@ -132,7 +132,7 @@ class BatchWriter:
     def history(self, s: Session, areas: set[str]) -> Iterator[tuple[Any, ActionRecord]]:
         """Earlier actions of the scene that start or end in one of ``areas``.
 
-        The :data:`knowledge.scene_knowledge.History` of this transaction: the
+        The :data:`knowledge.maps.scene_knowledge.History` of this transaction: the
         stored actions, then those of this batch not written yet. References are
         ``("row", id)`` and ``("batch", position)``.
         """

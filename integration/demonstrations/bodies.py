@@ -17,7 +17,7 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 
 from integration.demonstrations.rotations import random_rotation, yaw_quaternion
-from knowledge.quaternion import multiply, rotate
+from knowledge.trajectories.quaternion import multiply, rotate
 
 
 @dataclass(frozen=True)

@@ -29,9 +29,9 @@ from integration.demonstrations.rotations import canonical, slerp, yaw_quaternio
 from integration.demonstrations.sensors import TrackingSensor
 from integration.demonstrations.signals import smooth_noise, smoothstep, tremor
 from knowledge.errors import ConfigurationError
-from knowledge.recording import Recording, TrackedBody
-from knowledge.scene import ObjectSpec, Scene, Surface
-from knowledge.trajectory import Trajectory
+from knowledge.records.scene import ObjectSpec, Scene, Surface
+from knowledge.trajectories.recording import Recording, TrackedBody
+from knowledge.trajectories.trajectory import Trajectory
 
 logger = logging.getLogger(__name__)
 

@@ -33,7 +33,7 @@ from integration.demonstrations.signals import (
     tremor,
 )
 from knowledge.errors import ConfigurationError
-from knowledge.quaternion import multiply, rotate
+from knowledge.trajectories.quaternion import multiply, rotate
 
 #: Movement kinds; ``"hold"`` is a grasp with the object kept in place (no action).
 MOVEMENTS = ("line", "pushed", "curve", "arbitrary", "hold")

@@ -25,9 +25,9 @@ from integration.demonstrations.motion import ActionPlan, nominal_duration, synt
 from integration.demonstrations.rotations import canonical, exp_map, yaw_quaternion
 from integration.demonstrations.sensors import StereoCamera, TrackingSensor
 from integration.demonstrations.signals import smoothstep
-from knowledge.recording import Recording, TrackedBody
-from knowledge.scene import ObjectSpec, Scene, Surface
-from knowledge.trajectory import Trajectory
+from knowledge.records.scene import ObjectSpec, Scene, Surface
+from knowledge.trajectories.recording import Recording, TrackedBody
+from knowledge.trajectories.trajectory import Trajectory
 
 logger = logging.getLogger(__name__)
 
@@ -174,7 +174,7 @@ class Demonstration:
         return (t >= self.grasp_start) & (t <= self.grasp_end)
 
     def to_recording(self, with_grasp_flag: bool = True) -> Recording:
-        """This demonstration as a one-body :class:`~knowledge.recording.Recording`.
+        """This demonstration as a one-body :class:`~knowledge.trajectories.recording.Recording`.
 
         Parameters
         ----------

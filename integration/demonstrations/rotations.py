@@ -1,4 +1,4 @@
-"""Rotation helpers the generator needs beyond :mod:`knowledge.quaternion`.
+"""Rotation helpers the generator needs beyond :mod:`knowledge.trajectories.quaternion`.
 
 Quaternions are unit, scalar last ``(qx, qy, qz, qw)``, body to world; all
 functions are vectorised over a leading axis of ``T`` samples. Rotation vectors
@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from knowledge.quaternion import from_axis_angle, multiply
+from knowledge.trajectories.quaternion import from_axis_angle, multiply
 
 _Z = np.array([0.0, 0.0, 1.0])
 

@@ -14,7 +14,7 @@ import numpy as np
 
 from integration.demonstrations.rotations import canonical, exp_map
 from integration.demonstrations.signals import burst_mask, colored_noise, forward_fill_index
-from knowledge.quaternion import multiply, rotate
+from knowledge.trajectories.quaternion import multiply, rotate
 
 _DEG = np.pi / 180.0
 

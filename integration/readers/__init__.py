@@ -1,4 +1,4 @@
-"""Readers that turn observation files into :class:`knowledge.recording.Recording` objects.
+"""Readers that turn observation files into :class:`knowledge.trajectories.recording.Recording` objects.
 
 * :func:`read_csv_log` / :func:`write_csv_log` - the CSV long format;
 * :func:`read_rosbag` - ROS 1 ``.bag``, ROS 2 bag folders, ``.db3`` and ``.mcap``;
@@ -13,7 +13,7 @@ from pathlib import Path
 from integration.readers.csv_log import read_csv_log, write_csv_log
 from integration.readers.rosbag import BAG_SUFFIXES, read_rosbag
 from knowledge.errors import RecordingError
-from knowledge.recording import Recording
+from knowledge.trajectories.recording import Recording
 
 #: File suffixes read as CSV logs.
 CSV_SUFFIXES = (".csv",)

@@ -29,8 +29,8 @@ from os import PathLike
 import numpy as np
 
 from knowledge.errors import RecordingError, TrajectoryError
-from knowledge.recording import Recording, RecordingIssue, TrackedBody
-from knowledge.trajectory import QUATERNION_NORM_TOLERANCE, Trajectory
+from knowledge.trajectories.recording import Recording, RecordingIssue, TrackedBody
+from knowledge.trajectories.trajectory import QUATERNION_NORM_TOLERANCE, Trajectory
 
 logger = logging.getLogger(__name__)
 
@@ -106,7 +106,7 @@ def read_csv_log(path: str | PathLike[str], *, strict: bool = False) -> Recordin
     has the wrong number of fields, an empty or non-numeric or non-finite
     value, an empty object name, a ``grasped`` value other than 0/1, a zero
     quaternion or one whose norm is more than
-    :data:`knowledge.trajectory.QUATERNION_NORM_TOLERANCE` from 1, or a time
+    :data:`knowledge.trajectories.trajectory.QUATERNION_NORM_TOLERANCE` from 1, or a time
     not strictly after the previous valid sample of the same object. A body
     left with a single valid sample is dropped (a trajectory needs two).
     Blank lines and ``#`` comment lines are skipped silently.

@@ -48,8 +48,8 @@ from typing import Literal
 import numpy as np
 
 from knowledge.errors import RecordingError, TrajectoryError
-from knowledge.recording import Recording, RecordingIssue, TrackedBody
-from knowledge.trajectory import QUATERNION_NORM_TOLERANCE, Trajectory
+from knowledge.trajectories.recording import Recording, RecordingIssue, TrackedBody
+from knowledge.trajectories.trajectory import QUATERNION_NORM_TOLERANCE, Trajectory
 
 logger = logging.getLogger(__name__)
 
@@ -377,7 +377,7 @@ def read_rosbag(path: str | PathLike[str], *, topics: str | Iterable[str] | None
     -----
     Skipped as issues: messages that cannot be decoded; bodies flagged invalid;
     empty names; non-finite values; zero quaternions or quaternions whose norm
-    is more than :data:`knowledge.trajectory.QUATERNION_NORM_TOLERANCE` from 1
+    is more than :data:`knowledge.trajectories.trajectory.QUATERNION_NORM_TOLERANCE` from 1
     (near-unit ones are normalised); after sorting each body's samples by time
     (stable, so the first-recorded wins), samples repeating the previous time;
     bodies left with fewer than two samples.

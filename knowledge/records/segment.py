@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from knowledge.trajectory import Trajectory
+from knowledge.trajectories.trajectory import Trajectory
 
 
 @dataclass(frozen=True)

@@ -11,7 +11,7 @@ Section I: "the explored representation of the current scene"). It holds
 * one Object Container per object (:class:`ObjectContainer`), seeded with the
   Atlas priors of its class when it is registered;
 * the Functionality Map (a ``networkx.MultiDiGraph``, see
-  :mod:`knowledge.functionality_map`).
+  :mod:`knowledge.maps.functionality_map`).
 
 :meth:`SceneKnowledge.learn` takes one classified action (an
 :class:`ActionRecord` whose areas and acceleration class are not yet set) and
@@ -39,15 +39,15 @@ from __future__ import annotations
 import logging
 from collections.abc import Callable, Iterable, Mapping
 from dataclasses import dataclass, field, replace
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import networkx as nx
 import numpy as np
 
-from knowledge.acceleration_sketch import StreamingAccelerationClasses
-from knowledge.action import ActionRecord
+from knowledge.acceleration_classes.streaming import StreamingAccelerationClasses
+from knowledge.areas.online import AreaEvent, OnlineLocationAreas
 from knowledge.errors import ConfigurationError, UnknownNameError
-from knowledge.functionality_map import (
+from knowledge.maps.functionality_map import (
     add_area,
     area_signatures,
     check_action,
@@ -57,11 +57,13 @@ from knowledge.functionality_map import (
     new_functionality_map,
     relabel_area,
 )
-from knowledge.handling_prior import HandlingPrior
-from knowledge.object_container import ObjectContainer
-from knowledge.online_areas import AreaEvent, OnlineLocationAreas
-from knowledge.presets import Preset
-from knowledge.revisions import area_summary, edge_summary
+from knowledge.maps.handling_prior import HandlingPrior
+from knowledge.maps.object_container import ObjectContainer
+from knowledge.maps.revisions import area_summary, edge_summary
+from knowledge.records.action import ActionRecord
+
+if TYPE_CHECKING:  # the preset only supplies parameters; pipeline imports maps, not back
+    from knowledge.pipeline.presets import Preset
 
 logger = logging.getLogger(__name__)
 
@@ -85,7 +87,7 @@ class StructuralChange:
     event : AreaEvent
         ``created``, ``fused`` or ``split``.
     changes : dict
-        A revision change record (:mod:`knowledge.revisions`) of what the
+        A revision change record (:mod:`knowledge.maps.revisions`) of what the
         change touched, taken right when it happened: the areas' after-state
         (``None`` for a retired area) and the edges it relabelled or recounted.
     after_action : bool

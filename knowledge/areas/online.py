@@ -1,6 +1,6 @@
 """Incremental Location Areas for a persistent Working Memory (paper II-C-2a, learned online).
 
-:class:`knowledge.location_areas.LocationAreaModel` clusters all start and end
+:class:`knowledge.areas.batch.LocationAreaModel` clusters all start and end
 positions at once. A Working Memory that learns action by action cannot reread
 every earlier position; :class:`OnlineLocationAreas` updates the areas one
 point at a time with a state whose size does not depend on the number of
@@ -54,8 +54,8 @@ import numpy as np
 from sklearn.base import BaseEstimator
 from sklearn.cluster import KMeans
 
+from knowledge.areas.batch import LocationArea, LocationAreaModel, area_id
 from knowledge.errors import ConfigurationError, TrajectoryError, UnknownNameError
-from knowledge.location_areas import LocationArea, LocationAreaModel, area_id
 
 logger = logging.getLogger(__name__)
 
@@ -527,7 +527,7 @@ class OnlineLocationAreas(BaseEstimator):
         ----------
         signatures : mapping of str to hashable
             Area id -> connection signature (e.g. from the Functionality Map,
-            see :func:`knowledge.location_areas.connection_signature`).
+            see :func:`knowledge.areas.batch.connection_signature`).
 
         Returns
         -------

@@ -18,7 +18,7 @@ while there are at most that many; quantiles are then exactly those of
 dropped and the bins take over, so the state stays bounded.
 
 :class:`StreamingAccelerationClasses` is the incremental counterpart of
-:class:`knowledge.acceleration.AccelerationClasses` (the paper's Table III:
+:class:`knowledge.features.acceleration.AccelerationClasses` (the paper's Table III:
 ``n`` classes, each an about equal share of the observed maximal
 accelerations): the class boundaries are the ``k / n`` quantiles of a sketch.
 """
@@ -402,7 +402,7 @@ class StreamingAccelerationClasses:
     exact_capacity : int
         Passed to the sketch: while at most that many values are seen, the
         boundaries are exactly those of
-        :class:`knowledge.acceleration.AccelerationClasses`.
+        :class:`knowledge.features.acceleration.AccelerationClasses`.
 
     Attributes
     ----------
@@ -469,7 +469,7 @@ class StreamingAccelerationClasses:
         """Class (1 .. n_classes) of a maximal acceleration (or of each of an array).
 
         A value equal to a boundary goes to the lower class, as
-        :meth:`knowledge.acceleration.AccelerationClasses.predict`.
+        :meth:`knowledge.features.acceleration.AccelerationClasses.predict`.
 
         Parameters
         ----------

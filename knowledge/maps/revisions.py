@@ -22,9 +22,9 @@ from typing import Any
 
 import networkx as nx
 
-from knowledge.functionality_map import PROPERTIES, new_functionality_map, relevance_of
-from knowledge.location_areas import LocationArea
-from knowledge.object_container import ObjectContainer
+from knowledge.areas.batch import LocationArea
+from knowledge.maps.functionality_map import PROPERTIES, new_functionality_map, relevance_of
+from knowledge.maps.object_container import ObjectContainer
 
 #: Revision kinds.
 REVISION_KINDS = ("scene_created", "object_registered", "area_created", "area_fused",

@@ -6,7 +6,7 @@ is the part of that knowledge the learning core needs: the Working Memory seeds
 a newly registered object's Object Container with it, weighted as ``weight``
 pseudo-observations, so the first queries are answered from the Atlas and real
 observations take over as they accumulate (see
-:meth:`knowledge.object_container.ObjectContainer.with_prior`).
+:meth:`knowledge.maps.object_container.ObjectContainer.with_prior`).
 
 The class lives in :mod:`knowledge` (not in :mod:`atlas`) because the core
 consumes it; the Atlas builds it from its YAML classes.
@@ -18,8 +18,8 @@ import math
 from dataclasses import dataclass
 from typing import Any
 
-from knowledge.action import MODES
 from knowledge.errors import ConfigurationError
+from knowledge.records.action import MODES
 
 
 @dataclass(frozen=True)

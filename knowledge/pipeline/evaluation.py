@@ -1,6 +1,6 @@
 """The paper's experiment: leave-one-out evaluation against ground truth (Section III).
 
-Given labelled actions (features measured by :func:`knowledge.extraction.extract_features`
+Given labelled actions (features measured by :func:`knowledge.pipeline.extraction.extract_features`
 plus the truth), :func:`leave_one_out` reproduces the protocol behind the paper's
 Table II (accuracy, true positive rate, true negative rate for rotation, pushed
 object and arbitrary trajectory), Table III (acceleration classes per rotation
@@ -28,13 +28,13 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from knowledge.acceleration import AccelerationClasses
-from knowledge.analysis import location_area_points
-from knowledge.extraction import ActionFeatures
-from knowledge.location_areas import LocationAreaModel
-from knowledge.orientation_features import PerObjectAngleScale
-from knowledge.presets import Preset
-from knowledge.rotation import RotationClassifier
+from knowledge.acceleration_classes.batch import AccelerationClasses
+from knowledge.areas.batch import LocationAreaModel
+from knowledge.features.orientation import PerObjectAngleScale
+from knowledge.pipeline.analysis import location_area_points
+from knowledge.pipeline.extraction import ActionFeatures
+from knowledge.pipeline.presets import Preset
+from knowledge.rotation.classifier import RotationClassifier
 
 logger = logging.getLogger(__name__)
 

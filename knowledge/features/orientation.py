@@ -29,9 +29,9 @@ import numpy as np
 from sklearn.base import BaseEstimator
 
 from knowledge.errors import ConfigurationError, NotFittedError, TrajectoryError
-from knowledge.preprocessing import moving_average
-from knowledge.quaternion import inverse_rotate
-from knowledge.trajectory import Trajectory
+from knowledge.features.preprocessing import moving_average
+from knowledge.trajectories.quaternion import inverse_rotate
+from knowledge.trajectories.trajectory import Trajectory
 
 _log = logging.getLogger(__name__)
 _AXES = np.eye(3)

@@ -19,11 +19,11 @@ from dataclasses import dataclass
 import numpy as np
 
 from knowledge.errors import ConfigurationError
-from knowledge.preprocessing import moving_average
-from knowledge.scene import Surface
-from knowledge.segment import Segment
+from knowledge.features.preprocessing import moving_average
+from knowledge.records.scene import Surface
+from knowledge.records.segment import Segment
 from knowledge.statistics import median, quantile_nearest
-from knowledge.trajectory import Trajectory
+from knowledge.trajectories.trajectory import Trajectory
 
 
 @dataclass(frozen=True)

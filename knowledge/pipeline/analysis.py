@@ -1,7 +1,7 @@
 """From segments to learned knowledge: classification over a batch of actions.
 
 :func:`analyze_segments` runs the whole of Section II-C on a set of segments:
-per-action extraction (:mod:`knowledge.extraction`), then the decisions that
+per-action extraction (:mod:`knowledge.pipeline.extraction`), then the decisions that
 need several actions or a trained model: the rotation class (HMMs), the
 acceleration classes (equal-count boundaries), the Location Areas (clustering
 of start and end points, fusion, assignment), and finally the Object
@@ -17,17 +17,17 @@ from dataclasses import dataclass, replace
 import networkx as nx
 import numpy as np
 
-from knowledge.acceleration import AccelerationClasses
-from knowledge.action import ActionRecord
-from knowledge.extraction import ActionFeatures, extract_features
-from knowledge.functionality_map import build_functionality_map
-from knowledge.location_areas import LocationAreaModel, assign_areas, learn_location_areas
-from knowledge.object_container import ObjectContainer, build_containers
-from knowledge.orientation_features import PerObjectAngleScale
-from knowledge.presets import Preset
-from knowledge.rotation import RotationClassifier
-from knowledge.scene import Scene
-from knowledge.segment import Segment
+from knowledge.acceleration_classes.batch import AccelerationClasses
+from knowledge.areas.batch import LocationAreaModel, assign_areas, learn_location_areas
+from knowledge.features.orientation import PerObjectAngleScale
+from knowledge.maps.functionality_map import build_functionality_map
+from knowledge.maps.object_container import ObjectContainer, build_containers
+from knowledge.pipeline.extraction import ActionFeatures, extract_features
+from knowledge.pipeline.presets import Preset
+from knowledge.records.action import ActionRecord
+from knowledge.records.scene import Scene
+from knowledge.records.segment import Segment
+from knowledge.rotation.classifier import RotationClassifier
 
 logger = logging.getLogger(__name__)
 
@@ -120,7 +120,7 @@ def classify_actions(features: Sequence[ActionFeatures], preset: Preset,
     feature sequence; with a per-object normalising preset the scale is fitted
     over ``features``). Location Areas and acceleration classes need several
     actions or a memory and are left unset (``None``): see
-    :func:`classify_features` for a batch, :class:`knowledge.scene_knowledge.SceneKnowledge`
+    :func:`classify_features` for a batch, :class:`knowledge.maps.scene_knowledge.SceneKnowledge`
     for learning one action at a time.
 
     Parameters

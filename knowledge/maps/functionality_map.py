@@ -46,10 +46,10 @@ from typing import Any
 import networkx as nx
 import numpy as np
 
-from knowledge.action import MODES, PATHS, ActionRecord
+from knowledge.areas.batch import LocationArea
 from knowledge.errors import ConfigurationError, UnknownNameError
-from knowledge.location_areas import LocationArea
-from knowledge.object_container import ObjectContainer
+from knowledge.maps.object_container import ObjectContainer
+from knowledge.records.action import MODES, PATHS, ActionRecord
 
 logger = logging.getLogger(__name__)
 
@@ -319,7 +319,7 @@ def relabel_area(G: nx.MultiDiGraph, old: str, new: str) -> tuple[list[tuple[str
 def area_signatures(G: nx.MultiDiGraph, areas: Iterable[str] | None = None) -> dict[str, frozenset]:
     """Connection properties each Location Area takes part in (for fusing).
 
-    The map-side counterpart of :func:`knowledge.location_areas.connection_signature`:
+    The map-side counterpart of :func:`knowledge.areas.batch.connection_signature`:
     per area the set of ``(object, direction, mode, path)`` with ``direction``
     ``"out"`` for edges leaving the area and ``"in"`` for edges entering it, and
     ``mode`` / ``path`` the majority over those edges' counts (ties: ``lift``

@@ -11,13 +11,13 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field, replace
 
-from knowledge.acceleration import AccelerationParams
 from knowledge.errors import ConfigurationError, UnknownNameError
-from knowledge.path_shape import PathParams
-from knowledge.pickup import PickupParams
-from knowledge.preprocessing import PreprocessingParams
-from knowledge.segmentation import SegmentationParams
-from knowledge.support import SupportParams
+from knowledge.features.acceleration import AccelerationParams
+from knowledge.features.path_shape import PathParams
+from knowledge.features.pickup import PickupParams
+from knowledge.features.preprocessing import PreprocessingParams
+from knowledge.features.support import SupportParams
+from knowledge.segmentation.segmenters import SegmentationParams
 
 
 @dataclass(frozen=True)
@@ -53,7 +53,7 @@ class OrientationParams:
         noise, the wobble of a carried object).
     codebook_resolution : float
         Feature resolution at which the codebook is clustered over distinct
-        windows (see :class:`knowledge.rotation.RotationClassifier`); 0 clusters
+        windows (see :class:`knowledge.rotation.classifier.RotationClassifier`); 0 clusters
         every window (the paper).
     """
 
@@ -80,7 +80,7 @@ class OrientationParams:
             )
 
     def classifier_params(self) -> dict:
-        """Keyword arguments of :class:`knowledge.rotation.RotationClassifier`."""
+        """Keyword arguments of :class:`knowledge.rotation.classifier.RotationClassifier`."""
         return {
             "n_symbols": self.n_symbols,
             "n_neighbors": self.n_neighbors,
@@ -111,7 +111,7 @@ class LocationAreaParams:
         object, not under it) placed at the same spot share one Location Area.
         Points on no known surface (a hand-over in mid-air) stay as they are.
     cluster_distance_m, fuse_distance_m, min_radius_m, assign_margin_m : float
-        See :class:`knowledge.location_areas.LocationAreaModel`.
+        See :class:`knowledge.areas.batch.LocationAreaModel`.
     """
 
     endpoint: str = "rest"
@@ -127,7 +127,7 @@ class LocationAreaParams:
             raise ConfigurationError(f"endpoint must be 'sample' or 'rest', got {self.endpoint!r}")
 
     def model_params(self) -> dict:
-        """Keyword arguments of :class:`knowledge.location_areas.LocationAreaModel`."""
+        """Keyword arguments of :class:`knowledge.areas.batch.LocationAreaModel`."""
         return {
             "cluster_distance_m": self.cluster_distance_m,
             "fuse_distance_m": self.fuse_distance_m,

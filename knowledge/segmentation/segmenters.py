@@ -40,10 +40,10 @@ from dataclasses import dataclass, fields, replace
 import numpy as np
 
 from knowledge.errors import ConfigurationError, RecordingError
-from knowledge.recording import Recording, TrackedBody
-from knowledge.scene import Scene
-from knowledge.segment import Segment
-from knowledge.trajectory import Trajectory
+from knowledge.records.scene import Scene
+from knowledge.records.segment import Segment
+from knowledge.trajectories.recording import Recording, TrackedBody
+from knowledge.trajectories.trajectory import Trajectory
 
 logger = logging.getLogger(__name__)
 

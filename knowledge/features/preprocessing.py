@@ -16,8 +16,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from knowledge.errors import ConfigurationError
-from knowledge.quaternion import align_signs
-from knowledge.trajectory import Trajectory
+from knowledge.trajectories.quaternion import align_signs
+from knowledge.trajectories.trajectory import Trajectory
 
 
 @dataclass(frozen=True)

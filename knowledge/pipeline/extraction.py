@@ -1,11 +1,11 @@
 """Extraction of every per-action property of Section II-C from one segment.
 
-:func:`extract_features` turns one :class:`~knowledge.segment.Segment` into an
+:func:`extract_features` turns one :class:`~knowledge.records.segment.Segment` into an
 :class:`ActionFeatures`: the measured quantities (maximal acceleration, pick-up
 speed, contact test, PCA path test, rotation feature windows, start and end
 positions). Deciding the learned properties (rotation class, acceleration
 class, Location Areas) needs several actions and lives in
-:mod:`knowledge.analysis`.
+:mod:`knowledge.pipeline.analysis`.
 """
 
 from __future__ import annotations
@@ -15,17 +15,17 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from knowledge.acceleration import max_acceleration
-from knowledge.orientation_features import axis_angle_features, gravity_tilt_features
-from knowledge.path_shape import PathResult, classify_path
-from knowledge.pickup import pickup_speed
-from knowledge.preprocessing import moving_average, preprocess
-from knowledge.presets import Preset
-from knowledge.scene import Scene
-from knowledge.segment import Segment
+from knowledge.features.acceleration import max_acceleration
+from knowledge.features.orientation import axis_angle_features, gravity_tilt_features
+from knowledge.features.path_shape import PathResult, classify_path
+from knowledge.features.pickup import pickup_speed
+from knowledge.features.preprocessing import moving_average, preprocess
+from knowledge.features.support import SupportResult, find_support, rest_bounds, support_test
+from knowledge.pipeline.presets import Preset
+from knowledge.records.scene import Scene
+from knowledge.records.segment import Segment
 from knowledge.statistics import median
-from knowledge.support import SupportResult, find_support, rest_bounds, support_test
-from knowledge.trajectory import Trajectory
+from knowledge.trajectories.trajectory import Trajectory
 
 
 @dataclass(frozen=True)
@@ -121,7 +121,7 @@ def endpoints(segment: Segment, trajectory: Trajectory, preset: Preset,
               scene: Scene | None = None) -> tuple[np.ndarray, np.ndarray]:
     """Start and end position of an action, metres, shape (3,) each.
 
-    See :class:`knowledge.presets.LocationAreaParams` ``endpoint`` and
+    See :class:`knowledge.pipeline.presets.LocationAreaParams` ``endpoint`` and
     ``project_to_support``.
     """
     return _endpoints(segment.trajectory, trajectory, preset, scene, _Rests(segment))
@@ -174,7 +174,7 @@ def _orientation_features(trajectory: Trajectory, preset: Preset, gravity: np.nd
 
 def _support(trajectory: Trajectory, preset: Preset, scene: Scene, rests: _Rests,
              smoothed_position: np.ndarray | None) -> SupportResult:
-    """:func:`knowledge.support.classify_support` with the rests shared with the endpoints."""
+    """:func:`knowledge.features.support.classify_support` with the rests shared with the endpoints."""
     params = preset.support
     position = trajectory.position
     start_point, rest = None, position[:1]

@@ -42,13 +42,13 @@ import numpy as np
 from sklearn.base import BaseEstimator, ClusterMixin
 from sklearn.cluster import AgglomerativeClustering
 
-from knowledge.action import MODES, PATHS, ActionRecord
 from knowledge.errors import (
     ConfigurationError,
     NotFittedError,
     TrajectoryError,
     UnknownNameError,
 )
+from knowledge.records.action import MODES, PATHS, ActionRecord
 
 logger = logging.getLogger(__name__)
 

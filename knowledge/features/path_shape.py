@@ -40,8 +40,8 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from knowledge.errors import ConfigurationError
-from knowledge.preprocessing import moving_average
-from knowledge.trajectory import Trajectory
+from knowledge.features.preprocessing import moving_average
+from knowledge.trajectories.trajectory import Trajectory
 
 
 @dataclass(frozen=True)

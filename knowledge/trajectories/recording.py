@@ -10,7 +10,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from knowledge.trajectory import Trajectory
+from knowledge.trajectories.trajectory import Trajectory
 
 
 @dataclass(frozen=True)

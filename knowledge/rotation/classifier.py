@@ -1,7 +1,7 @@
 """Rotation vs no-rotation classification of an action with two discrete HMMs.
 
 Paper, Section II-C-1-b and III-A: the windowed angle features of an action
-(see :mod:`knowledge.orientation_features`) are quantised into the symbols of a
+(see :mod:`knowledge.features.orientation`) are quantised into the symbols of a
 64-entry codebook built with K-means from all training windows (fixed initial
 centres in [0, 1]^d); a window's symbol is the majority label of its k = 3
 nearest training windows. Two discrete HMMs of 10 states, one trained on the

@@ -10,7 +10,7 @@ Functionality Map):
   all actions (m/s^2, the paper's "maximal acceleration value"), and beside it a
   robust figure, the ``acceleration_quantile`` quantile (default 0.9) of the
   per-action maxima, which a single tracking spike cannot inflate. The per-action
-  maxima are kept in a bounded :class:`~knowledge.acceleration_sketch.LogHistogram`
+  maxima are kept in a bounded :class:`~knowledge.acceleration_classes.streaming.LogHistogram`
   (exact values up to :data:`EXACT_ACCELERATIONS` actions, then log bins with 1 %
   relative error), so the container stays the same size however many actions it
   has learned from;
@@ -26,7 +26,7 @@ With no actions, ``max_acceleration``, ``allow_rotation`` and
 Atlas).
 
 **Atlas priors.** :meth:`ObjectContainer.with_prior` attaches a
-:class:`~knowledge.handling_prior.HandlingPrior` worth ``w = prior.weight``
+:class:`~knowledge.maps.handling_prior.HandlingPrior` worth ``w = prior.weight``
 pseudo-observations. Then the first query is answered from the prior and the
 evidence takes over as actions accumulate:
 
@@ -52,10 +52,10 @@ from typing import Any
 
 import numpy as np
 
-from knowledge.acceleration_sketch import LogHistogram
-from knowledge.action import ActionRecord
+from knowledge.acceleration_classes.streaming import LogHistogram
 from knowledge.errors import ConfigurationError
-from knowledge.handling_prior import HandlingPrior
+from knowledge.maps.handling_prior import HandlingPrior
+from knowledge.records.action import ActionRecord
 
 logger = logging.getLogger(__name__)
 
