@@ -31,7 +31,7 @@ from knowledge.pipeline.presets import get_preset
 from knowledge.records.scene import Scene
 from knowledge.records.segment import Segment
 from knowledge.rotation.classifier import RotationClassifier
-from knowledge.segmentation.segmenters import segment_by_grasp_flag, segment_recording
+from knowledge.segmentation import segment_by_grasp_flag, segment_recording
 from knowledge.trajectories.trajectory import Trajectory
 
 

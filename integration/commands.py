@@ -27,7 +27,7 @@ from knowledge.pipeline.extraction import extract_features
 from knowledge.pipeline.presets import get_preset
 from knowledge.records.scene import Scene
 from knowledge.rotation.classifier import RotationClassifier
-from knowledge.segmentation.segmenters import segment_recording
+from knowledge.segmentation import segment_recording
 
 logger = logging.getLogger(__name__)
 

@@ -31,7 +31,7 @@ from knowledge.pipeline.extraction import extract_features
 from knowledge.pipeline.presets import Preset
 from knowledge.records.scene import Scene
 from knowledge.rotation.classifier import RotationClassifier
-from knowledge.segmentation.segmenters import segment_recording
+from knowledge.segmentation import segment_recording
 from working_memory.store import LearnedAction, ObservedAction, WorkingMemory
 
 logger = logging.getLogger(__name__)

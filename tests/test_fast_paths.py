@@ -10,7 +10,8 @@ import pytest
 from knowledge.features.orientation import gravity_tilt_features
 from knowledge.features.support import rest_bounds
 from knowledge.rotation.classifier import RotationClassifier
-from knowledge.segmentation.segmenters import SegmentationParams, _run_excursions, _Smoothed
+from knowledge.segmentation import SegmentationParams
+from knowledge.segmentation.smoothing import Smoothed, run_excursions
 from knowledge.statistics import median, quantile_nearest
 from knowledge.trajectories import quaternion as quat
 from knowledge.trajectories.trajectory import Trajectory
@@ -120,8 +121,8 @@ def test_run_excursions_equal_those_of_the_smoothed_positions():
     x = np.cumsum(rng.normal(0, 0.01, (800, 3)), axis=0)
     starts, stops = np.array([0, 100, 350, 700]), np.array([40, 300, 360, 800])
     p = SegmentationParams()
-    sm = _Smoothed(t, x, p.smooth_window_s, p.max_dropout_s)
-    tr, exc = _run_excursions(t, x, starts, stops, p.smooth_window_s, p.max_dropout_s)
+    sm = Smoothed(t, x, p.smooth_window_s, p.max_dropout_s)
+    tr, exc = run_excursions(t, x, starts, stops, p.smooth_window_s, p.max_dropout_s)
     np.testing.assert_array_equal(tr, sm.t)
     for (s, e), got in zip(zip(starts, stops, strict=True), exc, strict=True):
         d = sm.position[s:e] - sm.position[s]

@@ -9,7 +9,7 @@ from integration.readers.csv_log import read_csv_log, write_csv_log
 from knowledge.pipeline.extraction import extract_features
 from knowledge.pipeline.presets import get_preset
 from knowledge.records.scene import ObjectSpec, Scene
-from knowledge.segmentation.segmenters import segment_recording
+from knowledge.segmentation import segment_recording
 from knowledge.trajectories.recording import Recording, TrackedBody
 from tests.conftest import make_trajectory, min_jerk
 

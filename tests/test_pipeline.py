@@ -32,7 +32,7 @@ from knowledge.pipeline.extraction import extract_features
 from knowledge.pipeline.presets import get_preset
 from knowledge.records.action import ActionRecord
 from knowledge.rotation.classifier import RotationClassifier
-from knowledge.segmentation.segmenters import segment_recording
+from knowledge.segmentation import segment_recording
 
 SEEDS = (0, 1)
 N_OBJECTS = 4

@@ -449,7 +449,7 @@ def test_stored_trajectories_are_the_segments(tracking_logs, reference):
     from integration.commands import _load_scene
     from integration.readers import read_recording
     from knowledge.pipeline.presets import get_preset
-    from knowledge.segmentation.segmenters import segment_recording
+    from knowledge.segmentation import segment_recording
 
     scene = _load_scene(tracking_logs["scene"])
     path = tracking_logs["paths"][0]

@@ -1,4 +1,4 @@
-"""Tests of knowledge.segmentation.segmenters on synthetic rest / min-jerk transport / rest logs."""
+"""Tests of knowledge.segmentation on synthetic rest / min-jerk transport / rest logs."""
 
 from __future__ import annotations
 
@@ -7,7 +7,7 @@ import pytest
 
 from knowledge.errors import ConfigurationError, RecordingError
 from knowledge.records.scene import ObjectSpec, Scene
-from knowledge.segmentation.segmenters import (
+from knowledge.segmentation import (
     SegmentationParams,
     segment_by_grasp_flag,
     segment_by_hands,

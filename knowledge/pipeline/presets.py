@@ -17,7 +17,7 @@ from knowledge.features.path_shape import PathParams
 from knowledge.features.pickup import PickupParams
 from knowledge.features.preprocessing import PreprocessingParams
 from knowledge.features.support import SupportParams
-from knowledge.segmentation.segmenters import SegmentationParams
+from knowledge.segmentation import SegmentationParams
 
 
 @dataclass(frozen=True)
