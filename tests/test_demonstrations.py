@@ -6,6 +6,7 @@ import time
 
 import numpy as np
 import pytest
+from scipy.spatial.transform import Rotation
 
 from integration.demonstrations import (
     CONTINUOUS_PLACES,
@@ -16,6 +17,7 @@ from integration.demonstrations import (
     tracking_protocol,
     vision_protocol,
 )
+from integration.demonstrations.rotations import random_rotation, slerp, yaw_rotation
 from knowledge.errors import ConfigurationError
 from knowledge.trajectories.quaternion import inverse_rotate, multiply
 
@@ -445,3 +447,49 @@ def test_continuous_log_scales():
     n = len(rec.bodies["cup-1"].trajectory)
     assert 0.97 * 30000 < n <= 30000
     assert elapsed < 20.0
+
+
+# ---- the generator's rotations -------------------------------------------------------------
+
+
+def test_yaw_rotation_is_a_turn_about_the_vertical():
+    yaw = np.array([-4.0, -np.pi / 2, 0.0, 0.3, np.pi, 7.0])
+    q = yaw_rotation(yaw).as_quat()
+    np.testing.assert_allclose(q, np.c_[np.zeros((6, 2)), np.sin(yaw / 2), np.cos(yaw / 2)], atol=1e-15)
+    single = yaw_rotation(0.3)
+    assert single.single
+    np.testing.assert_allclose(single.apply([1.0, 0.0, 0.5]), [np.cos(0.3), np.sin(0.3), 0.5], atol=1e-15)
+
+
+def test_slerp_goes_the_shorter_way_at_a_constant_rate():
+    q0 = Rotation.from_rotvec([0.0, 0.0, 0.2]).as_quat()
+    q1 = -Rotation.from_rotvec([0.0, 1.0, 0.2]).as_quat()  # the sign must not matter
+    fraction = np.linspace(0.0, 1.0, 11)
+    q = slerp(q0, q1, fraction)
+    assert q.shape == (11, 4)
+    got = Rotation.from_quat(q)
+    np.testing.assert_allclose(got[0].as_matrix(), Rotation.from_quat(q0).as_matrix(), atol=1e-14)
+    np.testing.assert_allclose(got[-1].as_matrix(), Rotation.from_quat(q1).as_matrix(), atol=1e-14)
+    total = (Rotation.from_quat(q0).inv() * Rotation.from_quat(q1)).magnitude()
+    assert total < np.pi  # the shorter way (the other is 2 pi - total)
+    from_start = (Rotation.from_quat(q0).inv() * got).magnitude()
+    np.testing.assert_allclose(from_start, fraction * total, atol=1e-12)
+
+
+def test_random_rotation_is_seeded_canonical_and_uniform():
+    q = np.array([random_rotation(np.random.default_rng([7, k])) for k in range(2000)])
+    np.testing.assert_array_equal(q[0], random_rotation(np.random.default_rng([7, 0])))
+    np.testing.assert_allclose(np.linalg.norm(q, axis=1), 1.0, atol=1e-15)
+    assert (q[:, 3] >= 0).all()
+    # uniform on SO(3): the mean rotation matrix is 0, the mean angle pi / 2 + 2 / pi
+    assert np.abs(Rotation.from_quat(q).as_matrix().mean(axis=0)).max() < 0.05
+    assert Rotation.from_quat(q).magnitude().mean() == pytest.approx(np.pi / 2 + 2 / np.pi, abs=0.03)
+
+
+def test_reported_quaternions_are_unit_and_canonical(tracking, vision, log_with_hands):
+    trajectories = [d.trajectory for d in tracking.demonstrations + vision.demonstrations]
+    trajectories += [b.trajectory for b in log_with_hands[0].bodies.values()]
+    for traj in trajectories:
+        q = traj.orientation
+        np.testing.assert_allclose(np.linalg.norm(q, axis=1), 1.0, atol=1e-12)
+        assert (q[:, 3] >= 0).all(), traj.name

@@ -15,9 +15,10 @@ from __future__ import annotations
 from dataclasses import dataclass, field, replace
 
 import numpy as np
+from scipy.spatial.transform import Rotation
 
-from integration.demonstrations.rotations import random_rotation, yaw_quaternion
-from knowledge.trajectories.quaternion import multiply, rotate
+from integration.demonstrations.rotations import random_rotation, yaw_rotation
+from knowledge.trajectories.quaternion import multiply
 
 
 @dataclass(frozen=True)
@@ -50,6 +51,15 @@ class HandlingStyle:
     tremor: tuple[float, float] = (0.2e-3, 1.0e-3)
     bow: tuple[float, float] = (0.05, 0.25)
     profile_exponent: tuple[float, float] = (1.1, 1.9)
+
+
+def _attached_pose(base: np.ndarray, orientation: np.ndarray, offset: np.ndarray,
+                   frame: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Pose of a frame fixed to the object at ``offset`` (3,), m, rotated by ``frame`` (4,), xyzw.
+
+    ``base``, ``orientation`` and the returned pose as in :meth:`ObjectModel.tracked_pose`.
+    """
+    return Rotation.from_quat(orientation).apply(offset) + base, multiply(orientation, frame)
 
 
 @dataclass(frozen=True)
@@ -105,13 +115,11 @@ class ObjectModel:
         position : ndarray, shape (T, 3)
         orientation : ndarray, shape (T, 4)
         """
-        return (base + rotate(orientation, self.tracked_point),
-                multiply(orientation, self.tracked_frame))
+        return _attached_pose(base, orientation, self.tracked_point, self.tracked_frame)
 
     def hand_pose(self, base: np.ndarray, orientation: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Pose of the holding hand's target given the object's pose, shapes as :meth:`tracked_pose`."""
-        return (base + rotate(orientation, self.hand_offset),
-                multiply(orientation, self.hand_frame))
+        return _attached_pose(base, orientation, self.hand_offset, self.hand_frame)
 
 
 # --- catalogue ---------------------------------------------------------------------------------
@@ -200,7 +208,7 @@ def vision_object(name: str, rng: np.random.Generator) -> ObjectModel:
     """
     cls, h, gp, style = _VISION_GEOMETRY[name]
     hand_offset, hand_frame = _hand_for(np.array(gp), rng)
-    frame = yaw_quaternion(rng.uniform(-np.pi, np.pi))
+    frame = yaw_rotation(rng.uniform(-np.pi, np.pi)).as_quat()
     return ObjectModel(name, cls, "power", h, np.array(gp, float), np.array([0.0, 0.0, h / 2]),
                        frame, hand_offset, hand_frame, style)
 

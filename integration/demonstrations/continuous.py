@@ -17,6 +17,7 @@ import logging
 from dataclasses import dataclass
 
 import numpy as np
+from scipy.spatial.transform import Rotation
 
 from integration.demonstrations.bodies import ObjectModel, continuous_object
 from integration.demonstrations.motion import (
@@ -25,7 +26,7 @@ from integration.demonstrations.motion import (
     nominal_duration,
     synthesize_action,
 )
-from integration.demonstrations.rotations import canonical, slerp, yaw_quaternion
+from integration.demonstrations.rotations import slerp, yaw_rotation
 from integration.demonstrations.sensors import TrackingSensor
 from integration.demonstrations.signals import smooth_noise, smoothstep, tremor
 from knowledge.errors import ConfigurationError
@@ -229,14 +230,14 @@ def _object_arrays(model: ObjectModel, initial, episodes: list[_Episode], n: int
     for ep in episodes:
         i0 = int(ep.idx[0]) if ep.idx.size else cursor
         base[cursor:i0] = b
-        quat[cursor:i0] = yaw_quaternion(yaw)
+        quat[cursor:i0] = yaw_rotation(yaw).as_quat()
         base[ep.idx] = ep.motion.base
         quat[ep.idx] = ep.motion.orientation
         grasped[ep.idx] = True
         b, yaw = ep.motion.end_base, ep.motion.end_yaw
         cursor = int(ep.idx[-1]) + 1 if ep.idx.size else cursor
     base[cursor:] = b
-    quat[cursor:] = yaw_quaternion(yaw)
+    quat[cursor:] = yaw_rotation(yaw).as_quat()
     pos, ori = model.tracked_pose(base, quat)
     return pos, ori, grasped
 
@@ -248,7 +249,7 @@ def _hand_arrays(rng: np.random.Generator, hand: str, episodes: list[_Episode],
     span = max(float(t[-1]), 1.0)
     pos = _HAND_IDLE[hand] + 0.02 * smooth_noise(rng, t / span, 3, (span / 30.0, span / 8.0), 6)
     pos = pos + tremor(rng, t, 0.5e-3, 3)
-    q_idle = yaw_quaternion(np.pi / 2 + (0.3 if hand == "HandLeft" else -0.3))
+    q_idle = yaw_rotation(np.pi / 2 + (0.3 if hand == "HandLeft" else -0.3)).as_quat()
     quat = np.broadcast_to(q_idle, (n, 4)).copy()
     for ep in episodes:
         if not ep.idx.size:
@@ -333,7 +334,7 @@ def continuous_log(seed: int = 0, n_objects: int = 4, duration_s: float = 120.0,
     def add(name: str, pos, quat, held, flag, k: int):
         if ideal:
             keep = np.ones(n, dtype=bool)
-            quat = canonical(quat)
+            quat = Rotation.from_quat(quat).as_quat(canonical=True)
         else:
             obs = sensor.observe(np.random.default_rng([seed, 3, 4, k]), pos, quat, held)
             pos, quat, keep = obs.position, obs.orientation, obs.delivered

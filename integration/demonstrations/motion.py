@@ -22,9 +22,10 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from scipy.spatial.transform import Rotation
 
 from integration.demonstrations.bodies import ObjectModel
-from integration.demonstrations.rotations import exp_map, yaw_quaternion
+from integration.demonstrations.rotations import yaw_rotation
 from integration.demonstrations.signals import (
     eased_ramp,
     plateau,
@@ -33,7 +34,6 @@ from integration.demonstrations.signals import (
     tremor,
 )
 from knowledge.errors import ConfigurationError
-from knowledge.trajectories.quaternion import multiply, rotate
 
 #: Movement kinds; ``"hold"`` is a grasp with the object kept in place (no action).
 MOVEMENTS = ("line", "pushed", "curve", "arbitrary", "hold")
@@ -255,9 +255,8 @@ def synthesize_action(rng: np.random.Generator, plan: ActionPlan, body: ObjectMo
 
     # ---- pivot path ------------------------------------------------------------------------
     pivot_off = np.zeros(3) if push else body.grasp_point
-    q_a, q_b = yaw_quaternion(psi_a), yaw_quaternion(psi_b)
-    p_a = plan.start_base + rotate(q_a[None], pivot_off)[0]
-    p_b = plan.end_base + rotate(q_b[None], pivot_off)[0]
+    p_a = plan.start_base + yaw_rotation(psi_a).apply(pivot_off)
+    p_b = plan.end_base + yaw_rotation(psi_b).apply(pivot_off)
     slide = 0.0015 if hold else 0.006
     d1 = np.zeros(3)
     d2 = np.zeros(3)
@@ -366,7 +365,8 @@ def synthesize_action(rng: np.random.Generator, plan: ActionPlan, body: ObjectMo
     rot_trem = tremor(rng, t, trem_amp / 0.15, 3) * held_env[:, None]
     if push:
         rot_trem *= 0.3
-    q = multiply(exp_map(rot_trem), multiply(exp_map(w), yaw_quaternion(psi)))
-    base = pos - rotate(q, pivot_off)
+    rotation = Rotation.from_rotvec(rot_trem) * (Rotation.from_rotvec(w) * yaw_rotation(psi))
+    base = pos - rotation.apply(pivot_off)
+    q = rotation.as_quat()
     peak = float(np.linalg.norm(tilt, axis=1).max()) if n else 0.0
     return ActionMotion(base, q, a1, a2, np.asarray(plan.end_base, float).copy(), psi_b, peak)

@@ -13,6 +13,7 @@ from dataclasses import dataclass, field
 from typing import NamedTuple
 
 import numpy as np
+from scipy.spatial.transform import Rotation
 
 from integration.demonstrations.bodies import (
     TRACKING_OBJECTS,
@@ -22,7 +23,7 @@ from integration.demonstrations.bodies import (
     vision_object,
 )
 from integration.demonstrations.motion import ActionPlan, nominal_duration, synthesize_action
-from integration.demonstrations.rotations import canonical, exp_map, yaw_quaternion
+from integration.demonstrations.rotations import yaw_rotation
 from integration.demonstrations.sensors import StereoCamera, TrackingSensor
 from integration.demonstrations.signals import smoothstep
 from knowledge.records.scene import ObjectSpec, Scene, Surface
@@ -275,17 +276,17 @@ def _demonstration(*, protocol: str, spec: SequenceSpec, sequence: int, model: O
     quat = np.empty((n, 4))
     before, after = rel < 0.0, rel > duration
     base[before] = start_base
-    quat[before] = yaw_quaternion(start_yaw)
+    quat[before] = yaw_rotation(start_yaw).as_quat()
     base[held] = motion.base
     quat[held] = motion.orientation
     base[after] = motion.end_base
-    quat[after] = yaw_quaternion(motion.end_yaw)
+    quat[after] = yaw_rotation(motion.end_yaw).as_quat()
     pos, ori = model.tracked_pose(base, quat)
-    start_pos = model.tracked_pose(start_base[None], yaw_quaternion(start_yaw)[None])[0][0]
-    end_pos = model.tracked_pose(motion.end_base[None], yaw_quaternion(motion.end_yaw)[None])[0][0]
+    start_pos = model.tracked_pose(start_base[None], yaw_rotation(start_yaw).as_quat()[None])[0][0]
+    end_pos = model.tracked_pose(motion.end_base[None], yaw_rotation(motion.end_yaw).as_quat()[None])[0][0]
     if ideal:
         keep = np.ones(n, dtype=bool)
-        ori = canonical(ori)
+        ori = Rotation.from_quat(ori).as_quat(canonical=True)
     elif tracker is not None:
         obs = tracker.observe(rng_s, pos, ori, held)
         pos, ori, keep = obs.position, obs.orientation, obs.delivered
@@ -366,7 +367,7 @@ def vision_camera(seed: int = 0) -> StereoCamera:
     about the optical centre, translation N(0, 2 mm) per axis.
     """
     rng = np.random.default_rng([seed, 2, 0, 0, 1])
-    rot = exp_map(rng.normal(0.0, 0.15 * _DEG, 3))
+    rot = Rotation.from_rotvec(rng.normal(0.0, 0.15 * _DEG, 3)).as_quat()
     return StereoCamera(VISION_CAMERA_POSITION.copy(), calibration_rotation=rot,
                         calibration_translation=rng.normal(0.0, 0.002, 3))
 

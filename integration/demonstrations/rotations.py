@@ -1,108 +1,74 @@
-"""Rotation helpers the generator needs beyond :mod:`knowledge.trajectories.quaternion`.
+"""The rotations the generator draws and interpolates, on :class:`scipy.spatial.transform.Rotation`.
 
-Quaternions are unit, scalar last ``(qx, qy, qz, qw)``, body to world; all
-functions are vectorised over a leading axis of ``T`` samples. Rotation vectors
-are axis times angle, radians, in the world frame unless stated otherwise.
+Quaternions are unit, scalar last ``(qx, qy, qz, qw)`` (scipy's
+:meth:`~scipy.spatial.transform.Rotation.as_quat` order, the project's
+convention), body to world. Everything else (rotation vectors, products,
+rotating vectors) the generator does with :class:`Rotation` directly, except
+one hot path: products over every sample of a log (the tracked frame and hand
+target of :class:`~integration.demonstrations.bodies.ObjectModel`, the sensors'
+noise and calibration) use the hand-written Hamilton product
+:func:`knowledge.trajectories.quaternion.multiply`, which
+``tests/test_quaternion.py`` holds against :class:`Rotation`. scipy's
+``Rotation.__mul__`` costs about 1 microsecond per sample (scipy 1.17), ten
+times as much; with it a 600 s log of 20 objects took 1.1 s instead of 0.75 s.
 """
 
 from __future__ import annotations
 
 import numpy as np
+from scipy.spatial.transform import Rotation, Slerp
 
-from knowledge.trajectories.quaternion import from_axis_angle, multiply
-
-_Z = np.array([0.0, 0.0, 1.0])
-
-
-def exp_map(w: np.ndarray) -> np.ndarray:
-    """Quaternions of rotation vectors (safe at zero angle).
-
-    Parameters
-    ----------
-    w : ndarray, shape (T, 3) or (3,)
-        Rotation vectors (axis times angle), radians.
-
-    Returns
-    -------
-    ndarray, shape (T, 4) or (4,)
-        Unit quaternions, xyzw.
-    """
-    w = np.asarray(w, dtype=float)
-    angle = np.linalg.norm(w, axis=-1)
-    half = 0.5 * angle
-    # sin(half) / angle == 0.5 * sinc(half / pi), finite at angle 0
-    k = 0.5 * np.sinc(half / np.pi)
-    return np.concatenate([w * k[..., None], np.cos(half)[..., None]], axis=-1)
+__all__ = ["random_rotation", "slerp", "yaw_rotation"]
 
 
-def log_map(q: np.ndarray) -> np.ndarray:
-    """Rotation vectors of unit quaternions (the shorter way round).
-
-    Parameters
-    ----------
-    q : ndarray, shape (T, 4) or (4,)
-        Unit quaternions, xyzw.
-
-    Returns
-    -------
-    ndarray, shape (T, 3) or (3,)
-        Axis times angle, radians, angle in ``[0, pi]``.
-    """
-    q = canonical(q)
-    v = q[..., :3]
-    s = np.linalg.norm(v, axis=-1)
-    angle = 2.0 * np.arctan2(s, q[..., 3])
-    k = np.where(s > 1e-12, angle / np.maximum(s, 1e-12), 2.0)
-    return v * k[..., None]
-
-
-def conjugate(q: np.ndarray) -> np.ndarray:
-    """Inverse rotations of unit quaternions, same shape as ``q``."""
-    return np.asarray(q, dtype=float) * np.array([-1.0, -1.0, -1.0, 1.0])
-
-
-def canonical(q: np.ndarray) -> np.ndarray:
-    """The sign of each quaternion with ``qw >= 0`` (same rotation), same shape as ``q``."""
-    q = np.asarray(q, dtype=float)
-    return np.where(q[..., 3:4] < 0, -q, q)
-
-
-def yaw_quaternion(yaw: np.ndarray) -> np.ndarray:
+def yaw_rotation(yaw: float | np.ndarray) -> Rotation:
     """Rotations about the world vertical.
 
     Parameters
     ----------
     yaw : float or ndarray, shape (T,)
-        Angles about +z, radians.
+        Angles about +z, radians (any range).
 
     Returns
     -------
-    ndarray, shape (4,) or (T, 4)
+    Rotation
+        One rotation for a scalar ``yaw``, else T; ``as_quat()`` gives
+        ``(0, 0, sin(yaw / 2), cos(yaw / 2))``.
     """
-    return from_axis_angle(_Z, np.asarray(yaw, dtype=float))
+    yaw = np.asarray(yaw, dtype=float)
+    return Rotation.from_euler("z", float(yaw) if yaw.ndim == 0 else yaw[:, None])
 
 
 def slerp(q0: np.ndarray, q1: np.ndarray, fraction: np.ndarray) -> np.ndarray:
-    """Spherical interpolation from ``q0`` to ``q1``.
+    """Spherical interpolation from ``q0`` to ``q1``, the shorter way round.
 
     Parameters
     ----------
-    q0, q1 : ndarray, shape (4,) or (T, 4)
+    q0, q1 : ndarray, shape (4,)
         Unit quaternions, xyzw.
     fraction : ndarray, shape (T,)
-        0 gives ``q0``, 1 gives ``q1``.
+        In ``[0, 1]``: 0 gives ``q0``, 1 gives ``q1``.
 
     Returns
     -------
     ndarray, shape (T, 4)
+        Unit quaternions, xyzw.
     """
-    fraction = np.asarray(fraction, dtype=float)
-    rel = log_map(multiply(conjugate(q0), q1))
-    return multiply(q0, exp_map(np.atleast_2d(rel) * fraction[:, None]))
+    keys = Rotation.from_quat(np.stack([np.asarray(q0, float), np.asarray(q1, float)]))
+    return Slerp([0.0, 1.0], keys)(np.asarray(fraction, dtype=float)).as_quat()
 
 
 def random_rotation(rng: np.random.Generator) -> np.ndarray:
-    """A rotation drawn uniformly from SO(3), shape (4,), xyzw, ``qw >= 0``."""
-    q = rng.standard_normal(4)
-    return canonical(q / np.linalg.norm(q))
+    """A rotation drawn uniformly from SO(3).
 
+    Parameters
+    ----------
+    rng : numpy.random.Generator
+        Four standard normal draws are taken from it.
+
+    Returns
+    -------
+    ndarray, shape (4,)
+        Unit quaternion, xyzw, ``qw >= 0``.
+    """
+    return Rotation.random(None, rng).as_quat(canonical=True)

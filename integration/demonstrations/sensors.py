@@ -11,10 +11,10 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
+from scipy.spatial.transform import Rotation
 
-from integration.demonstrations.rotations import canonical, exp_map
 from integration.demonstrations.signals import burst_mask, colored_noise, forward_fill_index
-from knowledge.trajectories.quaternion import multiply, rotate
+from knowledge.trajectories.quaternion import multiply
 
 _DEG = np.pi / 180.0
 
@@ -93,12 +93,12 @@ class TrackingSensor:
         sp = rng.uniform(*self.position_sigma)
         sr = rng.uniform(*self.rotation_sigma_deg) * _DEG
         pos = position + rng.normal(0.0, sp, (n, 3)) * gain
-        quat = multiply(exp_map(rng.normal(0.0, sr, (n, 3)) * gain), orientation)
+        quat = multiply(Rotation.from_rotvec(rng.normal(0.0, sr, (n, 3)) * gain).as_quat(), orientation)
         src = forward_fill_index(rng.random(n) < rng.uniform(*self.repeat_fraction))
         pos, quat = pos[src], quat[src]
         lost = burst_mask(rng, n, rng.uniform(*self.drop_fraction), self.drop_burst,
                           np.where(held, self.held_drop_gain, 1.0))
-        return Observation(pos, canonical(quat), ~lost)
+        return Observation(pos, Rotation.from_quat(quat).as_quat(canonical=True), ~lost)
 
 
 @dataclass(frozen=True)
@@ -227,11 +227,11 @@ class StereoCamera:
         if k:
             pos[outlier] += ray[outlier] * (rng.choice([-1.0, 1.0], k) * rng.uniform(0.02, 0.06, k))[:, None]
             rotvec[outlier] += rng.normal(0.0, 8.0 * _DEG, (k, 3))
-        quat = multiply(exp_map(rotvec), orientation)
+        quat = multiply(Rotation.from_rotvec(rotvec).as_quat(), orientation)
         # extrinsic calibration error: the whole reported world is rotated about the camera
-        qc = np.asarray(self.calibration_rotation, float)
-        pos = self.position + rotate(np.broadcast_to(qc, (n, 4)), pos - self.position) + self.calibration_translation
-        quat = multiply(qc, quat)
+        calibration = Rotation.from_quat(self.calibration_rotation)
+        pos = self.position + calibration.apply(pos - self.position) + self.calibration_translation
+        quat = multiply(calibration.as_quat(), quat)
         lo, hi = self.drop_fraction
         lost = burst_mask(rng, n, 1.0, self.drop_burst, lo + (hi - lo) * occ**2)
-        return Observation(pos, canonical(quat), ~lost)
+        return Observation(pos, Rotation.from_quat(quat).as_quat(canonical=True), ~lost)
