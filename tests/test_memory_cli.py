@@ -230,3 +230,140 @@ def test_readers_do_not_wait_for_a_writer_on_sqlite(tmp_path):
     finally:
         impatient.dispose()
         holder.dispose()
+
+
+# ------------------------------------------------------------- what --db may name
+
+
+def _replay_inputs(folder: Path) -> tuple[str, str]:
+    """A tiny, valid recording (one still object: no action) and its scene file."""
+    log = folder / "log.csv"
+    log.write_text("t,object,x,y,z,qx,qy,qz,qw\n0,a,0,0,0,0,0,0,1\n0.1,a,0,0,0,0,0,0,1\n"
+                   "0.2,a,0,0,0,0,0,0,1\n", encoding="utf-8")
+    scene = folder / "scene.yaml"
+    scene.write_text("scene: s\n", encoding="utf-8")
+    return str(log), str(scene)
+
+
+def _db_command(command: str, db: str, folder: Path) -> list[str]:
+    log, scene = _replay_inputs(folder)
+    return {"replay": ["replay", log, "--scene", scene, "--db", db],
+            "show": ["show", "s", "--db", db],
+            "db current": ["db", "current", "--db", db],
+            "db upgrade": ["db", "upgrade", "--db", db]}[command]
+
+
+DB_COMMANDS = ["replay", "show", "db current", "db upgrade"]
+
+
+def _one_error_line(err: str, command: str) -> str:
+    lines = err.strip().splitlines()
+    assert len(lines) == 1, err
+    assert lines[0].startswith(f"knowledge {command}: error: "), err
+    assert "internal error" not in lines[0] and "Traceback" not in err
+    return lines[0]
+
+
+def test_db_given_as_a_plain_path(tmp_path, capsys, monkeypatch):
+    """``--db knowledge.db`` (relative to the working directory) and ``--db ~/x.db`` are SQLite files."""
+    work = tmp_path / "work"
+    work.mkdir()
+    monkeypatch.chdir(work)
+    assert main(["show", "x", "--db", "some.db"]) == 2  # nothing there: refused, nothing made
+    assert "no Working Memory at sqlite:///some.db" in _one_error_line(capsys.readouterr().err, "show")
+    assert not (work / "some.db").exists()
+    assert main(["db", "upgrade", "--db", "some.db", "--json"]) == 0
+    assert json.loads(capsys.readouterr().out) == {"before": None, "after": head_revision()}
+    assert (work / "some.db").stat().st_size > 0
+    assert main(["show", "x", "--db", "some.db"]) == 2
+    assert "no scene 'x'" in _one_error_line(capsys.readouterr().err, "show")
+    log, scene = _replay_inputs(tmp_path)
+    assert main(["replay", log, "--scene", scene, "--db", "some.db", "--json"]) == 0
+    capsys.readouterr()
+    assert main(["show", "s", "--db", "some.db", "--format", "json"]) == 0
+    assert json.loads(capsys.readouterr().out)["graph"]["scene"] == "s"
+
+    monkeypatch.setenv("HOME", str(tmp_path / "home"))
+    (tmp_path / "home").mkdir()
+    assert main(["db", "upgrade", "--db", "~/robot.db"]) == 0
+    assert capsys.readouterr().out.startswith("before: None, after: ")
+    assert (tmp_path / "home" / "robot.db").exists() and not (work / "~").exists()
+    assert main(["db", "current", "--db", "~/robot.db", "--json"]) == 0
+    assert json.loads(capsys.readouterr().out)["current"] == head_revision()
+
+
+def _side_files(path: Path) -> list[str]:
+    return sorted(p.name for p in path.parent.iterdir() if p.name.startswith(path.name + "-"))
+
+
+@pytest.mark.parametrize("command", DB_COMMANDS)
+@pytest.mark.parametrize("kind", ["random", "damaged"])
+def test_a_file_that_is_no_sqlite_database_is_refused_untouched(kind, command, tmp_path, capsys):
+    """Random bytes, or a SQLite header followed by garbage: one line, exit 2, the file as it was."""
+    db = tmp_path / "x.db"
+    rng = np.random.default_rng(7)
+    noise = rng.integers(0, 256, 5000, dtype=np.uint8).tobytes()
+    db.write_bytes(noise if kind == "random" else b"SQLite format 3\x00" + noise)
+    content = db.read_bytes()
+    for given in (str(db), f"sqlite:///{db}"):
+        assert main(_db_command(command, given, tmp_path)) == 2
+        line = _one_error_line(capsys.readouterr().err, command)
+        assert f"{db}: is not a SQLite database (or is encrypted or corrupt)" in line
+        assert "give another --db" in line
+        assert db.read_bytes() == content
+        assert _side_files(db) == []
+
+
+@pytest.mark.parametrize("command", DB_COMMANDS)
+def test_a_sqlite_database_of_another_application_is_refused_untouched(command, tmp_path, capsys):
+    import sqlite3
+
+    db = tmp_path / "crm.db"
+    with sqlite3.connect(db) as c:
+        c.execute("CREATE TABLE customers (id INTEGER PRIMARY KEY, name TEXT)")
+        c.execute("INSERT INTO customers (name) VALUES ('Ada')")
+    c.close()
+    content = db.read_bytes()
+    assert main(_db_command(command, str(db), tmp_path)) == 2
+    line = _one_error_line(capsys.readouterr().err, command)
+    assert "is not a Working Memory" in line and "customers" in line
+    assert "give an empty or Working Memory database" in line
+    assert db.read_bytes() == content  # not even switched to WAL
+    assert _side_files(db) == []
+
+
+def test_an_empty_file_is_an_empty_memory(tmp_path, capsys):
+    """An empty file is an empty SQLite database: nothing to show, and it stays empty until written."""
+    db = tmp_path / "empty.db"
+    db.write_bytes(b"")
+    assert main(["show", "s", "--db", str(db)]) == 2
+    assert "no Working Memory at" in _one_error_line(capsys.readouterr().err, "show")
+    assert main(["db", "current", "--db", str(db), "--json"]) == 0
+    assert json.loads(capsys.readouterr().out) == {"current": None, "head": head_revision()}
+    assert db.read_bytes() == b"" and _side_files(db) == []
+    log, scene = _replay_inputs(tmp_path)
+    assert main(["replay", log, "--scene", scene, "--db", str(db), "--json"]) == 0
+    capsys.readouterr()
+    assert main(["db", "current", "--db", str(db), "--json"]) == 0
+    assert json.loads(capsys.readouterr().out)["current"] == head_revision()
+    assert main(["show", "s", "--db", str(db), "--format", "json"]) == 0
+    assert json.loads(capsys.readouterr().out)["graph"]["scene"] == "s"
+
+
+def test_the_map_names_the_scene_surfaces(db_url, capsys):
+    """``surfaces`` graph attribute, now and as of a revision; an unbounded extent is null."""
+    from knowledge.records.scene import Surface
+
+    scene = Scene(name="kitchen", objects={"cup-7": ObjectSpec("cup", "handle")}, surfaces=(
+        Surface("table", [0.0, 0.0, 0.75], [0.0, 0.0, 1.0], [1.6, 1.0]),
+        Surface("floor", [0.0, 0.0, 0.0], [0.0, 0.0, 1.0])))  # unbounded: size inf
+    expected = [{"name": "table", "center": [0.0, 0.0, 0.75], "normal": [0.0, 0.0, 1.0],
+                 "size": [1.6, 1.0]},
+                {"name": "floor", "center": [0.0, 0.0, 0.0], "normal": [0.0, 0.0, 1.0],
+                 "size": [None, None]}]
+    with WorkingMemory(db_url) as memory:
+        memory.create_scene(scene)
+        assert memory.functionality_map("kitchen").graph["surfaces"] == expected
+        assert memory.functionality_map("kitchen", revision=0).graph["surfaces"] == expected
+    assert main(["show", "kitchen", "--db", db_url, "--format", "json"]) == 0
+    assert json.loads(capsys.readouterr().out)["graph"]["surfaces"] == expected

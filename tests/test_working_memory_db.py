@@ -5,6 +5,7 @@ from __future__ import annotations
 import logging
 import multiprocessing
 import queue as queue_module
+import time
 
 import numpy as np
 import pytest
@@ -421,4 +422,116 @@ def test_resolve_url(monkeypatch):
     assert resolve_url("postgresql://a@b/c") == "postgresql+psycopg://a@b/c"
     assert resolve_url("postgresql+psycopg2://a@b/c") == "postgresql+psycopg2://a@b/c"
     assert resolve_url("sqlite:///x.db") == "sqlite:///x.db"
+    assert resolve_url("sqlite://") == "sqlite://"
+
+
+def test_resolve_url_takes_a_path_for_a_sqlite_file(monkeypatch, tmp_path):
+    monkeypatch.setenv("HOME", str(tmp_path))
+    assert resolve_url("knowledge.db") == "sqlite:///knowledge.db"
+    assert resolve_url(" data/memory.db ") == "sqlite:///data/memory.db"
+    assert resolve_url("/var/lib/robot/memory.db") == "sqlite:////var/lib/robot/memory.db"
+    assert resolve_url("~/memory.db") == f"sqlite:///{tmp_path}/memory.db"
+    monkeypatch.setenv("KNOWLEDGE_DB", "robot.db")
+    assert resolve_url(None) == "sqlite:///robot.db"
+
+
+def test_a_relative_path_is_a_file_in_the_working_directory(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    engine = open_database("memory.db")
+    try:
+        assert current_revision(engine) == head_revision()
+    finally:
+        engine.dispose()
+    assert (tmp_path / "memory.db").stat().st_size > 0
+    with pytest.raises(StoreError, match="does not exist"):
+        open_database("no/such/folder/memory.db")
+
+
+@pytest.mark.parametrize("content", [b"\x00\x01not a database" * 100,
+                                     b"SQLite format 3\x00" + b"\xff" * 5000])
+def test_a_file_that_is_no_sqlite_database_is_refused_and_left_alone(tmp_path, content):
+    path = tmp_path / "x.db"
+    path.write_bytes(content)
+    for call in (lambda: open_database(str(path)), lambda: upgrade_database(str(path)),
+                 lambda: current_revision(make_engine(resolve_url(str(path))))):
+        with pytest.raises(StoreError) as err:
+            call()
+        assert str(err.value).startswith(f"{path}: is not a SQLite database")
+        assert "\n" not in str(err.value)
+    assert path.read_bytes() == content
+    with pytest.raises(StoreError, match="is a folder"):
+        open_database(str(tmp_path))
+
+
+def test_reading_a_sqlite_file_changes_nothing_in_it(tmp_path):
+    """A missing file is not created, an empty one stays empty, a foreign one stays as it is."""
+    from working_memory.engine import database_exists
+
+    missing = tmp_path / "missing.db"
+    engine = make_engine(resolve_url(str(missing)))
+    try:
+        assert current_revision(engine) is None
+    finally:
+        engine.dispose()
+    assert not missing.exists() and not database_exists(str(missing))
+
+    empty = tmp_path / "empty.db"
+    empty.write_bytes(b"")
+    assert not database_exists(str(empty))  # nothing learned there
+    engine = make_engine(resolve_url(str(empty)))
+    try:
+        assert current_revision(engine) is None
+    finally:
+        engine.dispose()
+    assert empty.read_bytes() == b""
+
+    foreign = tmp_path / "foreign.db"
+    other = create_engine(f"sqlite:///{foreign}")
+    with other.begin() as conn:
+        conn.execute(text("CREATE TABLE customers (id INTEGER PRIMARY KEY)"))
+    other.dispose()
+    content = foreign.read_bytes()
+    engine = make_engine(resolve_url(str(foreign)))
+    try:
+        with pytest.raises(StoreError, match="not a Working Memory.*customers"):
+            current_revision(engine)
+    finally:
+        engine.dispose()
+    for upgrade in (True, False):
+        with pytest.raises(StoreError, match="not a Working Memory"):
+            open_database(str(foreign), upgrade=upgrade)
+    assert foreign.read_bytes() == content  # still in its own journal mode: no WAL switch
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["empty.db", "foreign.db"]
+
+
+def test_opening_a_current_sqlite_memory_does_not_wait_for_a_writer(tmp_path):
+    """The schema check only reads: a reader opens the memory while a writer holds the lock."""
+    url = f"sqlite:///{tmp_path / 'memory.db'}"
+    open_database(url).dispose()
+    holder = make_engine(url)
+    try:
+        with holder.connect() as conn, conn.begin():
+            conn.execute(text("UPDATE scenes SET n_actions = n_actions"))
+            started = time.monotonic()
+            open_database(url).dispose()
+            assert time.monotonic() - started < 5
+    finally:
+        holder.dispose()
+
+
+def test_which_driver_errors_are_a_lost_connection():
+    import psycopg.errors as pg
+
+    from working_memory.engine import is_connection_lost
+
+    for lost in (pg.AdminShutdown("x"), pg.CrashShutdown("x"), pg.CannotConnectNow("x"),
+                 pg.ConnectionFailure("x")):
+        assert is_connection_lost(lost), lost
+    for other in (pg.DiskFull("x"), pg.LockNotAvailable("x"), pg.UniqueViolation("x"),
+                  ValueError("x")):
+        assert not is_connection_lost(other), other
+    wrapped = OperationalError("SELECT 1", {}, pg.OperationalError("gone"),
+                               connection_invalidated=True)
+    assert is_connection_lost(wrapped)
+    assert not is_connection_lost(OperationalError("SELECT 1", {}, pg.LockNotAvailable("x")))
 

@@ -14,6 +14,17 @@ upgrades the schema (Alembic migrations shipped with the package), refusing a
 database that is newer than this software or that belongs to another
 application; every such problem is a :class:`StoreError` naming the URL (password
 masked) and what to do. ``knowledge db upgrade`` calls :func:`upgrade_database`.
+A filesystem path (``knowledge.db``, ``~/robot/memory.db``) is taken for a SQLite
+file; a file that is not a SQLite database, or a SQLite database of another
+application, is refused and left byte-identical.
+
+Faults
+------
+A lost connection or an unreachable server is a :class:`DatabaseUnavailableError`
+(:class:`working_memory.store.WorkingMemory` retries its transactions on it
+before giving up), a full disk a :class:`DatabaseFullError`; both are
+:class:`StoreError` with a one-line message saying what to do, and neither leaves
+a half-written transaction.
 
 Transactions
 ------------
@@ -48,6 +59,8 @@ from working_memory.engine import (
     DEFAULT_URL,
     ENV_VAR,
     READ_ONLY_OPTION,
+    DatabaseFullError,
+    DatabaseUnavailableError,
     StoreError,
     alembic_config,
     current_revision,
@@ -83,6 +96,8 @@ __all__ = [
     "Action",
     "AreaRow",
     "Base",
+    "DatabaseFullError",
+    "DatabaseUnavailableError",
     "EdgeRow",
     "Recording",
     "Revision",

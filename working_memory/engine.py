@@ -14,6 +14,20 @@ lock up front, so concurrent writers queue (up to ``busy_timeout_s``) instead of
 deadlocking on a lock upgrade, and every commit is durable (``synchronous=FULL``,
 WAL journal). On PostgreSQL writers of one scene serialise on its row with
 :func:`lock_scene`.
+
+A connection only switches a SQLite file to WAL at its first write transaction,
+so reading a file (``knowledge show``, ``knowledge db current``) or refusing it
+(not a SQLite database, a SQLite database of another application) leaves it
+byte-identical.
+
+Faults
+------
+Database errors that a user can act on become :class:`StoreError` subclasses
+with a one-line message: :class:`DatabaseUnavailableError` (the server cannot be
+reached or the connection dropped: worth trying again, which
+:class:`working_memory.store.WorkingMemory` does by itself) and
+:class:`DatabaseFullError` (the disk is full). Neither leaves a half-written
+transaction behind.
 """
 
 from __future__ import annotations
@@ -40,10 +54,13 @@ from knowledge.errors import KnowledgeError
 __all__ = [
     "DEFAULT_URL",
     "ENV_VAR",
+    "DatabaseFullError",
+    "DatabaseUnavailableError",
     "StoreError",
     "alembic_config",
     "current_revision",
     "head_revision",
+    "is_connection_lost",
     "lock_scene",
     "make_engine",
     "open_database",
@@ -80,6 +97,37 @@ class StoreError(KnowledgeError, RuntimeError):
     """
 
 
+class DatabaseUnavailableError(StoreError):
+    """The database server cannot be reached, or the connection to it was lost.
+
+    A transient fault (a server restart, a network outage): the same work may
+    succeed when tried again. The transaction that was running is rolled back
+    by the server, unless the connection was lost while it committed, in which
+    case it was written whole or not at all (``at_commit`` is ``True``).
+
+    Parameters
+    ----------
+    message : str
+        The one-line message.
+    reason : str, optional
+        The driver's own first line (default: ``message``).
+    at_commit : bool, optional
+        The connection was lost while the transaction committed.
+    """
+
+    def __init__(self, message: str, *, reason: str | None = None, at_commit: bool = False):
+        super().__init__(message)
+        self.reason = reason if reason is not None else message
+        self.at_commit = at_commit
+
+
+class DatabaseFullError(StoreError):
+    """The database's disk is full (SQLite "database or disk is full", PostgreSQL ``DiskFull``).
+
+    The transaction that ran out of space is rolled back: nothing of it is written.
+    """
+
+
 # --------------------------------------------------------------------------- URLs
 
 
@@ -90,16 +138,30 @@ def resolve_url(url: str | None) -> str:
     ----------
     url : str or None
         Explicit URL (``--db``); when ``None`` or empty, ``$KNOWLEDGE_DB``, else
-        :data:`DEFAULT_URL`.
+        :data:`DEFAULT_URL`. A filesystem path (anything without ``://``, e.g.
+        ``knowledge.db`` or ``~/robot/memory.db``) names a SQLite file: ``~`` is
+        expanded, a relative path is relative to the working directory.
 
     Returns
     -------
     str
-        The URL. A PostgreSQL URL without a driver (``postgresql://`` or
-        ``postgres://``) gets the psycopg 3 driver: ``postgresql+psycopg://``.
+        The URL. A path becomes ``sqlite:///PATH``. A PostgreSQL URL without a
+        driver (``postgresql://`` or ``postgres://``) gets the psycopg 3 driver:
+        ``postgresql+psycopg://``.
+
+    Examples
+    --------
+    >>> resolve_url("knowledge.db")
+    'sqlite:///knowledge.db'
+    >>> resolve_url("/var/lib/robot/memory.db")
+    'sqlite:////var/lib/robot/memory.db'
+    >>> resolve_url("postgres://fleet@db/memory")
+    'postgresql+psycopg://fleet@db/memory'
     """
     chosen = url or os.environ.get(ENV_VAR) or DEFAULT_URL
     chosen = chosen.strip()
+    if "://" not in chosen:  # a path, as people type it
+        return "sqlite:///" + os.path.expanduser(chosen)
     chosen = re.sub(r"^postgres(ql)?://", "postgresql+psycopg://", chosen)
     return re.sub(r"^postgres\+", "postgresql+", chosen)
 
@@ -150,14 +212,21 @@ READ_ONLY_OPTION = "knowledge_read_only"
 
 
 def database_exists(url: str | None) -> bool:
-    """Whether the database exists: for a SQLite file, whether the file does.
+    """Whether the database exists: for a SQLite file, whether the file does and is not empty.
 
+    An empty file is an empty SQLite database: nothing has been learned there.
     Server databases (PostgreSQL) are taken to exist; connecting tells.
     """
-    u = make_url(resolve_url(url))
-    if u.get_backend_name() != "sqlite" or u.database in (None, "", ":memory:"):
+    u = _parse(resolve_url(url))
+    if u.get_backend_name() != "sqlite":
         return True
-    return Path(u.database).exists()
+    path = _sqlite_file(u)
+    if path is None:
+        return True
+    try:
+        return Path(path).stat().st_size > 0
+    except OSError:  # missing (or unreadable: opening it tells)
+        return Path(path).exists()
 
 
 def reading(engine: Engine) -> Engine:
@@ -215,6 +284,44 @@ def make_engine(url: str, *, busy_timeout_s: float = 30.0) -> Engine:
     return engine
 
 
+#: The first 16 bytes of every SQLite 3 database file.
+_SQLITE_MAGIC = b"SQLite format 3\x00"
+
+#: ``Connection.info`` key: this DBAPI connection has put its file in WAL mode.
+_WAL_DONE = "knowledge_wal_done"
+
+
+def _not_sqlite(path: str, reason: str | None = None) -> StoreError:
+    detail = f" ({reason})" if reason else ""
+    return StoreError(
+        f"{path}: is not a SQLite database (or is encrypted or corrupt){detail}; it was left "
+        f"as it is; give another --db (or ${ENV_VAR})"
+    )
+
+
+def _check_sqlite_file(path: str) -> None:
+    """Refuse a path that cannot be a SQLite database, before any connection touches it.
+
+    A missing or empty file is a new database. Anything else must start with
+    the SQLite header: a random, encrypted or truncated file is refused here,
+    byte-identical, instead of failing later as an internal error.
+    """
+    p = Path(path)
+    if p.is_dir():
+        raise StoreError(f"{path}: is a folder, not a SQLite database file; give a file path "
+                         f"(--db or ${ENV_VAR})")
+    try:
+        with p.open("rb") as f:
+            header = f.read(len(_SQLITE_MAGIC))
+    except FileNotFoundError:
+        return
+    except OSError as exc:
+        raise StoreError(f"{path}: cannot read the SQLite database: {exc.strerror or exc}; check "
+                         f"its permissions or give another --db (or ${ENV_VAR})") from exc
+    if header and header != _SQLITE_MAGIC:
+        raise _not_sqlite(path)
+
+
 def _make_sqlite_engine(url: URL, *, busy_timeout_s: float) -> Engine:
     path = _sqlite_file(url)
     if path is not None:
@@ -225,6 +332,7 @@ def _make_sqlite_engine(url: URL, *, busy_timeout_s: float) -> Engine:
                 f"folder {str(folder)!r} does not exist; create it or give another path "
                 f"(--db or ${ENV_VAR})"
             )
+        _check_sqlite_file(path)
     engine = create_engine(url, connect_args={"timeout": busy_timeout_s})
     busy_ms = max(0, int(round(busy_timeout_s * 1000)))
     is_file = path is not None
@@ -232,15 +340,12 @@ def _make_sqlite_engine(url: URL, *, busy_timeout_s: float) -> Engine:
     @event.listens_for(engine, "connect")
     def _configure_sqlite(dbapi_connection: Any, connection_record: Any) -> None:
         # SQLAlchemy emits BEGIN itself (below); the driver must not (Python 3.11's
-        # sqlite3 has no ``autocommit`` attribute, so isolation_level it is).
+        # sqlite3 has no ``autocommit`` attribute, so isolation_level it is). Nothing
+        # here writes to the file: WAL is switched on by the first write transaction.
         dbapi_connection.isolation_level = None
         cursor = dbapi_connection.cursor()
         try:
             cursor.execute(f"PRAGMA busy_timeout = {busy_ms}")
-            if is_file:
-                mode = cursor.execute("PRAGMA journal_mode = WAL").fetchone()
-                if mode is None or str(mode[0]).lower() != "wal":
-                    logger.warning("SQLite database %s: journal_mode is %s, not wal", path, mode)
             cursor.execute("PRAGMA foreign_keys = ON")
             cursor.execute("PRAGMA synchronous = FULL")
         finally:
@@ -252,15 +357,70 @@ def _make_sqlite_engine(url: URL, *, busy_timeout_s: float) -> Engine:
         # connection (READ_ONLY option) begins deferred: in WAL mode it never waits for writers.
         if conn.get_execution_options().get(READ_ONLY_OPTION):
             conn.exec_driver_sql("BEGIN")
-        else:
-            conn.exec_driver_sql("BEGIN IMMEDIATE")
+            return
+        if is_file and not conn.info.get(_WAL_DONE):
+            # Persistent, so a no-op once the file is in WAL mode; outside any transaction.
+            mode = conn.exec_driver_sql("PRAGMA journal_mode = WAL").scalar()
+            if mode is None or str(mode).lower() != "wal":
+                logger.warning("SQLite database %s: journal_mode is %s, not wal", path, mode)
+            conn.info[_WAL_DONE] = True
+        conn.exec_driver_sql("BEGIN IMMEDIATE")
 
     return engine
 
 
+#: PostgreSQL SQLSTATEs of a lost or refused connection, besides class 08
+#: (admin_shutdown, crash_shutdown, cannot_connect_now: a server shutting down or restarting).
+_PG_CONNECTION_STATES = frozenset({"57P01", "57P02", "57P03"})
+
+#: PostgreSQL SQLSTATE disk_full ("could not extend file ...: No space left on device").
+_PG_DISK_FULL = "53100"
+
+
+def _sqlstate(exc: BaseException) -> str:
+    return str(getattr(exc, "sqlstate", None) or getattr(exc, "pgcode", None) or "")
+
+
+def is_connection_lost(exc: BaseException) -> bool:
+    """Whether a driver exception means the connection is gone (or the server refuses new ones).
+
+    Parameters
+    ----------
+    exc : BaseException
+        A DBAPI exception, or the SQLAlchemy ``DBAPIError`` wrapping one.
+
+    Returns
+    -------
+    bool
+        SQLAlchemy flagged it as a disconnect (``connection_invalidated``), or
+        it carries a PostgreSQL SQLSTATE of class 08 (connection exception),
+        ``57P01`` admin_shutdown, ``57P02`` crash_shutdown or ``57P03``
+        cannot_connect_now.
+    """
+    if isinstance(exc, sa_exc.DBAPIError):
+        if exc.connection_invalidated:
+            return True
+        exc = exc.orig
+    state = _sqlstate(exc)
+    return state.startswith("08") or state in _PG_CONNECTION_STATES
+
+
+def _is_disk_full(backend: str, exc: BaseException) -> bool:
+    if backend == "sqlite":
+        return getattr(exc, "sqlite_errorname", "") == "SQLITE_FULL" \
+            or "database or disk is full" in str(exc)
+    return _sqlstate(exc) == _PG_DISK_FULL
+
+
 def _install_error_translation(engine: Engine, masked: str, busy_timeout_s: float) -> None:
-    """Turn connection failures (and an SQLite lock timeout) into :class:`StoreError`."""
+    """Turn the database errors a user can act on into :class:`StoreError` (one line each).
+
+    Connection failures and lost connections, a full disk, a file that is not
+    a SQLite database and an SQLite lock timeout. The connection is still
+    invalidated by SQLAlchemy when the error was a disconnect.
+    """
     backend = engine.dialect.name
+    sqlite_path = _sqlite_file(engine.url) if backend == "sqlite" else None
 
     @event.listens_for(engine, "handle_error")
     def _translate(ctx: ExceptionContext) -> None:
@@ -275,19 +435,38 @@ def _install_error_translation(engine: Engine, masked: str, busy_timeout_s: floa
                 f"SQLite database {masked} is locked by another writer (waited up to "
                 f"{busy_timeout_s:g} s); retry, or use PostgreSQL for many concurrent writers"
             ) from original
+        if backend == "sqlite" and getattr(original, "sqlite_errorname", "") in (
+                "SQLITE_NOTADB", "SQLITE_CORRUPT"):
+            raise _not_sqlite(sqlite_path or masked, reason) from original
+        if _is_disk_full(backend, original):
+            raise DatabaseFullError(
+                f"the disk of the database {masked} is full ({reason}); nothing of the "
+                f"interrupted transaction was written; free space and run the same command "
+                f"again to resume"
+            ) from original
         if ctx.connection is None and isinstance(
             ctx.sqlalchemy_exception, (sa_exc.OperationalError, sa_exc.InterfaceError)
         ):
             if backend == "sqlite":
-                what = "check that the file is a readable and writable SQLite database"
-            else:
-                what = (
-                    "check that the server is running and reachable and that the user and "
-                    "database exist, or give another URL"
-                )
-            raise StoreError(
-                f"cannot connect to the database at {masked}: {reason}; {what} "
-                f"(--db or ${ENV_VAR})"
+                raise StoreError(
+                    f"cannot open the database at {masked}: {reason}; check that the file is a "
+                    f"readable and writable SQLite database (--db or ${ENV_VAR})"
+                ) from original
+            raise DatabaseUnavailableError(
+                f"cannot connect to the database at {masked}: {reason}; check that the server is "
+                f"running and reachable and that the user and database exist, or give another "
+                f"URL (--db or ${ENV_VAR})",
+                reason=reason,
+            ) from original
+        if backend != "sqlite" and (ctx.is_disconnect or is_connection_lost(original)):
+            ctx.is_disconnect = True  # the connection is dead: SQLAlchemy invalidates it
+            at_commit = ctx.statement is None and ctx.execution_context is None
+            written = ("it was lost while committing: the transaction was written whole or not at "
+                       "all" if at_commit else "nothing of the interrupted transaction was written")
+            raise DatabaseUnavailableError(
+                f"the connection to the database {masked} was lost ({reason}); {written}; run the "
+                f"same command again to resume",
+                reason=reason, at_commit=at_commit,
             ) from original
 
 
@@ -367,53 +546,94 @@ def current_revision(engine: Engine | Connection) -> str | None:
     Parameters
     ----------
     engine : sqlalchemy.Engine or sqlalchemy.Connection
+        An engine is only read through (:func:`reading`): nothing is written or
+        locked, and a SQLite file that does not exist is not created.
 
     Returns
     -------
     str or None
-        ``None`` for a database without (our) schema.
+        ``None`` for an empty database (or one with only an empty version table).
+
+    Raises
+    ------
+    StoreError
+        The database belongs to another application (tables but no Alembic
+        revision), or is not a SQLite database.
     """
     if isinstance(engine, Connection):
-        return MigrationContext.configure(engine).get_current_revision()
-    with engine.connect() as conn:
-        return MigrationContext.configure(conn).get_current_revision()
+        return _schema_revision(engine)
+    if engine.dialect.name == "sqlite":
+        path = _sqlite_file(engine.url)
+        if path is not None and not Path(path).exists():
+            return None
+    with reading(engine).connect() as conn, conn.begin():
+        return _schema_revision(conn)
+
+
+def _schema_revision(conn: Connection) -> str | None:
+    """The revision of the database ``conn`` is on; refuses a database that is not ours."""
+    tables = set(inspect(conn).get_table_names())
+    current: str | None = None
+    if _VERSION_TABLE in tables:
+        current = MigrationContext.configure(conn).get_current_revision()
+    others = sorted(tables - {_VERSION_TABLE})
+    if current is None and others:
+        shown = ", ".join(others[:10]) + (", ..." if len(others) > 10 else "")
+        raise StoreError(
+            f"database {_mask(conn.engine.url)} is not a Working Memory: it has tables ({shown}) "
+            f"but no Alembic revision of ours; it was left as it is; give an empty or Working "
+            f"Memory database (--db or ${ENV_VAR})"
+        )
+    return current
+
+
+def _check_schema(conn: Connection, *, upgrade: bool) -> str | None:
+    """The database's revision; refuses one this software cannot use.
+
+    That is another application's database, a schema newer than this software,
+    and (unless ``upgrade``) one older than the head.
+    """
+    masked = _mask(conn.engine.url)
+    script = _script_directory()
+    head = script.get_current_head()
+    current = _schema_revision(conn)
+    if current == head:
+        return current
+    if current is not None and current not in {rev.revision for rev in script.walk_revisions()}:
+        raise StoreError(
+            f"database {masked}: schema revision {current} is newer than this software "
+            f"knows (head {head}); upgrade manipulation-knowledge"
+        )
+    if not upgrade:
+        found = f"revision {current}" if current else "no schema"
+        raise StoreError(
+            f"database {masked} has {found}, this software needs revision {head}; "
+            f"run `knowledge db upgrade --db {masked}`"
+        )
+    return current
 
 
 def _bring_to_head(engine: Engine, *, upgrade: bool) -> tuple[str | None, str]:
-    """Check the schema of ``engine``'s database and upgrade it in one transaction."""
+    """Check the schema of ``engine``'s database and upgrade it in one transaction.
+
+    A first look only reads (no lock, nothing written): a database at the head
+    is ready, and one that cannot be used (another application's, a newer
+    schema, an upgrade not allowed) is refused untouched. Only an upgrade takes
+    the write lock, checks again and migrates.
+    """
     masked = _mask(engine.url)
-    script = _script_directory()
-    head = script.get_current_head()
-    known = {rev.revision for rev in script.walk_revisions()}
+    head = head_revision()
+    with reading(engine).connect() as conn, conn.begin():
+        current = _check_schema(conn, upgrade=upgrade)
+    if current == head:
+        return current, head
     with engine.connect() as conn, conn.begin():
         if conn.dialect.name == "postgresql":
             # Two processes opening a new database at once must not both create it.
             conn.execute(sql_text("SELECT pg_advisory_xact_lock(:key)"), {"key": ADVISORY_LOCK_KEY})
-        tables = set(inspect(conn).get_table_names())
-        others = sorted(tables - {_VERSION_TABLE})
-        current: str | None = None
-        if _VERSION_TABLE in tables:
-            current = MigrationContext.configure(conn).get_current_revision()
-        if current is None and others:
-            shown = ", ".join(others[:10]) + (", ..." if len(others) > 10 else "")
-            raise StoreError(
-                f"database {masked} is not a Working Memory: it has tables ({shown}) but no "
-                f"Alembic revision of ours; give an empty or Working Memory database (--db or "
-                f"${ENV_VAR})"
-            )
+        current = _check_schema(conn, upgrade=upgrade)  # another process may have upgraded it
         if current == head:
             return current, head
-        if current is not None and current not in known:
-            raise StoreError(
-                f"database {masked}: schema revision {current} is newer than this software "
-                f"knows (head {head}); upgrade manipulation-knowledge"
-            )
-        if not upgrade:
-            found = f"revision {current}" if current else "no schema"
-            raise StoreError(
-                f"database {masked} has {found}, this software needs revision {head}; "
-                f"run `knowledge db upgrade --db {masked}`"
-            )
         logger.info(
             "database %s: upgrading schema from %s to %s",
             masked, current or "nothing (new database)", head,

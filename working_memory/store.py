@@ -22,15 +22,27 @@ to the database (:mod:`working_memory.models`):
   each action of a recording has an index, and a recording's ``actions_done``
   says how far it got, so replaying it again adds nothing and an interrupted
   replay resumes.
+* **Riding out a lost connection.** Every transaction (and every read) that
+  fails because the database connection was lost -- a server restart, a
+  network outage -- is run again from the start, a few times with exponential
+  backoff (``connection_attempts``, ``retry_delay_s``), each retry logged as a
+  warning. This is safe: the server rolled the failed transaction back, the
+  process's cached knowledge is discarded with it and re-read from the store,
+  and every write is idempotent (one that was lost while committing and did
+  commit is recognised and skipped). When the attempts are used up, or the
+  disk is full, a :class:`working_memory.engine.StoreError` says so in one line
+  and what to do; the store is left as the last committed transaction made it.
 """
 
 from __future__ import annotations
 
 import logging
-from collections.abc import Iterator, Sequence
+import math
+import time
+from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass
 from datetime import datetime, timezone
-from typing import Any
+from typing import Any, TypeVar
 
 import networkx as nx
 from sqlalchemy import Engine, func, select
@@ -46,7 +58,14 @@ from knowledge.pipeline.presets import get_preset
 from knowledge.records.action import ActionRecord
 from knowledge.records.scene import Scene
 from knowledge.trajectories.trajectory import Trajectory
-from working_memory.engine import StoreError, database_exists, open_database, reading, resolve_url
+from working_memory.engine import (
+    DatabaseUnavailableError,
+    StoreError,
+    database_exists,
+    open_database,
+    reading,
+    resolve_url,
+)
 from working_memory.models import (
     Action,
     AreaRow,
@@ -61,6 +80,8 @@ from working_memory.models import Scene as SceneRow
 from working_memory.writer import BatchWriter, SceneRows
 
 logger = logging.getLogger(__name__)
+
+T = TypeVar("T")
 
 
 @dataclass(frozen=True)
@@ -141,6 +162,16 @@ def _now() -> datetime:
     return datetime.now(timezone.utc)
 
 
+def _json_floats(values: Sequence[float] | None) -> list[float | None] | None:
+    """Floats for a JSON column: a non-finite value (an unbounded surface's ``inf`` size) is null.
+
+    JSON has no infinity: PostgreSQL refuses it and ``show --format json`` could not write it.
+    """
+    if values is None:
+        return None
+    return [None if v is None or not math.isfinite(float(v)) else float(v) for v in values]
+
+
 class WorkingMemory:
     """The persistent knowledge of scenes.
 
@@ -155,8 +186,24 @@ class WorkingMemory:
         Upgrade an older database schema on opening (else fail saying how).
     create : bool
         Create the database when it does not exist. ``False`` makes a missing
-        SQLite file an error (for commands that only read: a mistyped ``--db``
-        must not leave an empty memory behind).
+        (or empty) SQLite file an error (for commands that only read: a
+        mistyped ``--db`` must not leave an empty memory behind).
+    engine : sqlalchemy.Engine, optional
+        An engine of a database at the schema head, used instead of ``url``.
+    connection_attempts : int
+        How often a transaction (or a read) is tried when the database
+        connection is lost (1: not retried).
+    retry_delay_s : float
+        Pause before the first retry; it doubles before each further one (the
+        defaults wait 0.2, 0.4, 0.8 and 1.6 s: a server restart of about 3 s
+        is ridden out).
+
+    Raises
+    ------
+    ConfigurationError
+        ``connection_attempts`` below 1 or a negative ``retry_delay_s``.
+    StoreError
+        The database cannot be opened (see :func:`working_memory.engine.open_database`).
 
     Examples
     --------
@@ -166,7 +213,14 @@ class WorkingMemory:
     """
 
     def __init__(self, url: str | None = None, *, atlas: Atlas | None = None, upgrade: bool = True,
-                 create: bool = True, engine: Engine | None = None):
+                 create: bool = True, engine: Engine | None = None, connection_attempts: int = 5,
+                 retry_delay_s: float = 0.2):
+        if int(connection_attempts) < 1:
+            raise ConfigurationError(f"connection_attempts must be >= 1, got {connection_attempts}")
+        if not retry_delay_s >= 0:
+            raise ConfigurationError(f"retry_delay_s must be >= 0, got {retry_delay_s}")
+        self.connection_attempts = int(connection_attempts)
+        self.retry_delay_s = float(retry_delay_s)
         if engine is None and not create and not database_exists(url):
             raise StoreError(f"no Working Memory at {resolve_url(url)}: nothing has been learned "
                              f"there (check --db or $KNOWLEDGE_DB)")
@@ -184,6 +238,51 @@ class WorkingMemory:
 
     def __exit__(self, *exc) -> None:
         self.close()
+
+    # ------------------------------------------------------------- connection
+    def _retrying(self, work: Callable[[], T]) -> T:
+        """``work()``, run again from the start while the database connection is being lost.
+
+        Up to :attr:`connection_attempts` tries, pausing :attr:`retry_delay_s`,
+        then twice as long before each further one; a warning is logged for
+        each retry. ``work`` must open its own session (and transaction) and
+        be safe to repeat: a transaction whose connection was lost was rolled
+        back by the server, or, lost while committing, is written whole or not
+        at all, and every write of the memory is idempotent.
+
+        Raises
+        ------
+        DatabaseUnavailableError
+            The connection was lost on every attempt (one line: what happened,
+            whether anything was written, what to do).
+        """
+        delay = self.retry_delay_s
+        started = time.monotonic()
+        maybe_committed = False
+        for attempt in range(1, self.connection_attempts + 1):
+            try:
+                return work()
+            except DatabaseUnavailableError as exc:
+                maybe_committed = maybe_committed or exc.at_commit
+                if attempt < self.connection_attempts:
+                    logger.warning("the database connection was lost (%s); trying again in %.1f s "
+                                   "(attempt %d of %d)", exc.reason, delay, attempt + 1,
+                                   self.connection_attempts)
+                    time.sleep(delay)
+                    delay *= 2
+                    continue
+                if self.connection_attempts == 1:
+                    raise
+                written = ("a transaction lost while committing was written whole or not at all"
+                           if maybe_committed else "nothing of the interrupted transaction was "
+                                                   "written")
+                raise DatabaseUnavailableError(
+                    f"the connection to the database "
+                    f"{self.engine.url.render_as_string(hide_password=True)} was lost "
+                    f"{attempt} times in a row over {time.monotonic() - started:.1f} s (last: "
+                    f"{exc.reason}); {written}; check the server and run the same command again "
+                    f"to resume", reason=exc.reason, at_commit=maybe_committed) from exc
+        raise AssertionError("unreachable")  # pragma: no cover
 
     # ----------------------------------------------------------------- scenes
     def _scene_row(self, s: Session, name: str, *, lock: bool = False) -> SceneRow:
@@ -205,8 +304,11 @@ class WorkingMemory:
 
     def scene_names(self) -> list[str]:
         """Names of the scenes in memory, sorted."""
-        with Session(self._reader) as s:
-            return list(s.execute(select(SceneRow.name).order_by(SceneRow.name)).scalars())
+        def read() -> list[str]:
+            with Session(self._reader) as s:
+                return list(s.execute(select(SceneRow.name).order_by(SceneRow.name)).scalars())
+
+        return self._retrying(read)
 
     def create_scene(self, scene: Scene, preset: str = "default") -> dict[str, Any]:
         """Create a scene (its surfaces too), or check that the existing one matches.
@@ -228,6 +330,13 @@ class WorkingMemory:
             The scene exists with another preset.
         """
         get_preset(preset)
+        self._retrying(lambda: self._create_scene_row(scene, preset))
+        if any(n not in self._registered_names(scene.name) for n in scene.objects):
+            self.register_objects(scene)
+        return self.scene_info(scene.name)
+
+    def _create_scene_row(self, scene: Scene, preset: str) -> None:
+        """The scene's row and surfaces (one transaction), unless the scene exists with ``preset``."""
         for attempt in range(2):
             try:
                 with Session(self.engine) as s, s.begin():
@@ -240,41 +349,44 @@ class WorkingMemory:
                         s.flush()
                         for surf in scene.surfaces:
                             s.add(Surface(scene_id=row.id, name=surf.name,
-                                          center=[float(v) for v in surf.center],
-                                          normal=[float(v) for v in surf.normal],
-                                          size=[float(v) for v in surf.size]))
+                                          center=_json_floats(surf.center),
+                                          normal=_json_floats(surf.normal),
+                                          size=_json_floats(surf.size)))
                         logger.info("created scene %s (preset %s)", scene.name, preset)
                     elif row.preset != preset:
                         raise ConfigurationError(
                             f"scene {scene.name!r} is learned with preset {row.preset!r}; "
                             f"use --preset {row.preset} (or another scene name) instead of {preset!r}")
-                break
+                return
             except IntegrityError:  # another process created it meanwhile
                 if attempt:
                     raise
-        if any(n not in self._registered_names(scene.name) for n in scene.objects):
-            self.register_objects(scene)
-        return self.scene_info(scene.name)
 
     def _registered_names(self, scene: str) -> set[str]:
-        with Session(self._reader) as s:
-            row = self._scene_row(s, scene)
-            return set(s.execute(select(SceneObject.name).where(SceneObject.scene_id == row.id))
-                       .scalars())
+        def read() -> set[str]:
+            with Session(self._reader) as s:
+                row = self._scene_row(s, scene)
+                return set(s.execute(select(SceneObject.name)
+                                     .where(SceneObject.scene_id == row.id)).scalars())
+
+        return self._retrying(read)
 
     def scene_info(self, name: str) -> dict[str, Any]:
         """``name``, ``preset``, ``revision``, ``actions``, ``objects``, ``areas``, ``recordings``."""
-        with Session(self._reader) as s:
-            row = self._scene_row(s, name)
-            n_obj = s.scalar(select(func.count()).select_from(SceneObject)
-                             .where(SceneObject.scene_id == row.id))
-            n_areas = s.scalar(select(func.count()).select_from(AreaRow)
-                               .where(AreaRow.scene_id == row.id, AreaRow.active.is_(True)))
-            n_rec = s.scalar(select(func.count()).select_from(Recording)
-                             .where(Recording.scene_id == row.id))
-            return {"scene": row.name, "preset": row.preset, "revision": int(row.revision),
-                    "actions": int(row.n_actions), "objects": int(n_obj), "areas": int(n_areas),
-                    "recordings": int(n_rec)}
+        def read() -> dict[str, Any]:
+            with Session(self._reader) as s:
+                row = self._scene_row(s, name)
+                n_obj = s.scalar(select(func.count()).select_from(SceneObject)
+                                 .where(SceneObject.scene_id == row.id))
+                n_areas = s.scalar(select(func.count()).select_from(AreaRow)
+                                   .where(AreaRow.scene_id == row.id, AreaRow.active.is_(True)))
+                n_rec = s.scalar(select(func.count()).select_from(Recording)
+                                 .where(Recording.scene_id == row.id))
+                return {"scene": row.name, "preset": row.preset, "revision": int(row.revision),
+                        "actions": int(row.n_actions), "objects": int(n_obj),
+                        "areas": int(n_areas), "recordings": int(n_rec)}
+
+        return self._retrying(read)
 
     # ------------------------------------------------------------- recordings
     @staticmethod
@@ -287,13 +399,16 @@ class WorkingMemory:
 
         ``None`` also when the scene does not exist yet.
         """
-        with Session(self._reader) as s:
-            row = s.execute(select(SceneRow).where(SceneRow.name == scene)).scalar_one_or_none()
-            if row is None:
-                return None
-            r = s.execute(select(Recording).where(Recording.scene_id == row.id,
-                                                  Recording.digest == digest)).scalar_one_or_none()
-            return None if r is None else self._status(r)
+        def read() -> RecordingStatus | None:
+            with Session(self._reader) as s:
+                row = s.execute(select(SceneRow).where(SceneRow.name == scene)).scalar_one_or_none()
+                if row is None:
+                    return None
+                r = s.execute(select(Recording).where(Recording.scene_id == row.id,
+                                                      Recording.digest == digest)).scalar_one_or_none()
+                return None if r is None else self._status(r)
+
+        return self._retrying(read)
 
     def add_recording(self, scene: str, digest: str, *, source: str, format: str,
                       n_actions: int, t_start: float | None = None,
@@ -302,6 +417,14 @@ class WorkingMemory:
 
         A recording without actions is complete at once.
         """
+        return self._retrying(lambda: self._add_recording(
+            scene, digest, source=source, format=format, n_actions=n_actions, t_start=t_start,
+            t_end=t_end))
+
+    def _add_recording(self, scene: str, digest: str, *, source: str, format: str,
+                       n_actions: int, t_start: float | None,
+                       t_end: float | None) -> RecordingStatus:
+        """One try of :meth:`add_recording` (one transaction)."""
         for attempt in range(2):
             try:
                 with Session(self.engine) as s, s.begin():
@@ -359,8 +482,11 @@ class WorkingMemory:
 
     def knowledge(self, scene: str) -> SceneKnowledge:
         """The scene's knowledge as stored now (a fresh, detached copy)."""
-        with Session(self._reader) as s:
-            return self._load(s, self._scene_row(s, scene))
+        def read() -> SceneKnowledge:
+            with Session(self._reader) as s:
+                return self._load(s, self._scene_row(s, scene))
+
+        return self._retrying(read)
 
     def _prior(self, class_name: str | None, grasp: str | None) -> HandlingPrior | None:
         """The Atlas priors of a class in its default state (``None`` when it has none)."""
@@ -378,12 +504,25 @@ class WorkingMemory:
                            "first grasp", grasp, class_name)
             return cls.prior(None)
 
-    def _transaction(self, scene: str, work) -> Any:
+    def _transaction(self, scene: str, work: Callable[[Session, BatchWriter], T]) -> T:
         """Run ``work(session, writer)`` in one transaction on the locked scene.
 
         The cached knowledge is handed to ``work`` and mutated by it; it is kept
-        for the next transaction only when this one committed.
+        for the next transaction only when this one committed. A transaction
+        whose database connection was lost is run again from the start (see
+        :meth:`_retrying`), on the scene's knowledge as re-read from the store.
+
+        Raises
+        ------
+        DatabaseUnavailableError
+            The connection was lost on every attempt.
+        DatabaseFullError
+            The disk is full. Nothing of the transaction is written either way.
         """
+        return self._retrying(lambda: self._transaction_once(scene, work))
+
+    def _transaction_once(self, scene: str, work: Callable[[Session, BatchWriter], T]) -> T:
+        """One try of :meth:`_transaction`."""
         try:
             with Session(self.engine, expire_on_commit=False) as s, s.begin():
                 row = self._scene_row(s, scene, lock=True)
@@ -450,6 +589,11 @@ class WorkingMemory:
             A malformed action; nothing of the batch is written.
         StoreError
             An action index beyond the recording's progress (a gap).
+        DatabaseUnavailableError
+            The database connection was lost on every one of
+            :attr:`connection_attempts` tries; nothing of the batch is written.
+        DatabaseFullError
+            The disk is full; nothing of the batch is written.
         """
         def work(s: Session, w: BatchWriter) -> list[LearnedAction]:
             return [self._learn_one(s, w, item) for item in actions]
@@ -486,6 +630,15 @@ class WorkingMemory:
             ``objects``). A number: the map right after that revision, rebuilt
             from the revisions' change records (per-object summaries).
 
+        Returns
+        -------
+        networkx.MultiDiGraph
+            Besides the map's own graph attributes, ``preset`` (the scene's) and
+            ``surfaces``: the scene file's support surfaces, each a dict with
+            ``name``, ``center`` ``[x, y, z]``, ``normal`` ``[x, y, z]`` and
+            ``size`` ``[width, depth]`` (in the scene file's order; ``None`` for an
+            unbounded extent).
+
         Raises
         ------
         UnknownNameError
@@ -493,32 +646,48 @@ class WorkingMemory:
         ConfigurationError
             A revision outside ``0 .. head``.
         """
-        with Session(self._reader) as s:
-            row = self._scene_row(s, scene)
-            head = int(row.revision)
-            if revision is None:
-                G = self._load(s, row).functionality_map(revision=head)
+        def read() -> nx.MultiDiGraph:
+            with Session(self._reader) as s:
+                row = self._scene_row(s, scene)
+                head = int(row.revision)
+                if revision is None:
+                    G = self._load(s, row).functionality_map(revision=head)
+                else:
+                    if not 0 <= int(revision) <= head:
+                        raise ConfigurationError(
+                            f"scene {scene!r}: revision {revision} is outside 0..{head}")
+                    revs = s.execute(select(Revision.number, Revision.changes)
+                                     .where(Revision.scene_id == row.id,
+                                            Revision.number <= int(revision))
+                                     .order_by(Revision.number))
+                    G = map_as_of(scene, ((int(n), c) for n, c in revs))
+                    G.graph["revision"] = int(revision)
                 G.graph["preset"] = row.preset
+                G.graph["surfaces"] = self._surfaces(s, int(row.id))
                 return G
-            if not 0 <= int(revision) <= head:
-                raise ConfigurationError(f"scene {scene!r}: revision {revision} is outside 0..{head}")
-            revs = s.execute(select(Revision.number, Revision.changes)
-                             .where(Revision.scene_id == row.id, Revision.number <= int(revision))
-                             .order_by(Revision.number))
-            G = map_as_of(scene, ((int(n), c) for n, c in revs))
-            G.graph["revision"] = int(revision)
-            G.graph["preset"] = row.preset
-            return G
+
+        return self._retrying(read)
+
+    @staticmethod
+    def _surfaces(s: Session, scene_id: int) -> list[dict[str, Any]]:
+        """The scene's surface rows as plain dicts (``name``, ``center``, ``normal``, ``size``)."""
+        rows = s.execute(select(Surface).where(Surface.scene_id == scene_id)
+                         .order_by(Surface.id)).scalars()
+        return [{"name": r.name, "center": _json_floats(r.center), "normal": _json_floats(r.normal),
+                 "size": _json_floats(r.size)} for r in rows]
 
     def revisions(self, scene: str, *, since: int = 0) -> list[dict[str, Any]]:
         """The scene's revisions after ``since``: ``number``, ``kind``, ``reason``, ``action_id``, ``changes``."""
-        with Session(self._reader) as s:
-            row = self._scene_row(s, scene)
-            rows = s.execute(select(Revision).where(Revision.scene_id == row.id,
-                                                    Revision.number > since)
-                             .order_by(Revision.number)).scalars()
-            return [{"number": r.number, "kind": r.kind, "reason": r.reason,
-                     "action_id": r.action_id, "changes": r.changes} for r in rows]
+        def read() -> list[dict[str, Any]]:
+            with Session(self._reader) as s:
+                row = self._scene_row(s, scene)
+                rows = s.execute(select(Revision).where(Revision.scene_id == row.id,
+                                                        Revision.number > since)
+                                 .order_by(Revision.number)).scalars()
+                return [{"number": r.number, "kind": r.kind, "reason": r.reason,
+                         "action_id": r.action_id, "changes": r.changes} for r in rows]
+
+        return self._retrying(read)
 
     def iter_actions(self, scene: str, *, trajectories: bool = False) -> Iterator[dict[str, Any]]:
         """The scene's stored actions in the order they were learned.
@@ -536,6 +705,11 @@ class WorkingMemory:
         dict
             The contract's action fields plus ``revision``, ``n_samples``,
             ``recording`` (source) and ``index`` (within the recording).
+
+        Notes
+        -----
+        Not retried on a lost connection (a generator cannot be restarted
+        unseen): :class:`DatabaseUnavailableError` reaches the caller.
         """
         with Session(self._reader) as s:
             row = self._scene_row(s, scene)

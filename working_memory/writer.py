@@ -253,48 +253,75 @@ class BatchWriter:
 
     # ------------------------------------------------------------------ write
     def flush(self, s: Session) -> int:
-        """Write everything collected; returns the scene's new head revision."""
-        k, rows, scene_id = self.k, self.rows, self.scene.id
-        action_ids: list[int] = []
-        if self._actions:
-            action_ids = list(s.execute(
-                insert(Action).returning(Action.id, sort_by_parameter_order=True),
-                self._actions).scalars())
-        if self._revisions:
-            s.execute(insert(Revision), [
-                {"scene_id": scene_id, "number": r["number"], "kind": r["kind"], "reason": r["reason"],
-                 "changes": r["changes"],
-                 "action_id": None if r["action_pos"] is None else action_ids[r["action_pos"]]}
-                for r in self._revisions])
-        # Location Areas: the final state of each touched area; retired ones deactivated.
-        state = k.areas.to_dict()
-        per_area = {a["id"]: a for a in state.pop("areas")}
+        """Write everything collected; returns the scene's new head revision.
+
+        In order: the actions, their revisions, the touched Location Areas,
+        map edges and Object Containers, the scene's head row and the
+        recordings' progress. :attr:`rows` is updated with the keys of new rows.
+        """
+        action_ids = self._insert_actions(s)
+        self._insert_revisions(s, action_ids)
+        areas_state = self.k.areas.to_dict()
+        per_area = {a["id"]: a for a in areas_state.pop("areas")}
+        self._write_areas(s, per_area)
+        self._write_edges(s)
+        self._write_objects(s)
+        self._write_scene_head(s, areas_state)
+        s.flush()  # the recordings' progress (ORM objects)
+        return self.revision
+
+    def _insert_actions(self, s: Session) -> list[int]:
+        """Insert the batch's action rows; their ids, in the batch's order."""
+        if not self._actions:
+            return []
+        return list(s.execute(insert(Action).returning(Action.id, sort_by_parameter_order=True),
+                              self._actions).scalars())
+
+    def _insert_revisions(self, s: Session, action_ids: list[int]) -> None:
+        """Insert the batch's revisions, linked to their action rows."""
+        if not self._revisions:
+            return
+        s.execute(insert(Revision), [
+            {"scene_id": self.scene.id, "number": r["number"], "kind": r["kind"],
+             "reason": r["reason"], "changes": r["changes"],
+             "action_id": None if r["action_pos"] is None else action_ids[r["action_pos"]]}
+            for r in self._revisions])
+
+    def _area_values(self, label: str, per_area: dict[str, dict[str, Any]]) -> dict[str, Any]:
+        """Columns of a touched area: its final state, or its retirement (fused away)."""
+        k = self.k
+        retired = self._retired.get(label)
+        if retired is not None:
+            return {"active": False, "retired_revision": retired[1],
+                    "merged_into": k.current_area(label)}
+        a = k.areas.area(label)
+        return {"center": [float(v) for v in a.center],
+                "covariance": [[float(v) for v in r] for r in a.covariance],
+                "radius": float(a.radius), "count": int(a.count), "data": per_area[label],
+                "active": True, "retired_revision": None, "merged_into": None}
+
+    def _write_areas(self, s: Session, per_area: dict[str, dict[str, Any]]) -> None:
+        """The final state of each touched Location Area; retired ones deactivated.
+
+        ``per_area`` holds the areas' records from ``areas.to_dict()`` by label.
+        """
+        rows = self.rows
         updates, inserts = [], []
         for label in sorted(self._areas | set(self._retired)):
             retired = self._retired.get(label)
             if retired is None and label not in per_area:
-                continue
-            values: dict[str, Any] = {}
-            if retired is None:
-                a = k.areas.area(label)
-                values = {"center": [float(v) for v in a.center],
-                          "covariance": [[float(v) for v in r] for r in a.covariance],
-                          "radius": float(a.radius), "count": int(a.count),
-                          "data": per_area[label], "active": True,
-                          "retired_revision": None, "merged_into": None}
-            else:
-                values = {"active": False, "retired_revision": retired[1],
-                          "merged_into": k.current_area(label)}
+                continue  # created and gone within one step: neither row nor revision
+            values = self._area_values(label, per_area)
             if label in rows.areas:
                 updates.append({"id": rows.areas[label], **values})
-            else:
-                if retired is not None:  # created and fused away within this batch
-                    last = self._area_last[label]
-                    values.update(center=last["center"], covariance=last["covariance"],
-                                  radius=last["radius"], count=last["count"], data={})
-                inserts.append({"scene_id": scene_id, "label": label,
-                                "created_revision": self._area_created.get(label, self.revision),
-                                **values})
+                continue
+            if retired is not None:  # created and fused away within this batch
+                last = self._area_last[label]
+                values.update(center=last["center"], covariance=last["covariance"],
+                              radius=last["radius"], count=last["count"], data={})
+            inserts.append({"scene_id": self.scene.id, "label": label,
+                            "created_revision": self._area_created.get(label, self.revision),
+                            **values})
         if updates:
             s.execute(update(AreaRow), updates)
         for values in inserts:
@@ -303,40 +330,54 @@ class BatchWriter:
                 rows.areas[values["label"]] = int(i)
         for label in self._retired:
             rows.areas.pop(label, None)
-        # Map edges.
+
+    @staticmethod
+    def _edge_values(d: dict[str, Any]) -> dict[str, Any]:
+        """Columns of a map edge from its attributes ``d`` in the knowledge."""
+        return {"count": int(d["count"]), "mode_lift": int(d["mode"]["lift"]),
+                "mode_push": int(d["mode"]["push"]),
+                "path_constrained": int(d["path"]["constrained"]),
+                "path_arbitrary": int(d["path"]["arbitrary"]),
+                "rotation_true": int(d["rotation"]["true"]),
+                "rotation_false": int(d["rotation"]["false"]), "data": jsonable(d)}
+
+    def _write_edges(self, s: Session) -> None:
+        """Delete the removed map edges, update the changed ones, insert the new ones."""
+        rows = self.rows
         gone = [rows.edges.pop(e) for e in sorted(self._edges_removed) if e in rows.edges]
         if gone:
             s.execute(delete(EdgeRow).where(EdgeRow.id.in_(gone)))
         updates, inserts = [], []
         for e in sorted(self._edges):
-            d = k.edge_data(e)
-            values = {"count": int(d["count"]), "mode_lift": int(d["mode"]["lift"]),
-                      "mode_push": int(d["mode"]["push"]),
-                      "path_constrained": int(d["path"]["constrained"]),
-                      "path_arbitrary": int(d["path"]["arbitrary"]),
-                      "rotation_true": int(d["rotation"]["true"]),
-                      "rotation_false": int(d["rotation"]["false"]), "data": jsonable(d)}
+            d = self.k.edge_data(e)
+            values = self._edge_values(d)
             if e in rows.edges:
                 updates.append({"id": rows.edges[e], **values})
             else:
-                inserts.append((e, {"scene_id": scene_id, "source": e[0], "target": e[1], "key": e[2],
-                                    "object": d["object"], "grasp": d.get("grasp"), **values}))
+                inserts.append((e, {"scene_id": self.scene.id, "source": e[0], "target": e[1],
+                                    "key": e[2], "object": d["object"], "grasp": d.get("grasp"),
+                                    **values}))
         if updates:
             s.execute(update(EdgeRow), updates)
         for e, values in inserts:
             rows.edges[e] = int(s.execute(insert(EdgeRow).returning(EdgeRow.id), values).scalar_one())
-        # Object Containers.
-        if self._objects:
-            s.execute(update(SceneObject), [
-                {"id": rows.objects[name], "container": k.container(name).to_dict(),
-                 "n_actions": int(k.container(name).n_actions),
-                 "class_name": k.container(name).class_name, "state": k.container(name).state}
-                for name in sorted(self._objects)])
-        # Scene head.
-        s.execute(update(SceneRow).where(SceneRow.id == scene_id).values(
-            revision=self.revision, n_actions=k.n_actions,
-            state={"areas": state, "acceleration": k.acceleration.to_dict(), "aliases": k.aliases,
-                   "unassigned_actions": int(k.graph.graph.get("unassigned_actions", 0))}))
-        s.flush()  # the recordings' progress (ORM objects)
-        return self.revision
 
+    def _write_objects(self, s: Session) -> None:
+        """The Object Containers the batch changed."""
+        if not self._objects:
+            return
+        k = self.k
+        s.execute(update(SceneObject), [
+            {"id": self.rows.objects[name], "container": k.container(name).to_dict(),
+             "n_actions": int(k.container(name).n_actions),
+             "class_name": k.container(name).class_name, "state": k.container(name).state}
+            for name in sorted(self._objects)])
+
+    def _write_scene_head(self, s: Session, areas_state: dict[str, Any]) -> None:
+        """The scene's head revision, action count and learner state (areas without their records)."""
+        k = self.k
+        s.execute(update(SceneRow).where(SceneRow.id == self.scene.id).values(
+            revision=self.revision, n_actions=k.n_actions,
+            state={"areas": areas_state, "acceleration": k.acceleration.to_dict(),
+                   "aliases": k.aliases,
+                   "unassigned_actions": int(k.graph.graph.get("unassigned_actions", 0))}))
