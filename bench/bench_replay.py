@@ -480,7 +480,7 @@ class EndToEnd:
 
 def end_to_end(folder: Path, batches: Sequence[int], seed: int) -> EndToEnd:
     """Replay the tracking protocol's CSV logs into fresh SQLite files."""
-    from integration.commands import write_protocol_recordings
+    from integration.cli.analysis_commands import write_protocol_recordings
     from integration.experiment import PROTOCOLS, protocol_scene
     from integration.replay import plan_recordings, replay
     from knowledge.pipeline.presets import get_preset

@@ -10,9 +10,10 @@ The CLI wiring needs only :func:`run_atlas_check`::
 Semantics: with files or folders, they are checked as one user source on top
 of the packaged classes (so a user file may say ``parent: cup`` or replace
 ``cup``); without, the packaged classes and the ``$KNOWLEDGE_ATLAS_PATH``
-folders are checked. The output is ``ok: N classes in M files`` or one
-``file:line: key.path: message`` line per problem (exit code 2); ``--json``
-prints one JSON object per problem, or one summary object.
+folders are checked. The output is ``ok: N classes in M files`` (``1 class``,
+``1 file`` by count) or one ``file:line: key.path: message`` line per problem
+(exit code 2); ``--json`` prints one JSON object per problem, or one summary
+object.
 """
 
 from __future__ import annotations
@@ -23,6 +24,7 @@ from collections.abc import Sequence
 from typing import Any
 
 from atlas import Atlas, AtlasError, check_atlas
+from integration.cli.output import plural
 
 #: Exit code when any problem is found.
 EXIT_INVALID = 2
@@ -110,4 +112,4 @@ def run_atlas_check(paths: Sequence[str] = (), *, as_json: bool = False) -> tupl
     rows = summary(atlas, files if paths else None)
     if as_json:
         return [json.dumps({"ok": True, "classes": len(rows), "files": files, "summary": rows})], 0
-    return [f"ok: {len(rows)} classes in {len(files)} files"], 0
+    return [f"ok: {plural(len(rows), 'class', 'classes')} in {plural(len(files), 'file')}"], 0

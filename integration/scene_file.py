@@ -6,6 +6,8 @@ what was expected. Only safe YAML loading is used.
 
 from __future__ import annotations
 
+import re
+from numbers import Real
 from pathlib import Path
 from typing import Any
 
@@ -17,6 +19,29 @@ from knowledge.records.scene import ObjectSpec, Scene, Surface
 _TOP_KEYS = {"scene", "gravity", "surfaces", "objects", "hands"}
 _SURFACE_KEYS = {"name", "center", "normal", "size"}
 _OBJECT_KEYS = {"class", "grasp"}
+
+#: A scene name: it names files (``analyze --export``), so no path separator, no ``..``.
+SCENE_NAME = re.compile(r"[A-Za-z0-9][A-Za-z0-9._-]{0,99}")
+#: What :data:`SCENE_NAME` allows, as the error says it.
+SCENE_NAME_RULE = "up to 100 letters, digits, '.', '_', '-', the first a letter or digit; no '/'"
+
+
+def is_scene_name(name: str) -> bool:
+    """Whether ``name`` is a valid scene name (:data:`SCENE_NAME`): safe as a file name."""
+    return SCENE_NAME.fullmatch(name) is not None
+
+
+def _plain(value: Any) -> str:
+    """A YAML value for a message: numbers plainly (``6.32``), strings quoted, lists as ``[a, b]``."""
+    if isinstance(value, bool) or value is None:
+        return repr(value)
+    if isinstance(value, Real):
+        return str(value.item() if hasattr(value, "item") else value)
+    if isinstance(value, list | tuple):
+        return "[" + ", ".join(_plain(v) for v in value) + "]"
+    if isinstance(value, dict):
+        return "{" + ", ".join(f"{_plain(k)}: {_plain(v)}" for k, v in value.items()) + "}"
+    return repr(value) if isinstance(value, str) else repr(str(value))
 
 
 def _line(node: yaml.Node | None, path: tuple) -> int | None:
@@ -88,11 +113,13 @@ def parse_scene(data: Any, source: str = "<scene>", root: yaml.Node | None = Non
     name = data.get("scene")
     if not isinstance(name, str | int) or isinstance(name, bool) or not str(name).strip():
         fail(("scene",) if "scene" in data else (), "required: the scene id (a non-empty string)")
+    if not is_scene_name(str(name)):
+        fail(("scene",), f"{str(name)!r} is not a valid scene name ({SCENE_NAME_RULE})")
     gravity = [0.0, 0.0, -1.0]
     if "gravity" in data:
         g = _vector(data["gravity"], 3)
         if g is None or not any(g):
-            fail(("gravity",), f"expected 3 numbers, not all zero; got {data['gravity']!r}")
+            fail(("gravity",), f"expected 3 numbers, not all zero; got {_plain(data['gravity'])}")
         gravity = g
     surfaces = []
     raw_surfaces = data.get("surfaces") or []
@@ -108,14 +135,14 @@ def parse_scene(data: Any, source: str = "<scene>", root: yaml.Node | None = Non
         sname = s.get("name", f"surface-{i}")
         center = _vector(s.get("center"), 3)
         if center is None:
-            fail(("surfaces", i, "center"), f"required: 3 numbers in metres, got {s.get('center')!r}")
+            fail(("surfaces", i, "center"), f"required: 3 numbers in metres, got {_plain(s.get('center'))}")
         normal = _vector(s.get("normal", [0, 0, 1]), 3)
         if normal is None or not any(normal):
-            fail(("surfaces", i, "normal"), f"expected a non-zero 3-vector, got {s.get('normal')!r}")
+            fail(("surfaces", i, "normal"), f"expected a non-zero 3-vector, got {_plain(s.get('normal'))}")
         size = s.get("size")
         size_v = [float("inf")] * 2 if size is None else _vector(size, 2)
         if size_v is None or min(size_v) <= 0:
-            fail(("surfaces", i, "size"), f"expected 2 positive numbers in metres, got {size!r}")
+            fail(("surfaces", i, "size"), f"expected 2 positive numbers in metres, got {_plain(size)}")
         try:
             surfaces.append(Surface(str(sname), center, normal, size_v))
         except ConfigurationError as exc:
@@ -133,7 +160,7 @@ def parse_scene(data: Any, source: str = "<scene>", root: yaml.Node | None = Non
             fail(("objects", oname, sorted(map(str, unknown))[0]), "unknown key; expected class, grasp")
         for key in ("class", "grasp"):
             if key in spec and spec[key] is not None and not isinstance(spec[key], str):
-                fail(("objects", oname, key), f"expected a string, got {spec[key]!r}")
+                fail(("objects", oname, key), f"expected a string, got {_plain(spec[key])}")
         objects[str(oname)] = ObjectSpec(spec.get("class"), spec.get("grasp"))
     hands = data.get("hands") or []
     if not isinstance(hands, list) or not all(isinstance(h, str) for h in hands):

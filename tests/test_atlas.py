@@ -496,7 +496,7 @@ def test_check_atlas_files_against_packaged_classes(tmp_path):
 def test_run_atlas_check_output(tmp_path):
     good = write(tmp_path, "mine.yaml", "classes:\n  my_cup: {parent: cup}\n  my_mug: {parent: mug}\n")
     lines, code = run_atlas_check([str(good)])
-    assert (lines, code) == (["ok: 2 classes in 1 files"], 0)
+    assert (lines, code) == (["ok: 2 classes in 1 file"], 0)
     lines, code = run_atlas_check([str(good)], as_json=True)
     doc = json.loads(lines[0])
     assert code == 0 and doc["ok"] and [r["name"] for r in doc["summary"]] == ["my_cup", "my_mug"]

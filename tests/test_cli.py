@@ -13,6 +13,7 @@ from __future__ import annotations
 import csv
 import json
 import os
+import re
 import subprocess
 import sys
 from pathlib import Path
@@ -194,7 +195,7 @@ def test_analyze_paper_presets(capsys, data, preset):
 def test_analyze_text_table(capsys, data):
     rc, out, err = run(capsys, "analyze", data["csv"], "--scene", data["scene"])
     assert rc == 0, err
-    assert f"{len(data['truth'])} action(s), preset default" in out
+    assert f"{len(data['truth'])} actions, preset default" in out
     for name in data["objects"]:
         assert name in out
     with pytest.raises(json.JSONDecodeError):
@@ -656,12 +657,12 @@ def test_in_memory_recording_round_trip(tmp_path, capsys):
 
 
 def test_internal_error_is_one_line_and_verbose_shows_it(capsys, monkeypatch, data):
-    from integration import commands
+    from integration import cli
 
     def broken(args):
         raise RuntimeError("boom\nsecond line")
 
-    monkeypatch.setattr(commands, "analyze", broken)
+    monkeypatch.setitem(cli.COMMANDS, "analyze", broken)
     rc, out, err = run(capsys, "analyze", data["csv"])
     assert rc == 1 and out == ""
     assert err.count("\n") == 1
@@ -675,3 +676,218 @@ def test_help_and_usage_return_instead_of_exiting(capsys):
     assert rc == 0 and "analyze" in out and err == ""
     rc, out, err = run(capsys, "evaluate", "--protocol", "juggling")
     assert rc == 2 and out == "" and err.count("\n") == 1 and "juggling" in err
+
+
+# --------------------------------------------------------------------------- new-user fixes
+SCENE_NAME_RULE = ("is not a valid scene name (up to 100 letters, digits, '.', '_', '-', the first "
+                   "a letter or digit; no '/')")
+
+
+@pytest.mark.parametrize("name", ["../../escaped", "ABS/elsewhere/evil", "kitchen/1", "..", ".hidden",
+                                  "k" * 101, "kitchen 1"])
+def test_a_scene_name_that_is_no_file_name_is_refused_before_anything_is_written(
+        capsys, tmp_path, data, name):
+    name = name.replace("ABS", str(tmp_path))  # an absolute path, inside tmp_path
+    work = tmp_path / "a" / "b"
+    work.mkdir(parents=True)
+    scene = work / "that.yaml"
+    scene.write_text(f"scene: {name}\n", encoding="utf-8")
+    out_dir = work / "out"
+    before = sorted(tmp_path.rglob("*"))
+    for argv in (["analyze", data["csv"], "--scene", scene, "--export", out_dir],
+                 ["replay", data["csv"], "--scene", scene, "--db", f"sqlite:///{work / 'm.db'}"]):
+        rc, out, err = run(capsys, *argv)
+        assert (rc, out) == (2, "")
+        assert err == f"knowledge {argv[0]}: error: {scene}, line 1: scene: {name!r} {SCENE_NAME_RULE}\n"
+    assert sorted(tmp_path.rglob("*")) == before  # no export, no database, nothing escaped
+
+
+def test_export_refuses_a_file_outside_its_directory(tmp_path):
+    from integration.cli.map_output import export_map
+    from integration.cli.output import CommandError
+
+    G = nx.MultiDiGraph(scene="s", revision=0, actions=0, objects={})
+    out_dir = tmp_path / "out"
+    for stem in ("../escaped", f"{tmp_path}/abs", "sub/x"):
+        with pytest.raises(CommandError, match="refusing to write outside the output directory"):
+            export_map(G, out_dir, stem)
+    (out_dir / "linked.json").symlink_to(tmp_path / "elsewhere.json")  # a link out of out/
+    with pytest.raises(CommandError, match="linked.json: refusing to write outside"):
+        export_map(G, out_dir, "linked")
+    assert sorted(p.name for p in tmp_path.rglob("*")) == ["linked.json", "out"]
+    paths = export_map(G, out_dir, "fine", formats=("json", "dot"))
+    assert paths == [out_dir / "fine.json", out_dir / "fine.dot"]
+    assert json.loads(paths[0].read_text(encoding="utf-8"))["graph"]["scene"] == "s"
+
+
+def test_version(capsys):
+    from importlib.metadata import version
+
+    rc, out, err = run(capsys, "--version")
+    assert (rc, out, err) == (0, f"knowledge {version('manipulation-knowledge')}\n", "")
+
+
+def test_plural():
+    from integration.cli.output import plural
+
+    assert [plural(n, "recording") for n in (0, 1, 2)] == ["0 recordings", "1 recording",
+                                                           "2 recordings"]
+    assert plural(1, "class", "classes") == "1 class" and plural(3, "class", "classes") == "3 classes"
+
+
+def test_counts_are_said_in_the_right_number(capsys, tmp_path):
+    path = tmp_path / "still.csv"
+    rows = ["t,object,x,y,z,qx,qy,qz,qw"] + [f"{0.02 * i:.2f},cup,0.1,0.2,0.75,0,0,0,1"
+                                              for i in range(300)]
+    path.write_text("\n".join(rows) + "\n", encoding="utf-8")
+    rc, out, err = run(capsys, "analyze", path)
+    assert rc == 0
+    assert "knowledge analyze: warning: no actions found in 1 recording\n" in err
+    assert out.startswith("0 actions, preset default\n")
+
+
+def test_analyze_warns_and_replay_refuses_a_class_the_atlas_does_not_know(capsys, tmp_path, data):
+    text = data["scene"].read_text(encoding="utf-8")
+    first = next(iter(data["objects"]))
+    known = data["objects"][first].class_name
+    scene = tmp_path / "typo.yaml"
+    scene.write_text(text.replace(f"{first}: {{class: {known},", f"{first}: {{class: {known}x,"),
+                     encoding="utf-8")
+    reason = (f"{scene}: objects.{first}.class: '{known}x' is no Atlas class "
+              f"(did you mean {known}")
+    rc, out, err = run(capsys, "analyze", data["csv"], "--scene", scene, "--json")
+    assert rc == 0
+    match(json_lines(out), data["truth"], by_motion=False)
+    assert err.startswith(f"knowledge analyze: warning: {reason}") and err.count("\n") == 1, err
+    db = tmp_path / "m.db"
+    rc, out, err = run(capsys, "replay", data["csv"], "--scene", scene, "--db", f"sqlite:///{db}")
+    assert (rc, out) == (2, "")
+    assert err.startswith(f"knowledge replay: error: {reason}") and err.count("\n") == 1, err
+    assert not db.exists()
+
+
+def _acceleration_bounds(out: str) -> list[float]:
+    """The boundaries of the ``acceleration classes: 1 <= a m/s² < 2 <= b m/s² < 3`` line."""
+    (line,) = [x for x in out.splitlines() if x.startswith("acceleration classes: ")]
+    found = re.fullmatch(r"acceleration classes: 1 <= (\d+\.\d\d) m/s² < 2 <= (\d+\.\d\d) m/s² < 3"
+                         r"( \(now, at revision \d+\))?", line)
+    assert found, line
+    return [float(found.group(1)), float(found.group(2))]
+
+
+def _class_of(acc: float, bounds: list[float]) -> int:
+    """Class of a maximal acceleration: a value equal to a boundary is in the lower class."""
+    return 1 + sum(acc > b for b in bounds)
+
+
+def test_tables_show_units_and_the_acceleration_class_boundaries(capsys, tmp_path, data):
+    rc, out, err = run(capsys, "analyze", data["csv"], "--scene", data["scene"])
+    assert rc == 0, err
+    header = out.splitlines()[1]
+    for column in ("t_start [s]", "t_end [s]", "max_acc [m/s²]", "pickup_speed [m/s]"):
+        assert column in header
+    bounds = _acceleration_bounds(out)
+    rc, out, err = run(capsys, "analyze", data["csv"], "--scene", data["scene"], "--json")
+    actions = json_lines(out)
+    accs = [a["max_acceleration"] for a in actions]
+    assert min(accs) - 0.005 <= bounds[0] < bounds[1] <= max(accs) + 0.005
+    last = actions[-1]  # learned last: classified with the final boundaries
+    if all(abs(last["max_acceleration"] - b) > 0.01 for b in bounds):
+        assert last["acceleration_class"] == _class_of(last["max_acceleration"], bounds)
+
+    url = f"sqlite:///{tmp_path / 'm.db'}"
+    rc, out, err = run(capsys, "replay", data["csv"], "--scene", data["scene"], "--db", url)
+    assert rc == 0, err
+    assert f"learned {len(actions)} actions" in out and ", 1 recording, revision" in out
+    for column in ("t_start [s]", "max_acc [m/s²]"):
+        assert column in out.splitlines()[1]
+    replay_bounds = _acceleration_bounds(out)
+    rc, out, err = run(capsys, "show", SCENE_NAME, "--db", url)
+    assert rc == 0, err
+    for column in ("max_acc [m/s²]", "limit [m/s²]", "center x,y,z [m]", "radius [m]"):
+        assert column in out
+    assert _acceleration_bounds(out) == replay_bounds
+    from working_memory.store import WorkingMemory
+
+    with WorkingMemory(url, create=False) as memory:
+        held = memory.knowledge(SCENE_NAME).acceleration.boundaries_
+    assert replay_bounds == pytest.approx(held, abs=0.005)
+    rc, out, err = run(capsys, "show", SCENE_NAME, "--db", url, "--revision", "2")
+    assert rc == 0, err
+    assert out.splitlines()[0].startswith("scene kitchen-test, revision 2, ")
+    assert "(now, at revision" in out and _acceleration_bounds(out) == replay_bounds
+
+
+def test_replay_json_says_which_recordings_were_already_in_memory(capsys, tmp_path, data):
+    url = f"sqlite:///{tmp_path / 'm.db'}"
+    rc, out, err = run(capsys, "replay", data["csv"], "--scene", data["scene"], "--db", url, "--json")
+    assert rc == 0, err
+    assert len(json_lines(out)) == len(data["truth"])
+    rc, out, err = run(capsys, "replay", data["csv"], data["csv_nograsp"], "--scene", data["scene"],
+                       "--db", url, "--json")
+    assert rc == 0, err
+    lines = json_lines(out)
+    assert len(lines) == len(data["truth"]) + 1  # the new recording's actions, then the known one
+    assert all("object" in a for a in lines[:-1])
+    assert lines[-1] == {"recording": str(data["csv"]), "status": "already_in_memory",
+                         "actions_added": 0}
+    rc, out, err = run(capsys, "replay", data["csv"], "--scene", data["scene"], "--db", url)
+    assert rc == 0, err
+    assert out.startswith(f"{data['csv']}: already in memory, nothing added\n")
+    assert ", 2 recordings, revision" in out
+
+
+@pytest.fixture(scope="module")
+def small_memory(data, tmp_path_factory):
+    url = f"sqlite:///{tmp_path_factory.mktemp('memory') / 'm.db'}"
+    assert main(["replay", str(data["csv"]), "--scene", str(data["scene"]), "--db", url,
+                 "--json"]) == 0
+    return url
+
+
+@pytest.mark.parametrize("argv, message", [
+    (["--format", "png", "-o", "map.jpg"], "map.jpg: --format png writes .png files; got .jpg"),
+    (["--format", "dot", "-o", "map.json"], "map.json: --format dot writes .dot or .gv files; got .json"),
+    (["--format", "svg", "-o", "map.pdf"], "map.pdf: --format svg writes .svg files; got .pdf"),
+    (["-o", "map.bmp"], "map.bmp: cannot tell the export format from the extension .bmp; name the "
+                        "file .json, .graphml, .dot, .gv, .png, .jpg, .jpeg, .svg, .pdf, or give "
+                        "--format json|graphml|dot|png|jpg|svg|pdf"),
+    (["--format", "svg"], "--format svg needs -o FILE"),
+])
+def test_show_refuses_an_extension_its_format_does_not_write(capsys, tmp_path, small_memory, argv,
+                                                              message, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    rc, out, err = run(capsys, "show", SCENE_NAME, "--db", small_memory, *argv)
+    assert (rc, out, err) == (2, "", f"knowledge show: error: {message}\n")
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_show_takes_the_format_from_the_extension(capsys, tmp_path, small_memory):
+    files = {ext: tmp_path / f"map{ext}" for ext in (".json", ".graphml", ".dot", ".gv", ".png",
+                                                     ".jpg", ".JPEG", ".svg", ".pdf")}
+    for path in files.values():
+        rc, out, err = run(capsys, "show", SCENE_NAME, "--db", small_memory, "-o", path)
+        assert (rc, out) == (0, f"wrote {path}\n"), err
+    assert json.loads(files[".json"].read_text(encoding="utf-8"))["graph"]["scene"] == SCENE_NAME
+    assert nx.read_graphml(files[".graphml"]).number_of_nodes() > 0
+    assert files[".dot"].read_text(encoding="utf-8").startswith("digraph")
+    assert files[".gv"].read_text(encoding="utf-8") == files[".dot"].read_text(encoding="utf-8")
+    assert files[".png"].read_bytes().startswith(b"\x89PNG\r\n\x1a\n")
+    for ext in (".jpg", ".JPEG"):  # pictures in the format their name asks for
+        assert files[ext].read_bytes().startswith(b"\xff\xd8\xff")
+    assert b"<svg" in files[".svg"].read_bytes()[:1000]
+    assert files[".pdf"].read_bytes().startswith(b"%PDF-")
+    rc, out, err = run(capsys, "show", SCENE_NAME, "--db", small_memory, "-o", tmp_path / "map",
+                       "--json")  # no extension: JSON, as before
+    assert rc == 0, err
+    assert json_lines(out)[0]["format"] == "json"
+    assert json.loads((tmp_path / "map").read_text(encoding="utf-8"))["graph"]["scene"] == SCENE_NAME
+
+
+def test_scene_file_messages_show_numbers_plainly(capsys, tmp_path, data):
+    scene = tmp_path / "s.yaml"
+    scene.write_text("scene: s\ngravity: [0, 0.0, 0]\n", encoding="utf-8")
+    rc, out, err = run(capsys, "analyze", data["csv"], "--scene", scene)
+    assert (rc, out) == (2, "")
+    assert err == (f"knowledge analyze: error: {scene}, line 2: gravity: expected 3 numbers, not "
+                   f"all zero; got [0, 0.0, 0]\n")

@@ -24,7 +24,7 @@ from sqlalchemy import func, select
 from sqlalchemy.orm import Session
 
 from integration.cli import main
-from integration.commands import write_protocol_recordings
+from integration.cli.analysis_commands import write_protocol_recordings
 from integration.experiment import PROTOCOLS, protocol_scene
 from integration.scene_file import scene_to_dict
 from knowledge.errors import ConfigurationError
@@ -102,7 +102,7 @@ def reference(tracking_logs, tmp_path_factory):
     url = f"sqlite:///{tmp_path_factory.mktemp('ref') / 'ref.db'}"
     assert main(["replay", *tracking_logs["paths"], "--scene", tracking_logs["scene"], "--db", url,
                  "--json"]) == 0
-    from integration.memory_commands import write_map
+    from integration.cli.map_output import write_map
 
     memory = WorkingMemory(url)
     G = memory.functionality_map(tracking_logs["scene_name"])
@@ -153,11 +153,12 @@ def test_replay_builds_memory_and_replaying_again_adds_nothing(db_url, tracking_
         assert o["class"] is not None
         assert o["n_actions"] == logs["per_object"][name]
 
-    # Again: recognised by content, nothing added, nothing printed.
+    # Again: recognised by content, nothing added, one line per recording skipped.
     code, lines, err = run(["replay", *logs["paths"], "--scene", logs["scene"], "--db", db_url,
                             "--json"], capsys)
     assert code == 0, err
-    assert lines == []
+    assert lines == [{"recording": p, "status": "already_in_memory", "actions_added": 0}
+                     for p in logs["paths"]]
     assert consistency(db_url, logs["scene_name"]) == counts
     assert show_json(db_url, logs["scene_name"], capsys) == data
 
@@ -172,7 +173,8 @@ def test_same_content_under_another_name_is_recognised(tracking_logs, tmp_path, 
     assert code == 0 and lines
     code, lines2, _ = run(["replay", str(copy), "--scene", tracking_logs["scene"], "--db", url,
                            "--json"], capsys)
-    assert code == 0 and lines2 == []
+    assert code == 0 and lines2 == [{"recording": str(copy), "status": "already_in_memory",
+                                     "actions_added": 0}]
 
 
 def test_memory_matches_clean_replay_and_revision_history(db_url, tracking_logs, reference, capsys):
@@ -249,8 +251,8 @@ def _dump(url: str) -> dict:
 
 
 def test_a_failing_action_leaves_the_store_as_it_was(db_url, tracking_logs):
-    from integration.commands import _load_scene
     from integration.replay import plan_recordings
+    from integration.scene_file import load_scene as _load_scene
     from knowledge.pipeline.presets import get_preset
     from knowledge.rotation.classifier import RotationClassifier
 
@@ -310,8 +312,8 @@ def test_bad_recording_or_scene_class_leaves_the_store_untouched(tracking_logs, 
 
 def test_interrupted_replay_resumes(tracking_logs, reference, tmp_path, capsys):
     """Half of the actions learned (by the Python API), then the CLI finishes the job."""
-    from integration.commands import _load_scene
     from integration.replay import plan_recordings
+    from integration.scene_file import load_scene as _load_scene
     from knowledge.pipeline.presets import get_preset
     from knowledge.rotation.classifier import RotationClassifier
 
@@ -438,7 +440,8 @@ def test_replay_of_ros_bags_and_again(tmp_path, capsys):
         assert line["mode"] == gt.mode and line["path"] == gt.path
         assert gt.t_start - 0.25 <= line["t_start"] < line["t_end"] <= gt.t_end + 0.25
     code, again, err = run(["replay", *paths, "--scene", str(scene), "--db", url, "--json"], capsys)
-    assert code == 0 and again == [], err
+    assert code == 0, err
+    assert again == [{"recording": p, "status": "already_in_memory", "actions_added": 0} for p in paths]
     data = show_json(url, "bags", capsys)
     assert data["graph"]["actions"] == 2
     assert data["graph"]["objects"]["cup"]["n_actions"] == 2
@@ -446,8 +449,8 @@ def test_replay_of_ros_bags_and_again(tmp_path, capsys):
 
 def test_stored_trajectories_are_the_segments(tracking_logs, reference):
     """The actions keep their trajectories (for re-learning): as segmented, at float32 precision."""
-    from integration.commands import _load_scene
     from integration.readers import read_recording
+    from integration.scene_file import load_scene as _load_scene
     from knowledge.pipeline.presets import get_preset
     from knowledge.segmentation import segment_recording
 

@@ -68,3 +68,29 @@ def test_round_trip_through_dict(tmp_path):
 def test_missing_file_is_a_clear_error(tmp_path):
     with pytest.raises(RecordingError, match="nope.yaml"):
         load_scene(tmp_path / "nope.yaml")
+
+
+@pytest.mark.parametrize("name", ["kitchen-1", "1", "a.b_c-d", "K" * 100, "lab.2024-05"])
+def test_scene_names_that_are_file_names_are_read(tmp_path, name):
+    f = tmp_path / "scene.yaml"
+    f.write_text(f"# a comment\nscene: {name}\n")
+    assert load_scene(f).name == name
+
+
+@pytest.mark.parametrize("name", ["kitchen/1", "../../escaped", "/tmp/elsewhere/evil", "..", ".",
+                                  "-rf", "_x", "K" * 101, "küche", "a b", "a\\b"])
+def test_a_scene_name_that_is_no_file_name_names_its_line(tmp_path, name):
+    f = tmp_path / "scene.yaml"
+    f.write_text(f"# a comment\nscene: '{name}'\n")
+    with pytest.raises(RecordingError) as err:
+        load_scene(f)
+    assert str(err.value) == (
+        f"{f}, line 2: scene: {name!r} is not a valid scene name (up to 100 letters, digits, '.', "
+        "'_', '-', the first a letter or digit; no '/')")
+
+
+def test_values_in_messages_are_shown_plainly(tmp_path):
+    f = tmp_path / "scene.yaml"
+    f.write_text("scene: k\nsurfaces:\n  - {name: t, center: [0.5, 2020-01-01, 1.0e+3], size: [1, 2]}\n")
+    with pytest.raises(RecordingError, match=r"got \[0\.5, '2020-01-01', 1000\.0\]$"):
+        load_scene(f)

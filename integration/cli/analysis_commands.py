@@ -1,138 +1,90 @@
-"""Implementations of the ``knowledge`` sub-commands (argument parsing is in :mod:`integration.cli`)."""
+"""The stateless sub-commands: ``analyze``, ``evaluate``, ``train-rotation`` and ``demo``.
+
+Each imports its heavy dependencies (scikit-learn and hmmlearn behind the
+pipeline, pandas and rosbags behind the readers, matplotlib behind the
+pictures) inside the function that runs it, so the other commands start
+without them.
+"""
 
 from __future__ import annotations
 
 import argparse
 import csv
-import json
 import logging
-import sys
+from collections.abc import Sequence
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
-from integration.cli import CommandError
-from integration.progress import Progress
-from integration.scene_file import load_scene
-from integration.tables import format_table, pct
-from knowledge.errors import ConfigurationError, RecordingError
-from knowledge.pipeline.analysis import (
-    Analysis,
-    analyze_segments,
-    rotation_sequences,
-    train_rotation_classifier,
+from integration.cli.inputs import read_recordings, rotation_model, segments_of, warn_scene_classes
+from integration.cli.map_output import (
+    ACC_UNIT,
+    acceleration_classes_line,
+    export_map,
+    print_knowledge,
 )
-from knowledge.pipeline.evaluation import PAPER_TABLE_III, EvaluationResult
-from knowledge.pipeline.extraction import extract_features
-from knowledge.pipeline.presets import get_preset
+from integration.cli.output import (
+    CommandError,
+    emit,
+    file_in,
+    format_table,
+    output_dir,
+    pct,
+    plural,
+)
+from integration.cli.progress import Progress
+from integration.scene_file import load_scene
+from knowledge.errors import ConfigurationError, RecordingError
 from knowledge.records.scene import Scene
-from knowledge.rotation.classifier import RotationClassifier
-from knowledge.segmentation import segment_recording
+
+if TYPE_CHECKING:
+    from integration.demonstrations import Protocol
+    from knowledge.pipeline.evaluation import EvaluationResult
 
 logger = logging.getLogger(__name__)
 
 
-def _emit(obj) -> None:
-    sys.stdout.write(json.dumps(obj, allow_nan=False) + "\n")
-
-
-def _rotation_model(args, preset) -> RotationClassifier:
-    path = getattr(args, "rotation_model", None)
-    if path:
-        try:
-            return RotationClassifier.load(path)
-        except UnicodeDecodeError as exc:
-            raise ConfigurationError(f"{path}: expected a JSON rotation model, but the file is "
-                                     f"not UTF-8 text ({exc.reason} at byte {exc.start})") from None
-    return RotationClassifier.load_packaged(preset.rotation_model)
-
-
-def _load_scene(path: str) -> Scene:
-    """Read a scene file; every failure is a :class:`RecordingError` naming the file."""
-    try:
-        return load_scene(path)
-    except UnicodeDecodeError as exc:
-        raise RecordingError(f"scene file is not UTF-8 text ({exc.reason} at byte {exc.start})",
-                             source=path) from None
-
-
-def _output_dir(path: str | Path, what: str) -> Path:
-    """Create (if needed) the directory ``path`` for ``what``; a clear error if that is impossible."""
-    out = Path(path)
-    try:
-        out.mkdir(parents=True, exist_ok=True)
-    except FileExistsError:
-        raise CommandError(f"{out}: cannot write {what} there: exists and is not a directory") from None
-    except OSError as exc:
-        raise CommandError(f"{out}: cannot create the directory for {what}: "
-                           f"{exc.strerror or exc}") from None
-    return out
-
-
-def _read_all(paths, strict: bool):
-    from integration.readers import read_recording
-
-    recordings = []
-    for path in paths:
-        rec = read_recording(path, strict=strict)
-        for issue in rec.issues:  # the reader already warned with a summary
-            logger.info("skipped %s", issue)
-        recordings.append(rec)
-    return recordings
-
-
-def _segments(recordings, scene: Scene, preset):
-    segments = []
-    for rec in recordings:
-        segments.extend(segment_recording(rec, scene, preset.segmentation))
-    return segments
-
-
-def export_map(analysis: Analysis, out_dir: Path, stem: str) -> list[Path]:
-    """Write the Functionality Map as node-link JSON, GraphML, DOT and PNG; return the paths."""
-    from integration.drawing import draw_functionality_map
-    from knowledge.maps.functionality_map import to_dot, to_node_link, write_graphml
-
-    out_dir = _output_dir(out_dir, "the Functionality Map")
-    g = analysis.graph
-    paths = [out_dir / f"{stem}.json", out_dir / f"{stem}.graphml", out_dir / f"{stem}.dot",
-             out_dir / f"{stem}.png"]
-    paths[0].write_text(json.dumps(to_node_link(g), indent=1), encoding="utf-8")
-    write_graphml(g, paths[1])
-    paths[2].write_text(to_dot(g), encoding="utf-8")
-    draw_functionality_map(g, paths[3], title=stem)
-    return paths
-
-
 def analyze(args: argparse.Namespace) -> int:
     """``knowledge analyze``: one line per action."""
+    from atlas import default_atlas
+    from knowledge.pipeline.analysis import analyze_segments
+    from knowledge.pipeline.presets import get_preset
+
     preset = get_preset(args.preset)
-    scene = _load_scene(args.scene) if args.scene else Scene(name="analyze")
-    model = _rotation_model(args, preset)
-    export = _output_dir(args.export, "the Functionality Map") if args.export else None
-    recordings = _read_all(args.recordings, args.strict)
-    segments = _segments(recordings, scene, preset)
+    atlas = default_atlas()
+    if args.scene:
+        scene = load_scene(args.scene)
+        warn_scene_classes(scene, atlas, args.scene)
+    else:
+        scene = Scene(name="analyze")
+    model = rotation_model(args, preset)
+    export = output_dir(args.export, "the Functionality Map") if args.export else None
+    recordings = read_recordings(args.recordings, args.strict)
+    segments = segments_of(recordings, scene, preset)
     if not segments:
-        logger.warning("no actions found in %d recording(s)", len(recordings))
+        logger.warning("no actions found in %s", plural(len(recordings), "recording"))
     analysis = analyze_segments(segments, preset, model, scene)
     if export is not None:  # before any output: a failed export leaves stdout empty
-        for p in export_map(analysis, export, scene.name):
+        for p in export_map(analysis.graph, export, scene.name):
             logger.info("wrote %s", p)
     if args.json:
         for r in analysis.records:
-            _emit(r.to_json_dict())
-    else:
-        rows = [(r.object, r.class_name or "-", f"{r.t_start:.2f}", f"{r.t_end:.2f}",
-                 r.start_area or "unknown", r.end_area or "unknown", r.mode, r.path,
-                 "yes" if r.rotation else "no", f"{r.max_acceleration:.2f}", r.acceleration_class,
-                 f"{r.pickup_speed:.3f}", r.grasp or "-") for r in analysis.records]
-        print(format_table(["object", "class", "t_start", "t_end", "from", "to", "mode", "path",
-                            "rotation", "max_acc", "acc_class", "pickup_speed", "grasp"], rows,
-                           title=f"{len(rows)} action(s), preset {preset.name}"))
+            emit(r.to_json_dict())
+        return 0
+    rows = [(r.object, r.class_name or "-", f"{r.t_start:.2f}", f"{r.t_end:.2f}",
+             r.start_area or "unknown", r.end_area or "unknown", r.mode, r.path,
+             "yes" if r.rotation else "no", f"{r.max_acceleration:.2f}", r.acceleration_class,
+             f"{r.pickup_speed:.3f}", r.grasp or "-") for r in analysis.records]
+    print(format_table(["object", "class", "t_start [s]", "t_end [s]", "from", "to", "mode", "path",
+                        "rotation", f"max_acc [{ACC_UNIT}]", "acc_class", "pickup_speed [m/s]",
+                        "grasp"], rows,
+                       title=f"{plural(len(rows), 'action')}, preset {preset.name}"))
+    print(acceleration_classes_line(analysis.acceleration_classes))
     return 0
 
 
-def _score_rows(results: list[EvaluationResult]):
+def _score_rows(results: Sequence[EvaluationResult]) -> list[tuple]:
     rows = []
     for res in results:
         for row in res.rows():
@@ -142,8 +94,10 @@ def _score_rows(results: list[EvaluationResult]):
     return rows
 
 
-def print_evaluation(results: list[EvaluationResult]) -> None:
+def print_evaluation(results: Sequence[EvaluationResult]) -> None:
     """Table II, Table III and the Location Area rate beside the paper's figures."""
+    from knowledge.pipeline.evaluation import PAPER_TABLE_III
+
     print(format_table(
         ["protocol", "preset", "property", "accuracy", "paper", "TPR", "paper", "TNR", "paper", "n"],
         _score_rows(results), title="Table II: classification (leave-one-out) beside the paper"))
@@ -162,6 +116,7 @@ def print_evaluation(results: list[EvaluationResult]) -> None:
 def evaluate(args: argparse.Namespace) -> int:
     """``knowledge evaluate``: the paper's experiment."""
     from integration.experiment import PROTOCOLS, evaluate_protocol, paper_preset_name
+    from knowledge.pipeline.presets import get_preset
 
     protocols = args.protocol or list(PROTOCOLS)
     results = []
@@ -177,14 +132,30 @@ def evaluate(args: argparse.Namespace) -> int:
             results.append(res)
             if args.json:
                 for row in res.rows():
-                    _emit(row)
+                    emit(row)
     if not args.json:
         print_evaluation(results)
     return 0
 
 
-def write_protocol_recordings(protocol, out_dir: Path) -> list[Path]:
-    """One CSV log per object of a protocol, its demonstrations one after another in time."""
+def write_protocol_recordings(protocol: Protocol, out_dir: Path) -> list[Path]:
+    """One CSV log per object of a protocol, its demonstrations one after another in time.
+
+    Parameters
+    ----------
+    protocol : Protocol
+    out_dir : Path
+        Made when missing; each log is ``<protocol>-<object>.csv`` in it.
+
+    Returns
+    -------
+    list of Path
+
+    Raises
+    ------
+    CommandError
+        A log's name would land outside ``out_dir`` (nothing is written then).
+    """
     from integration.readers.csv_log import write_csv_log
     from knowledge.trajectories.recording import Recording, TrackedBody
     from knowledge.trajectories.trajectory import Trajectory
@@ -192,8 +163,8 @@ def write_protocol_recordings(protocol, out_dir: Path) -> list[Path]:
     by_object: dict[str, list] = {}
     for d in protocol.demonstrations:
         by_object.setdefault(d.object, []).append(d)
-    paths = []
     out_dir.mkdir(parents=True, exist_ok=True)
+    paths = {obj: file_in(out_dir, f"{protocol.name}-{obj}.csv") for obj in by_object}
     for obj, demos in by_object.items():
         ts, ps, qs, gs = [], [], [], []
         offset = 0.0
@@ -207,10 +178,8 @@ def write_protocol_recordings(protocol, out_dir: Path) -> list[Path]:
             offset = float(t[-1]) + 1.0
         traj = Trajectory(np.concatenate(ts), np.concatenate(ps), np.concatenate(qs), name=obj)
         rec = Recording(f"demo:{obj}", {obj: TrackedBody(obj, traj, np.concatenate(gs))})
-        path = out_dir / f"{protocol.name}-{obj}.csv"
-        write_csv_log(path, rec)
-        paths.append(path)
-    return paths
+        write_csv_log(paths[obj], rec)
+    return list(paths.values())
 
 
 def demo(args: argparse.Namespace) -> int:
@@ -219,26 +188,28 @@ def demo(args: argparse.Namespace) -> int:
 
     from atlas import default_atlas
     from integration.experiment import PROTOCOLS, protocol_scene
-    from integration.memory_commands import print_knowledge, write_map
     from integration.replay import replay
     from integration.scene_file import scene_to_dict
+    from knowledge.pipeline.presets import get_preset
+    from knowledge.rotation.classifier import RotationClassifier
     from working_memory.engine import resolve_url
     from working_memory.store import WorkingMemory
 
     preset = get_preset(args.preset)
-    out = _output_dir(args.out, "the demo's pictures")
-    rec_dir = _output_dir(out / "recordings", "the demo's recordings")
+    out = output_dir(args.out, "the demo's pictures")
+    rec_dir = output_dir(out / "recordings", "the demo's recordings")
     with Progress(2, "generating, writing", enabled=not args.json) as bar:
         protocol = PROTOCOLS["tracking"](args.seed)
         scene = protocol_scene(protocol)
         bar.update()
         paths = write_protocol_recordings(protocol, rec_dir)
-        scene_file = rec_dir / "scene.yaml"
+        scene_file = file_in(rec_dir, "scene.yaml")
         scene_file.write_text(yaml.safe_dump(scene_to_dict(scene), sort_keys=False))
         bar.update()
     if not args.json:
-        print(f"Generated the paper's tracking protocol ({len(protocol.demonstrations)} demonstrations, "
-              f"{len(paths)} objects) as CSV logs in {rec_dir}")
+        print(f"Generated the paper's tracking protocol "
+              f"({plural(len(protocol.demonstrations), 'demonstration')}, "
+              f"{plural(len(paths), 'object')}) as CSV logs in {rec_dir}")
     url = resolve_url(args.db)
     model = RotationClassifier.load_packaged(preset.rotation_model)
     with WorkingMemory(url, atlas=default_atlas()) as memory:
@@ -247,24 +218,26 @@ def demo(args: argparse.Namespace) -> int:
                              on_progress=bar.set)
         G = memory.functionality_map(scene.name)
         info = memory.scene_info(scene.name)
-    stem = f"functionality-map-{scene.name}"
-    pictures = [write_map(G, fmt, str(out / f"{stem}.{fmt}"), title=f"{scene.name} "
-                          f"(revision {info['revision']})") for fmt in ("json", "graphml", "dot", "png")]
+        acceleration = memory.knowledge(scene.name).acceleration
+    pictures = export_map(G, out, f"functionality-map-{scene.name}",
+                          title=f"{scene.name} (revision {info['revision']})")
     if args.json:
         for a in summary.learned:
-            _emit(a.record.to_json_dict())
+            emit(a.record.to_json_dict())
         for obj, c in sorted(G.graph["objects"].items()):
-            _emit({"object_container": obj, **c})
+            emit({"object_container": obj, **c})
         return 0
     if summary.learned:
-        print(f"Replayed {len(summary.learned)} actions into the Working Memory at {url} "
+        print(f"Replayed {plural(len(summary.learned), 'action')} into the Working Memory at {url} "
               f"(preset {preset.name}, one transaction per action).")
-    if summary.already_in_memory:
-        print(f"{len(summary.already_in_memory)} recording(s) were already in the memory: "
-              f"nothing added.")
-    print(f"Scene {scene.name}: {info['actions']} actions, {info['areas']} Location Areas, "
-          f"{info['objects']} objects, revision {info['revision']}.\n")
-    print_knowledge(G)
+    n_known = len(summary.already_in_memory)
+    if n_known:
+        print(f"{plural(n_known, 'recording')} {'was' if n_known == 1 else 'were'} already in the "
+              f"memory: nothing added.")
+    print(f"Scene {scene.name}: {plural(info['actions'], 'action')}, "
+          f"{plural(info['areas'], 'Location Area')}, {plural(info['objects'], 'object')}, "
+          f"revision {info['revision']}.\n")
+    print_knowledge(G, acceleration)
     print()
     for p in pictures:
         print(f"wrote {p}")
@@ -342,6 +315,10 @@ def _is_number(text: str) -> bool:
 
 def train_rotation(args: argparse.Namespace) -> int:
     """``knowledge train-rotation``: fit and save a rotation model."""
+    from knowledge.pipeline.analysis import rotation_sequences, train_rotation_classifier
+    from knowledge.pipeline.extraction import extract_features
+    from knowledge.pipeline.presets import get_preset
+
     preset = get_preset(args.preset)
     output = Path(args.output or f"rotation_{preset.name}.json")
     if not output.parent.is_dir():
@@ -352,9 +329,9 @@ def train_rotation(args: argparse.Namespace) -> int:
         if not args.labels:
             raise CommandError("training on recordings needs --labels FILE "
                                "(CSV object,t_start,t_end,rotation)")
-        scene = _load_scene(args.scene) if args.scene else Scene(name="training")
+        scene = load_scene(args.scene) if args.scene else Scene(name="training")
         labels = _read_labels(args.labels)
-        segments = _segments(_read_all(args.recordings, strict=False), scene, preset)
+        segments = segments_of(read_recordings(args.recordings, strict=False), scene, preset)
         feats, ys = [], []
         for s in segments:
             best, overlap = None, 0.0
@@ -366,12 +343,12 @@ def train_rotation(args: argparse.Namespace) -> int:
             if best is not None:
                 feats.append(extract_features(s, preset, scene))
                 ys.append(best)
-        logger.info("%d of %d actions labelled", len(ys), len(segments))
+        logger.info("%d of %s labelled", len(ys), plural(len(segments), "action"))
         if not ys:
             raise RecordingError(
-                f"none of the {len(labels)} labels overlaps one of the {len(segments)} actions found "
-                "in the recordings (check the object names and the times: the recordings' own clock)",
-                source=args.labels)
+                f"none of the {plural(len(labels), 'label')} overlaps one of the "
+                f"{plural(len(segments), 'action')} found in the recordings (check the object "
+                "names and the times: the recordings' own clock)", source=args.labels)
     else:
         from integration.experiment import PROTOCOLS, labelled_actions
 
@@ -386,16 +363,17 @@ def train_rotation(args: argparse.Namespace) -> int:
                     ys.append(e.rotation)
     if len(set(ys)) < 2:
         have = "with" if ys and ys[0] else "without"
+        which = "the 1 labelled action is" if len(ys) == 1 else f"all {len(ys)} labelled actions are"
         raise ConfigurationError(f"training needs labelled actions both with and without rotation; "
-                                 f"all {len(ys)} labelled actions are {have} rotation")
+                                 f"{which} {have} rotation")
     model = train_rotation_classifier(feats, ys, preset)
     model.save(output)
     pred = model.predict(rotation_sequences(feats, preset))
     train_acc = float(np.mean(pred == np.asarray(ys)))
     if args.json:
-        _emit({"model": str(output), "preset": preset.name, "actions": len(ys),
-               "with_rotation": int(sum(ys)), "training_accuracy": train_acc})
+        emit({"model": str(output), "preset": preset.name, "actions": len(ys),
+              "with_rotation": int(sum(ys)), "training_accuracy": train_acc})
     else:
-        print(f"wrote {output}: {len(ys)} actions ({sum(ys)} with rotation), preset {preset.name}, "
-              f"training accuracy {pct(train_acc)}")
+        print(f"wrote {output}: {plural(len(ys), 'action')} ({sum(ys)} with rotation), "
+              f"preset {preset.name}, training accuracy {pct(train_acc)}")
     return 0
