@@ -36,6 +36,7 @@ from atlas import schema
 from atlas.errors import AtlasError
 from atlas.schema import INVALID, ObjectClass
 from knowledge.errors import UnknownNameError
+from knowledge.maps.handling_prior import HandlingPrior
 
 logger = logging.getLogger(__name__)
 
@@ -429,6 +430,35 @@ class Atlas(Mapping[str, ObjectClass]):
     def files(self) -> tuple[str, ...]:
         """The files read, lowest source level first."""
         return self._files
+
+    def registration_prior(self, class_name: str | None,
+                           grasp: str | None = None) -> HandlingPrior | None:
+        """The priors an object of ``class_name`` is registered with (its default state).
+
+        The one registration rule of every command that learns (the Working
+        Memory, ``knowledge analyze``): the class's default state, the grasp the
+        scene or the recording names (the class's first grasp when the Atlas does
+        not know it for the class, with a warning).
+
+        Returns
+        -------
+        HandlingPrior or None
+            ``None`` (with a warning) for a class the Atlas does not know, and
+            for an abstract class without states.
+        """
+        if class_name is None or class_name not in self:
+            if class_name is not None:
+                logger.warning("class %r is not in the Atlas: no priors", class_name)
+            return None
+        cls = self[class_name]
+        if not cls.state_names:
+            return None
+        try:
+            return cls.prior(None, grasp)
+        except UnknownNameError:  # a grasp the Atlas does not know for the class
+            logger.warning("grasp %r is not a grasp of Atlas class %r: its priors use the class's "
+                           "first grasp", grasp, class_name)
+            return cls.prior(None)
 
     def ancestors(self, name: str) -> list[str]:
         """Parent chain of ``name``, nearest first (``["container", "object"]`` for ``cup``)."""

@@ -10,10 +10,15 @@ Steps:
    error and the store untouched.
 3. Each recording is registered with its number of actions; its actions get
    indices in time order.
-4. The actions of all recordings are fed in time order, ``batch_size`` per
+4. The actions of all recordings are fed in the one learning order
+   (:func:`knowledge.pipeline.learning.learning_order`), ``batch_size`` per
    transaction (1 by default: one action, one transaction). An action the
    recording's progress already covers is skipped, so a replay that was
    interrupted resumes where it stopped when run again.
+
+:func:`analyze_recordings` (``knowledge analyze``) runs steps 2 and 4 without a
+store: it learns what a replay into a new scene learns
+(:mod:`knowledge.pipeline.learning`).
 """
 
 from __future__ import annotations
@@ -24,10 +29,12 @@ from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from atlas import Atlas
 from integration.readers import read_recording
 from knowledge.errors import RecordingError
-from knowledge.pipeline.analysis import classify_actions
-from knowledge.pipeline.extraction import extract_features
+from knowledge.pipeline.analysis import Analysis, classify_actions, learn_features
+from knowledge.pipeline.extraction import ActionFeatures, extract_features
+from knowledge.pipeline.learning import learning_order
 from knowledge.pipeline.presets import Preset
 from knowledge.records.scene import Scene
 from knowledge.rotation.classifier import RotationClassifier
@@ -111,12 +118,63 @@ def _format_of(path: Path) -> str:
     return "rosbag2" if path.is_dir() else (path.suffix.lower().lstrip(".") or "unknown")
 
 
+def measure_recordings(paths: Sequence[str], scene: Scene, preset: Preset,
+                       memory: WorkingMemory | None = None, *, strict: bool = False
+                       ) -> tuple[list[PlannedRecording], list[list[ActionFeatures]], list[str]]:
+    """Read, segment and measure the recordings the scene does not hold completely.
+
+    A recording given twice (the same content) is read once. ``memory``
+    ``None`` (no database, or ``analyze``) holds nothing.
+
+    Returns
+    -------
+    planned : list of PlannedRecording
+        Without actions yet (``recording_id`` unset).
+    features : list of list of ActionFeatures
+        Per planned recording, its actions in time order.
+    complete : list of str
+        Paths skipped because their content is completely in memory already.
+
+    Raises
+    ------
+    RecordingError
+        A recording cannot be read (nothing has been written).
+    """
+    planned: list[PlannedRecording] = []
+    features: list[list[ActionFeatures]] = []
+    complete: list[str] = []
+    seen: dict[str, str] = {}
+    for path in paths:
+        digest = content_digest(path)
+        if digest in seen:
+            logger.warning("%s has the same content as %s: read once", path, seen[digest])
+            continue
+        seen[digest] = path
+        status = memory.recording(scene.name, digest) if memory is not None else None
+        if status is not None and status.complete:
+            logger.info("%s is already in the memory of scene %s: nothing to add", path, scene.name)
+            complete.append(path)
+            continue
+        rec = read_recording(path, strict=strict)
+        times = [float(b.trajectory.t[i]) for b in rec.bodies.values() if len(b.trajectory.t)
+                 for i in (0, -1)]
+        planned.append(PlannedRecording(str(path), digest, _format_of(Path(path)),
+                                        min(times) if times else None,
+                                        max(times) if times else None))
+        segments = segment_recording(rec, scene, preset.segmentation)
+        feats = [extract_features(s, preset, scene) for s in segments]
+        feats.sort(key=lambda f: (f.segment.t_start, f.object))
+        features.append(feats)
+    return planned, features, complete
+
+
 def plan_recordings(paths: Sequence[str], scene: Scene, preset: Preset,
                     rotation_model: RotationClassifier, memory: WorkingMemory | None, *,
                     strict: bool = False) -> tuple[list[PlannedRecording], list[str]]:
-    """Read, segment and classify the recordings the scene does not hold completely.
+    """Read, segment, measure and classify the recordings the scene does not hold completely.
 
-    ``memory`` ``None`` (no database yet) holds nothing.
+    The actions of all recordings read together are classified together
+    (:func:`knowledge.pipeline.analysis.classify_actions`), as ``analyze`` does.
 
     Returns
     -------
@@ -130,39 +188,45 @@ def plan_recordings(paths: Sequence[str], scene: Scene, preset: Preset,
     RecordingError
         A recording cannot be read (nothing has been written).
     """
-    planned: list[PlannedRecording] = []
-    complete: list[str] = []
-    seen: dict[str, str] = {}
-    features_of: list[tuple[PlannedRecording, list]] = []
-    for path in paths:
-        digest = content_digest(path)
-        if digest in seen:
-            logger.warning("%s has the same content as %s: replayed once", path, seen[digest])
-            continue
-        seen[digest] = path
-        status = memory.recording(scene.name, digest) if memory is not None else None
-        if status is not None and status.complete:
-            logger.info("%s is already in the memory of scene %s: nothing to add", path, scene.name)
-            complete.append(path)
-            continue
-        rec = read_recording(path, strict=strict)
-        times = [float(b.trajectory.t[i]) for b in rec.bodies.values() if len(b.trajectory.t)
-                 for i in (0, -1)]
-        pr = PlannedRecording(str(path), digest, _format_of(Path(path)),
-                              min(times) if times else None, max(times) if times else None)
-        segments = segment_recording(rec, scene, preset.segmentation)
-        feats = [extract_features(s, preset, scene) for s in segments]
-        feats.sort(key=lambda f: (f.segment.t_start, f.object))
-        features_of.append((pr, feats))
-        planned.append(pr)
-    all_features = [f for _, feats in features_of for f in feats]
-    records = classify_actions(all_features, preset, rotation_model)  # one batch: per-object scales
+    planned, features, complete = measure_recordings(paths, scene, preset, memory, strict=strict)
+    records = classify_actions([f for feats in features for f in feats], preset, rotation_model)
     i = 0
-    for pr, feats in features_of:
+    for pr, feats in zip(planned, features, strict=True):
         for index, f in enumerate(feats):
             pr.actions.append(ObservedAction(-1, index, records[i], f.segment.trajectory))
             i += 1
     return planned, complete
+
+
+def analyze_recordings(paths: Sequence[str], scene: Scene, preset: Preset,
+                       rotation_model: RotationClassifier, *, atlas: Atlas | None = None,
+                       strict: bool = False) -> Analysis:
+    """``knowledge analyze``: what ``replay`` would learn into a new scene, held in process.
+
+    The same reading, measuring, classification, learning order, registration
+    and learning as :func:`replay` into a scene that does not exist yet
+    (:mod:`knowledge.pipeline.learning`), without a store.
+
+    Parameters
+    ----------
+    paths : sequence of str
+        CSV logs and ROS bags.
+    scene : Scene
+    preset, rotation_model
+        How actions are measured and classified.
+    atlas : Atlas, optional
+        Registers objects with their class's priors, as the Working Memory does;
+        ``None``: containers hold evidence only.
+    strict : bool
+        Reject a recording with any bad record.
+
+    Returns
+    -------
+    Analysis
+    """
+    _, features, _ = measure_recordings(paths, scene, preset, None, strict=strict)
+    priors = atlas.registration_prior if atlas is not None else None
+    return learn_features(features, preset, rotation_model, scene, priors=priors)
 
 
 def _batches(items: list[ObservedAction], size: int) -> Iterator[list[ObservedAction]]:
@@ -218,8 +282,8 @@ def learn_planned(planned: Sequence[PlannedRecording], complete: Sequence[str], 
         raise ValueError(f"batch_size must be >= 1, got {batch_size}")
     memory.create_scene(scene, preset.name)  # only once every recording has been read
     summary = ReplaySummary(already_in_memory=list(complete))
-    todo: list[ObservedAction] = []
-    for pr in planned:
+    todo: list[tuple[tuple, ObservedAction]] = []
+    for position, pr in enumerate(planned):
         status = memory.add_recording(scene.name, pr.digest, source=pr.source, format=pr.format,
                                       n_actions=len(pr.actions), t_start=pr.t_start, t_end=pr.t_end)
         pr.recording_id = status.id
@@ -227,11 +291,13 @@ def learn_planned(planned: Sequence[PlannedRecording], complete: Sequence[str], 
             logger.info("%s: resuming after %d of %d actions", pr.source, status.actions_done,
                         len(pr.actions))
             summary.resumed.append(pr.source)
-        todo.extend(ObservedAction(status.id, a.index, a.record, a.trajectory)
+        todo.extend((learning_order(a.record, position, a.index),
+                     ObservedAction(status.id, a.index, a.record, a.trajectory))
                     for a in pr.actions[status.actions_done:])
-    todo.sort(key=lambda a: (a.record.t_start, a.record.object, a.recording_id, a.index))
+    todo.sort(key=lambda item: item[0])
+    feed = [a for _, a in todo]
     done = 0
-    for batch in _batches(todo, batch_size):
+    for batch in _batches(feed, batch_size):
         for learned in memory.learn(scene.name, batch):
             if not learned.skipped:
                 summary.learned.append(learned)
@@ -239,6 +305,6 @@ def learn_planned(planned: Sequence[PlannedRecording], complete: Sequence[str], 
                     on_learned(learned)
         done += len(batch)
         if on_progress is not None:
-            on_progress(done, len(todo))
+            on_progress(done, len(feed))
     summary.revision = memory.scene_info(scene.name)["revision"]
     return summary

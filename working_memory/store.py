@@ -490,19 +490,7 @@ class WorkingMemory:
 
     def _prior(self, class_name: str | None, grasp: str | None) -> HandlingPrior | None:
         """The Atlas priors of a class in its default state (``None`` when it has none)."""
-        if class_name is None or class_name not in self.atlas:
-            if class_name is not None:
-                logger.warning("class %r is not in the Atlas: no priors", class_name)
-            return None
-        cls = self.atlas[class_name]
-        if not cls.state_names:
-            return None
-        try:
-            return cls.prior(None, grasp)
-        except UnknownNameError:  # a grasp the Atlas does not know for the class
-            logger.warning("grasp %r is not a grasp of Atlas class %r: its priors use the class's "
-                           "first grasp", grasp, class_name)
-            return cls.prior(None)
+        return self.atlas.registration_prior(class_name, grasp)
 
     def _transaction(self, scene: str, work: Callable[[Session, BatchWriter], T]) -> T:
         """Run ``work(session, writer)`` in one transaction on the locked scene.

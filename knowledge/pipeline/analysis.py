@@ -1,28 +1,30 @@
-"""From segments to learned knowledge: classification over a batch of actions.
+"""From measured actions to learned knowledge: classification, then the one learning path.
 
-:func:`analyze_segments` runs the whole of Section II-C on a set of segments:
-per-action extraction (:mod:`knowledge.pipeline.extraction`), then the decisions that
-need several actions or a trained model: the rotation class (HMMs), the
-acceleration classes (equal-count boundaries), the Location Areas (clustering
-of start and end points, fusion, assignment), and finally the Object
-Containers and the Functionality Map.
+:func:`classify_actions` makes the per-action decisions (mode, path, rotation by
+the HMMs); :func:`learn_features` classifies the actions of recordings read
+together and learns them in the one learning order
+(:mod:`knowledge.pipeline.learning`): Location Areas, acceleration classes,
+Object Containers and the Functionality Map, exactly as the Working Memory
+learns them. :func:`analyze_segments` is the same from segments.
+:func:`train_rotation_classifier` trains the rotation HMMs on labelled actions.
 """
 
 from __future__ import annotations
 
 import logging
 from collections.abc import Sequence
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field
 
 import networkx as nx
 import numpy as np
 
-from knowledge.acceleration_classes.batch import AccelerationClasses
-from knowledge.areas.batch import LocationAreaModel, assign_areas, learn_location_areas
+from knowledge.acceleration_classes.streaming import StreamingAccelerationClasses
+from knowledge.areas.online import OnlineLocationAreas
 from knowledge.features.orientation import PerObjectAngleScale
-from knowledge.maps.functionality_map import build_functionality_map
-from knowledge.maps.object_container import ObjectContainer, build_containers
+from knowledge.maps.object_container import ObjectContainer
+from knowledge.maps.scene_knowledge import SceneKnowledge
 from knowledge.pipeline.extraction import ActionFeatures, extract_features
+from knowledge.pipeline.learning import PriorLookup, SceneLearner, learning_order
 from knowledge.pipeline.presets import Preset
 from knowledge.records.action import ActionRecord
 from knowledge.records.scene import Scene
@@ -57,8 +59,18 @@ def rotation_sequences(features: Sequence[ActionFeatures], preset: Preset,
     return scale.transform(seqs, objects)
 
 
+def fit_rotation_scale(features: Sequence[ActionFeatures],
+                       preset: Preset) -> PerObjectAngleScale | None:
+    """The per-object angle scale of a normalising preset, fitted on ``features``; else ``None``."""
+    if not preset.orientation.normalize_per_object:
+        return None
+    return PerObjectAngleScale().fit([f.orientation_features for f in features],
+                                     [f.object for f in features])
+
+
 def train_rotation_classifier(features: Sequence[ActionFeatures], rotation: Sequence[bool],
-                              preset: Preset) -> RotationClassifier:
+                              preset: Preset,
+                              scale: PerObjectAngleScale | None = None) -> RotationClassifier:
     """Train the two HMMs of the rotation classification on labelled actions.
 
     Parameters
@@ -67,13 +79,15 @@ def train_rotation_classifier(features: Sequence[ActionFeatures], rotation: Sequ
     rotation : sequence of bool, length N
         Ground truth: the action tilted the object.
     preset : Preset
+    scale : PerObjectAngleScale, optional
+        With a normalising preset, the scale to use (fitted on ``features`` when ``None``).
 
     Returns
     -------
     RotationClassifier
         Fitted.
     """
-    seqs = rotation_sequences(features, preset)
+    seqs = rotation_sequences(features, preset, scale)
     clf = RotationClassifier(**preset.orientation.classifier_params())
     return clf.fit(seqs, np.asarray(rotation, dtype=bool))
 
@@ -88,28 +102,53 @@ def location_area_points(features: Sequence[ActionFeatures]) -> np.ndarray:
 
 @dataclass
 class Analysis:
-    """Everything learned from one batch of actions.
+    """Everything learned from one batch of actions, through the one learning path.
 
     Attributes
     ----------
     records : list of ActionRecord
-        One per action, in time order.
+        One per action, in learning order (:func:`~knowledge.pipeline.learning.learning_order`),
+        as learned: areas and acceleration class as they were decided when the
+        action was learned (what ``knowledge replay`` prints for it).
     features : list of ActionFeatures
-        The measurements behind each record.
-    areas : LocationAreaModel
-    acceleration_classes : AccelerationClasses
-    containers : dict of str to ObjectContainer
-        Per object.
-    graph : networkx.MultiDiGraph
-        The scene's Functionality Map.
+        The measurements behind each record, same order.
+    knowledge : SceneKnowledge
+        The scene's knowledge after the last action.
+    scene : Scene
+        The scene the actions were learned in (its surfaces go into :attr:`graph`).
     """
 
     records: list[ActionRecord]
     features: list[ActionFeatures]
-    areas: LocationAreaModel
-    acceleration_classes: AccelerationClasses
-    containers: dict[str, ObjectContainer]
-    graph: nx.MultiDiGraph
+    knowledge: SceneKnowledge
+    scene: Scene = field(default_factory=Scene)
+
+    @property
+    def containers(self) -> dict[str, ObjectContainer]:
+        """Object Container per object."""
+        return self.knowledge.containers
+
+    @property
+    def graph(self) -> nx.MultiDiGraph:
+        """The scene's Functionality Map (a copy, with the contract's graph attributes).
+
+        Graph attribute ``surfaces``: the scene's support surfaces as
+        :meth:`Surface.to_dict <knowledge.records.scene.Surface.to_dict>` records,
+        as the Working Memory's map carries them.
+        """
+        G = self.knowledge.functionality_map()
+        G.graph["surfaces"] = [s.to_dict() for s in self.scene.surfaces]
+        return G
+
+    @property
+    def acceleration_classes(self) -> StreamingAccelerationClasses:
+        """The scene's acceleration classes (boundaries as of the last action)."""
+        return self.knowledge.acceleration
+
+    @property
+    def areas(self) -> OnlineLocationAreas:
+        """The scene's Location Areas."""
+        return self.knowledge.areas
 
 
 def classify_actions(features: Sequence[ActionFeatures], preset: Preset,
@@ -118,10 +157,9 @@ def classify_actions(features: Sequence[ActionFeatures], preset: Preset,
 
     Decides mode, path and rotation (the rotation HMMs run on every action's
     feature sequence; with a per-object normalising preset the scale is fitted
-    over ``features``). Location Areas and acceleration classes need several
-    actions or a memory and are left unset (``None``): see
-    :func:`classify_features` for a batch, :class:`knowledge.maps.scene_knowledge.SceneKnowledge`
-    for learning one action at a time.
+    over ``features``, the one batch step of the method). Location Areas and
+    acceleration classes are decided when the action is learned
+    (:mod:`knowledge.pipeline.learning`) and are left unset (``None``) here.
 
     Parameters
     ----------
@@ -138,71 +176,68 @@ def classify_actions(features: Sequence[ActionFeatures], preset: Preset,
         rotation = rotation_model.predict(rotation_sequences(features, preset))
     else:
         rotation = np.zeros(0, dtype=bool)
-    return [ActionRecord(
+    return [record_of(f, bool(r)) for f, r in zip(features, rotation, strict=True)]
+
+
+def record_of(features: ActionFeatures, rotation: bool) -> ActionRecord:
+    """The action record of one measured action whose rotation class is decided.
+
+    Mode and path come from the measurement; areas and acceleration class are
+    left unset (decided when the action is learned).
+    """
+    f = features
+    return ActionRecord(
         object=f.object,
         class_name=f.class_name,
         t_start=f.segment.t_start,
         t_end=f.segment.t_end,
         mode=f.support.mode,
         path=f.path.path,
-        rotation=bool(rotation[i]),
+        rotation=bool(rotation),
         max_acceleration=f.max_acceleration,
         pickup_speed=f.pickup_speed,
         start_position=tuple(float(v) for v in f.start_position),
         end_position=tuple(float(v) for v in f.end_position),
         grasp=f.grasp,
-    ) for i, f in enumerate(features)]
+    )
 
 
-def classify_features(features: Sequence[ActionFeatures], preset: Preset,
-                      rotation_model: RotationClassifier, *, scene: Scene | None = None,
-                      areas: LocationAreaModel | None = None,
-                      acceleration_classes: AccelerationClasses | None = None) -> Analysis:
-    """Decide the learned properties of measured actions and build the knowledge.
+def learn_features(features: Sequence[Sequence[ActionFeatures]], preset: Preset,
+                   rotation_model: RotationClassifier, scene: Scene | None = None, *,
+                   priors: PriorLookup | None = None) -> Analysis:
+    """Classify measured actions together and learn them in the one learning order.
 
     Parameters
     ----------
-    features : sequence of ActionFeatures
+    features : sequence of sequences of ActionFeatures
+        Per recording (in the order the recordings were given), its actions in
+        time order.
     preset : Preset
     rotation_model : RotationClassifier
         Fitted.
     scene : Scene, optional
-        Names the Functionality Map.
-    areas : LocationAreaModel, optional
-        Fitted areas to assign to; fitted on these actions' start and end points
-        when ``None``.
-    acceleration_classes : AccelerationClasses, optional
-        Fitted classes; fitted on these actions when ``None``.
+        Names the knowledge; its objects are registered first.
+    priors : callable, optional
+        ``(class_name, grasp) -> HandlingPrior or None``, e.g. the Atlas's
+        ``registration_prior``; ``None``: containers hold evidence only.
 
     Returns
     -------
     Analysis
     """
     scene = scene if scene is not None else Scene()
-    features = sorted(features, key=lambda f: (f.segment.t_start, f.object))
-    n = len(features)
-    records = classify_actions(features, preset, rotation_model)
-    acc = np.array([f.max_acceleration for f in features])
-    if acceleration_classes is None:
-        acceleration_classes = AccelerationClasses(preset.acceleration.n_classes)
-        if n:
-            acceleration_classes.fit(acc)
-    acc_class = acceleration_classes.predict(acc) if n else np.zeros(0, int)
-    records = [replace(r, acceleration_class=int(c)) for r, c in zip(records, acc_class, strict=True)]
-    if areas is None:
-        areas, records = learn_location_areas(
-            records, LocationAreaModel(**preset.location_areas.model_params()), fuse=True)
-    else:
-        records = assign_areas(areas, records)
-    containers = build_containers(records,
-                                  n_acceleration_classes=preset.acceleration.n_classes)
-    graph = build_functionality_map(scene.name, areas.areas_, records, containers)
-    return Analysis(records, list(features), areas, acceleration_classes, containers, graph)
+    flat = [f for feats in features for f in feats]
+    records = classify_actions(flat, preset, rotation_model)
+    where = [(i, j) for i, feats in enumerate(features) for j in range(len(feats))]
+    order = sorted(range(len(flat)), key=lambda n: learning_order(records[n], *where[n]))
+    learner = SceneLearner(scene, preset, priors=priors)
+    learned = learner.learn_all([records[n] for n in order])
+    return Analysis(learned, [flat[n] for n in order], learner.knowledge, scene)
 
 
 def analyze_segments(segments: Sequence[Segment], preset: Preset, rotation_model: RotationClassifier,
-                     scene: Scene | None = None) -> Analysis:
-    """Extract, classify and build knowledge from a batch of segments.
+                     scene: Scene | None = None, *, priors: PriorLookup | None = None) -> Analysis:
+    """Extract, classify and learn a batch of segments (one recording's worth).
 
     Parameters
     ----------
@@ -211,11 +246,14 @@ def analyze_segments(segments: Sequence[Segment], preset: Preset, rotation_model
     rotation_model : RotationClassifier
         Fitted (see :meth:`RotationClassifier.load_packaged`).
     scene : Scene, optional
+    priors : callable, optional
+        See :func:`learn_features`.
 
     Returns
     -------
     Analysis
     """
     features = [extract_features(s, preset, scene) for s in segments]
+    features.sort(key=lambda f: (f.segment.t_start, f.object))
     logger.debug("extracted %d actions", len(features))
-    return classify_features(features, preset, rotation_model, scene=scene)
+    return learn_features([features], preset, rotation_model, scene, priors=priors)

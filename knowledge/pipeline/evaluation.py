@@ -7,11 +7,15 @@ object and arbitrary trajectory), Table III (acceleration classes per rotation
 class and object) and the Location Area assignment rate:
 
 * rotation: for each action, the codebook and both HMMs are trained on all
-  other actions and the held-out one is classified;
-* Location Areas: the areas are clustered from all other actions' start and end
-  points, each area is named after the true place most of its points came from,
-  and the held-out action's two points are assigned (an unassigned point or a
-  wrongly named area is an error);
+  other actions (the training ``knowledge train-rotation`` runs) and the
+  held-out one is classified;
+* Location Areas: all other actions are learned by the one learner that every
+  command uses (:class:`~knowledge.pipeline.learning.SceneLearner`: online
+  areas, fusion and splits, as ``replay`` learns them), each area is named after
+  the true place most of its points came from, and the held-out action's two
+  points are assigned (an unassigned point or a wrongly named area is an error);
+* Table III: all actions, with their held-out rotation class, are learned by
+  the same learner and its Object Containers' acceleration tables are printed;
 * pushed and arbitrary use fixed thresholds (nothing is trained), so the
   held-out classification is the plain one.
 
@@ -28,13 +32,16 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from knowledge.acceleration_classes.batch import AccelerationClasses
-from knowledge.areas.batch import LocationAreaModel
-from knowledge.features.orientation import PerObjectAngleScale
-from knowledge.pipeline.analysis import location_area_points
+from knowledge.pipeline.analysis import (
+    fit_rotation_scale,
+    record_of,
+    rotation_sequences,
+    train_rotation_classifier,
+)
 from knowledge.pipeline.extraction import ActionFeatures
+from knowledge.pipeline.learning import SceneLearner
 from knowledge.pipeline.presets import Preset
-from knowledge.rotation.classifier import RotationClassifier
+from knowledge.records.scene import Scene
 
 logger = logging.getLogger(__name__)
 
@@ -178,46 +185,65 @@ class EvaluationResult:
 
 def _loo_rotation(examples: Sequence[LabelledAction], preset: Preset,
                   progress: Callable[[int], None] | None) -> np.ndarray:
-    """Per action: train codebook and HMMs on all other actions, classify this one."""
-    raw = [e.features.orientation_features for e in examples]
+    """Per action: train codebook and HMMs on all other actions, classify this one.
+
+    The training is :func:`~knowledge.pipeline.analysis.train_rotation_classifier`
+    (what ``knowledge train-rotation`` runs); with a normalising preset the
+    per-object scale is fitted on the training actions and applied to the
+    held-out one.
+    """
+    features = [e.features for e in examples]
     truth = np.array([e.rotation for e in examples])
-    objects = [e.object for e in examples]
-    params = preset.orientation.classifier_params()
     pred = np.zeros(len(examples), dtype=bool)
     for i in range(len(examples)):
-        train = [j for j in range(len(examples)) if j != i]
-        train_seqs = [raw[j] for j in train]
-        test_seq = [raw[i]]
-        if preset.orientation.normalize_per_object:
-            train_objects = [objects[j] for j in train]
-            scale = PerObjectAngleScale().fit(train_seqs, train_objects)
-            train_seqs = scale.transform(train_seqs, train_objects)
-            test_seq = scale.transform(test_seq, [objects[i]])
-        clf = RotationClassifier(**params).fit(train_seqs, truth[train])
-        pred[i] = bool(clf.predict(test_seq)[0])
+        train = [features[j] for j in range(len(examples)) if j != i]
+        scale = fit_rotation_scale(train, preset)
+        clf = train_rotation_classifier(train, np.delete(truth, i), preset, scale)
+        pred[i] = bool(clf.predict(rotation_sequences([features[i]], preset, scale))[0])
         if progress:
             progress(1)
     return pred
 
 
-def _loo_location_areas(examples: Sequence[LabelledAction], preset: Preset) -> np.ndarray:
-    feats = [e.features for e in examples]
+def _learned(examples: Sequence[LabelledAction], rotation: np.ndarray, preset: Preset,
+             skip: int | None = None) -> SceneLearner:
+    """The one learner (:mod:`knowledge.pipeline.learning`) over the examples in protocol order.
+
+    Each demonstration is a recording of its own, so the learning order is the
+    protocol's; ``skip`` leaves one example out.
+    """
+    learner = SceneLearner(Scene(name="evaluation"), preset)
+    learner.learn_all([record_of(e.features, bool(rotation[i])) for i, e in enumerate(examples)
+                       if i != skip])
+    return learner
+
+
+def _loo_location_areas(examples: Sequence[LabelledAction], preset: Preset,
+                        rotation: np.ndarray) -> np.ndarray:
+    """Per action: learn all other actions, assign this one's start and end to the areas.
+
+    Each learned area is named after the true place most of its learned points
+    came from; a held-out point in no area, or in an area named after another
+    place, is an error.
+    """
     n = len(examples)
-    points = location_area_points(feats)
-    places = np.array([e.start_place for e in examples] + [e.end_place for e in examples])
-    owner = np.concatenate([np.arange(n), np.arange(n)])
     correct = np.zeros(2 * n, dtype=bool)
     for i in range(n):
-        train = owner != i
-        model = LocationAreaModel(**preset.location_areas.model_params()).fit(points[train])
-        train_labels = model.predict(points[train])
-        names = {}
-        for area in set(train_labels.tolist()) - {-1}:
-            names[area] = Counter(places[train][train_labels == area].tolist()).most_common(1)[0][0]
-        test_idx = np.flatnonzero(~train)
-        test_labels = model.predict(points[test_idx])
-        for k, lab in zip(test_idx, test_labels):
-            correct[k] = lab != -1 and names.get(int(lab)) == places[k]
+        learner = _learned(examples, rotation, preset, skip=i)
+        k = learner.knowledge
+        votes: dict[str, Counter] = {}
+        others = [e for j, e in enumerate(examples) if j != i]
+        for e, r in zip(others, learner.history.records(), strict=True):
+            for area, place in ((r.start_area, e.start_place), (r.end_area, e.end_place)):
+                area = k.current_area(area)
+                if area is not None:
+                    votes.setdefault(area, Counter())[place] += 1
+        names = {a: c.most_common(1)[0][0] for a, c in votes.items()}
+        e = examples[i]
+        for slot, point, place in ((i, e.features.start_position, e.start_place),
+                                   (n + i, e.features.end_position, e.end_place)):
+            area = k.areas.assign(np.asarray(point, dtype=float))
+            correct[slot] = area is not None and names.get(area) == place
     return correct
 
 
@@ -244,19 +270,15 @@ def leave_one_out(examples: Sequence[LabelledAction], preset: Preset, protocol: 
     pred_rot = _loo_rotation(examples, preset, progress)
     pred_push = np.array([e.features.support.mode == "push" for e in examples])
     pred_arb = np.array([e.features.path.path == "arbitrary" for e in examples])
-    loc = _loo_location_areas(examples, preset)
+    loc = _loo_location_areas(examples, preset, pred_rot)
     scores = {
         "rotation": binary_score([e.rotation for e in examples], pred_rot),
         "pushed": binary_score([e.pushed for e in examples], pred_push),
         "arbitrary": binary_score([e.arbitrary for e in examples], pred_arb),
         "location_area": BinaryScore(float(loc.mean()), None, None, int(loc.size), int(loc.size)),
     }
-    acc = np.array([e.features.max_acceleration for e in examples])
-    classes = AccelerationClasses(preset.acceleration.n_classes).fit(acc).predict(acc)
-    table: dict[str, np.ndarray] = {}
-    for e, c, r in zip(examples, classes, pred_rot):
-        t = table.setdefault(e.object, np.zeros((preset.acceleration.n_classes, 2), dtype=int))
-        t[c - 1, int(r)] += 1
+    containers = _learned(examples, pred_rot, preset).knowledge.containers
+    table = {name: c.acceleration_table() for name, c in containers.items()}
     return EvaluationResult(protocol, preset.name, scores, pred_rot, pred_push, pred_arb, loc, table)
 
 

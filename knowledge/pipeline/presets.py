@@ -5,6 +5,23 @@ presets hold the values its Section III states; where the paper is silent the
 value is marked "not stated" in :data:`PAPER_NOTES`. The ``default`` preset is
 this project's improved method; each of its departures from the paper is
 explained in the module that implements it.
+
+Where the paper's method is batch. Every preset learns through the one
+learning path (:mod:`knowledge.pipeline.learning`): Location Areas, acceleration
+classes, Object Containers and the map are learned action by action, the same
+for every command. One step of the paper's method needs the whole batch: its
+rotation features are "normalized for each object with its maximum angle,
+occurring in all movements of the object" (Section II-C-1b). The ``paper-*``
+presets keep that (``OrientationParams.normalize_per_object``), and the batch is
+the actions classified together: the recordings one ``analyze`` or ``replay``
+reads (``knowledge.pipeline.analysis.rotation_sequences`` is the one place that
+does it; ``evaluate`` fits the scale on each fold's training actions). So with a
+``paper-*`` preset, replaying files together or one at a time can decide a
+borderline rotation differently. ``default`` decides each action on its own
+(gravity-relative tilt on a fixed scale), so it has no batch step. The paper
+clusters Location Areas over all start and end points at once; every preset
+here clusters them online with the same distance rule (the batch
+``LocationAreaModel`` remains as a library estimator).
 """
 
 from __future__ import annotations

@@ -47,6 +47,12 @@ class Surface:
         object.__setattr__(self, "normal", n / np.linalg.norm(n))
         object.__setattr__(self, "size", s)
 
+    def to_dict(self) -> dict:
+        """JSON-safe fields: ``name``, ``center``, ``normal``, ``size`` (an unbounded extent is ``None``)."""
+        return {"name": self.name, "center": [float(v) for v in self.center],
+                "normal": [float(v) for v in self.normal],
+                "size": [float(v) if np.isfinite(v) else None for v in self.size]}
+
     def in_plane_axes(self) -> tuple[np.ndarray, np.ndarray]:
         """Two unit vectors spanning the plane, shape (3,) each (first as close to world x as possible)."""
         ref = np.array([1.0, 0.0, 0.0])
