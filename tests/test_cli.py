@@ -758,7 +758,9 @@ def test_analyze_warns_and_replay_refuses_a_class_the_atlas_does_not_know(capsys
     rc, out, err = run(capsys, "analyze", data["csv"], "--scene", scene, "--json")
     assert rc == 0
     match(json_lines(out), data["truth"], by_motion=False)
-    assert err.startswith(f"knowledge analyze: warning: {reason}") and err.count("\n") == 1, err
+    lines = err.splitlines()  # the Atlas may add its own "no priors" warning
+    assert lines[0].startswith(f"knowledge analyze: warning: {reason}"), err
+    assert all(line.startswith("knowledge analyze: warning: ") for line in lines), err
     db = tmp_path / "m.db"
     rc, out, err = run(capsys, "replay", data["csv"], "--scene", scene, "--db", f"sqlite:///{db}")
     assert (rc, out) == (2, "")
@@ -891,3 +893,21 @@ def test_scene_file_messages_show_numbers_plainly(capsys, tmp_path, data):
     assert (rc, out) == (2, "")
     assert err == (f"knowledge analyze: error: {scene}, line 2: gravity: expected 3 numbers, not "
                    f"all zero; got [0, 0.0, 0]\n")
+
+
+def test_analyze_learns_what_replay_learns_into_a_new_scene(capsys, tmp_path, data):
+    argv = [data["csv"], data["csv_nograsp"], "--scene", data["scene"]]
+    rc, out, err = run(capsys, "analyze", *argv, "--json")
+    assert rc == 0, err
+    analyzed = json_lines(out)
+    url = f"sqlite:///{tmp_path / 'm.db'}"
+    rc, out, err = run(capsys, "replay", *argv, "--db", url, "--json")
+    assert rc == 0, err
+    replayed = json_lines(out)
+    assert len(analyzed) == 2 * len(data["truth"])
+    assert [{**a, "revision": None} for a in replayed] == analyzed  # areas and classes too
+    rc, out, err = run(capsys, "analyze", *argv)
+    assert rc == 0, err
+    rc, shown, err = run(capsys, "show", SCENE_NAME, "--db", url)
+    assert rc == 0, err
+    assert _acceleration_bounds(out) == _acceleration_bounds(shown)

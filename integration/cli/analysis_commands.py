@@ -46,9 +46,9 @@ logger = logging.getLogger(__name__)
 
 
 def analyze(args: argparse.Namespace) -> int:
-    """``knowledge analyze``: one line per action."""
+    """``knowledge analyze``: one line per action, learned as ``replay`` would into a new scene."""
     from atlas import default_atlas
-    from knowledge.pipeline.analysis import analyze_segments
+    from integration.replay import analyze_recordings
     from knowledge.pipeline.presets import get_preset
 
     preset = get_preset(args.preset)
@@ -60,11 +60,10 @@ def analyze(args: argparse.Namespace) -> int:
         scene = Scene(name="analyze")
     model = rotation_model(args, preset)
     export = output_dir(args.export, "the Functionality Map") if args.export else None
-    recordings = read_recordings(args.recordings, args.strict)
-    segments = segments_of(recordings, scene, preset)
-    if not segments:
-        logger.warning("no actions found in %s", plural(len(recordings), "recording"))
-    analysis = analyze_segments(segments, preset, model, scene)
+    analysis = analyze_recordings(args.recordings, scene, preset, model, atlas=atlas,
+                                  strict=args.strict)
+    if not analysis.records:
+        logger.warning("no actions found in %s", plural(len(args.recordings), "recording"))
     if export is not None:  # before any output: a failed export leaves stdout empty
         for p in export_map(analysis.graph, export, scene.name):
             logger.info("wrote %s", p)
