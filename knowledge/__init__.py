@@ -8,7 +8,6 @@ scikit-learn, hmmlearn and networkx only.
 from knowledge.errors import (
     ConfigurationError,
     KnowledgeError,
-    NotFittedError,
     RecordingError,
     TrajectoryError,
     UnknownNameError,
@@ -35,3 +34,10 @@ __all__ = [
     "UnknownNameError",
     "check_trajectory",
 ]
+
+
+def __getattr__(name: str):  # NotFittedError is made on first use: it imports scikit-learn
+    if name == "NotFittedError":
+        from knowledge.errors import NotFittedError
+        return NotFittedError
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

@@ -3,9 +3,19 @@
 Every error the package raises on purpose derives from :class:`KnowledgeError`.
 Each subclass also derives from the matching built-in exception, so callers that
 already catch ``ValueError`` or ``KeyError`` keep working.
+
+:class:`NotFittedError` also derives from scikit-learn's. Importing scikit-learn
+takes about a second, and this module is imported by every command (``knowledge
+--help`` too), so that class is made on first use of the name (PEP 562 module
+``__getattr__``): ``from knowledge.errors import NotFittedError`` imports
+scikit-learn, ``from knowledge.errors import KnowledgeError`` does not. It is
+made once; every use gets the same class.
 """
 
 from __future__ import annotations
+
+import threading
+from typing import TYPE_CHECKING
 
 
 class KnowledgeError(Exception):
@@ -53,5 +63,40 @@ class UnknownNameError(KnowledgeError, KeyError):
         return str(self.args[0]) if self.args else ""
 
 
-class NotFittedError(KnowledgeError, ValueError, AttributeError):
-    """A learned component was used before ``fit``."""
+_NOT_FITTED_DOC = """A learned component was used before ``fit``.
+
+    Also a :class:`sklearn.exceptions.NotFittedError`, so code written for
+    scikit-learn estimators (``except sklearn.exceptions.NotFittedError``)
+    treats this package's estimators alike, and, as scikit-learn's, a
+    ``ValueError`` and an ``AttributeError``.
+    """
+
+_made_lock = threading.Lock()
+
+
+def _make_not_fitted_error() -> type[KnowledgeError]:
+    from sklearn.exceptions import NotFittedError as SklearnNotFittedError
+
+    class NotFittedError(KnowledgeError, SklearnNotFittedError, ValueError, AttributeError):
+        __doc__ = _NOT_FITTED_DOC
+
+    NotFittedError.__qualname__ = "NotFittedError"
+    return NotFittedError
+
+
+if TYPE_CHECKING:
+    from sklearn.exceptions import NotFittedError as _SklearnNotFittedError
+
+    class NotFittedError(KnowledgeError, _SklearnNotFittedError, ValueError, AttributeError):
+        """A learned component was used before ``fit`` (made on first use, see the module docstring)."""
+
+
+def __getattr__(name: str) -> type[KnowledgeError]:
+    """Make :class:`NotFittedError` on first use (it imports scikit-learn)."""
+    if name != "NotFittedError":
+        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+    with _made_lock:
+        made = globals().get("NotFittedError")
+        if made is None:
+            made = globals()["NotFittedError"] = _make_not_fitted_error()
+    return made

@@ -6,6 +6,9 @@ import json
 
 import numpy as np
 import pytest
+from sklearn.base import clone
+from sklearn.exceptions import NotFittedError as SklearnNotFittedError
+from sklearn.utils.validation import check_is_fitted
 
 from knowledge.acceleration_classes.batch import AccelerationClasses
 from knowledge.acceleration_classes.streaming import LogHistogram, StreamingAccelerationClasses
@@ -165,3 +168,53 @@ def test_streaming_classes_round_trip_and_merge(lognormal):
     np.testing.assert_array_equal(a.merge(b).boundaries_, union.boundaries_)
     with pytest.raises(ConfigurationError, match="sketch"):
         StreamingAccelerationClasses.from_dict({"n_classes": 3})
+
+
+# ------------------------------------------------------- scikit-learn contract
+def test_batch_classes_are_a_clonable_estimator(lognormal):
+    a = AccelerationClasses(n_classes=4)
+    assert a.get_params() == {"n_classes": 4}
+    assert not hasattr(a, "boundaries_")
+    a.fit(lognormal)
+    fresh = clone(a)
+    assert fresh.get_params() == {"n_classes": 4} and not hasattr(fresh, "boundaries_")
+    np.testing.assert_array_equal(fresh.fit(lognormal).boundaries_, a.boundaries_)
+    assert a.set_params(n_classes=2).fit(lognormal).boundaries_.shape == (1,)
+    with pytest.raises(NotFittedError):
+        clone(a).predict([1.0])
+    with pytest.raises(SklearnNotFittedError):
+        check_is_fitted(AccelerationClasses())
+    check_is_fitted(a)
+
+
+def test_streaming_classes_are_a_clonable_estimator(lognormal):
+    s = StreamingAccelerationClasses(5, relative_error=0.02, exact_capacity=8)
+    assert s.get_params() == {"n_classes": 5, "relative_error": 0.02, "exact_capacity": 8}
+    for x in lognormal[:100]:
+        s.partial_fit(x)
+    fresh = clone(s)
+    assert fresh.get_params() == s.get_params() and fresh.n_seen == 0
+    with pytest.raises(SklearnNotFittedError):
+        check_is_fitted(fresh)
+    # reading an unlearned estimator creates no state
+    assert fresh.boundaries_.shape == (0,) and fresh.to_dict()["sketch"]["count"] == 0
+    assert not hasattr(fresh, "sketch_")
+    # fit == partial_fit over the same values; fit starts over
+    assert fresh.fit(lognormal[:100]) is fresh
+    assert fresh.to_dict() == s.to_dict()
+    assert fresh.fit(lognormal[:10]).n_seen == 10
+    both = StreamingAccelerationClasses(5, relative_error=0.02, exact_capacity=8)
+    assert both.partial_fit(lognormal[:60]).partial_fit(lognormal[60:100]).to_dict() == s.to_dict()
+
+
+def test_streaming_classes_reject_a_bad_value_without_learning_anything():
+    s = StreamingAccelerationClasses()
+    with pytest.raises(ConfigurationError, match="index 1"):
+        s.partial_fit([1.0, -2.0])
+    assert not hasattr(s, "sketch_")
+    s.partial_fit([1.0, 2.0])
+    with pytest.raises(ConfigurationError):
+        s.fit([3.0, float("nan")])
+    assert s.n_seen == 2  # fit checks before forgetting
+    empty = StreamingAccelerationClasses()
+    assert StreamingAccelerationClasses().merge(empty).n_seen == 0 and not hasattr(empty, "sketch_")

@@ -4,7 +4,9 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from scipy.spatial.distance import mahalanobis
 
+from knowledge.areas import geometry
 from knowledge.areas.batch import (
     LocationArea,
     LocationAreaModel,
@@ -12,6 +14,15 @@ from knowledge.areas.batch import (
     assign_areas,
     connection_signature,
     learn_location_areas,
+)
+from knowledge.areas.geometry import (
+    MAX_MERGED_FROM,
+    fusion_groups,
+    membership_shapes,
+    merge_areas,
+    merged_ids,
+    normalized_distances,
+    point_moments,
 )
 from knowledge.errors import ConfigurationError, NotFittedError, TrajectoryError, UnknownNameError
 from knowledge.records.action import ActionRecord
@@ -226,3 +237,72 @@ def test_area_dict_round_trip():
     assert b.to_dict() == a.to_dict()
     with pytest.raises(ConfigurationError, match="center"):
         LocationArea.from_dict({"id": "LA1", "radius": 0.1, "covariance": np.eye(3).tolist(), "count": 1})
+
+
+# ------------------------------------------------------------- shared geometry
+def test_the_area_record_is_defined_once():
+    from knowledge.areas import online
+
+    assert LocationArea is geometry.LocationArea
+    assert online.LocationArea is geometry.LocationArea and online.MAX_MERGED_FROM == MAX_MERGED_FROM
+
+
+def _area_of(points, i):
+    c, cov, r = point_moments(points)
+    return LocationArea(f"LA{i}", c, r, cov, len(points), i - 1)
+
+
+def test_merge_areas_is_the_exact_moment_union_of_the_points():
+    rng = np.random.default_rng(5)
+    parts = [noisy([0.1 * k, 0.0, 0.8], n, rng, 0.02) for k, n in enumerate((3, 7, 1, 12))]
+    areas = [_area_of(p, i + 1) for i, p in enumerate(parts)]
+    union = np.vstack(parts)
+    c, cov, r = point_moments(union)
+    scatters = [len(p) * a.covariance for p, a in zip(parts, areas, strict=True)]
+    for given in (None, scatters):
+        merged, scatter = merge_areas(areas[1:] + areas[:1], "LA9", given)
+        assert merged.id == "LA9" and merged.count == len(union) and merged.first_index == 0
+        np.testing.assert_allclose(merged.center, c, atol=1e-15)
+        np.testing.assert_allclose(merged.covariance, np.cov(union.T, ddof=0), atol=1e-15)
+        np.testing.assert_allclose(scatter, cov * len(union), atol=1e-14)
+        assert r - 1e-12 <= merged.radius  # an upper bound of the true extent
+        assert merged.merged_from == ("LA2", "LA3", "LA4", "LA1")
+
+
+def test_merged_from_keeps_the_first_and_the_latest_ids_in_both_models():
+    ids = tuple(f"LA{i}" for i in range(1, 31))
+    capped = merged_ids([LocationArea(i, [0.0, 0.0, 0.0], 0.0, np.zeros((3, 3)), 1) for i in ids])
+    assert len(capped) == MAX_MERGED_FROM and capped[0] == "LA1" and capped[1:] == ids[-(MAX_MERGED_FROM - 1):]
+    same_place = [LocationArea(f"LA{i + 1}", [0.001 * i, 0.0, 0.0], 0.0, np.zeros((3, 3)), 1, i)
+                  for i in range(30)]
+    model = LocationAreaModel.from_areas(same_place).fuse({i: "A" for i in range(30)})
+    assert [a.merged_from for a in model.areas_] == [capped]
+    assert model.fused_ == [ids]  # the batch model's full record of the merge
+
+
+def test_fusion_groups_are_transitive_and_skip_areas_without_a_signature():
+    xs = [0.0, 0.125, 0.25, 0.5, 0.625, 0.75]  # exact in binary
+    areas = [LocationArea(f"LA{i + 1}", [x, 0.0, 0.0], 0.0, np.zeros((3, 3)), 1) for i, x in enumerate(xs)]
+    # 0-1-2 chain (12.5 cm steps, 25 cm end to end); 3-4 equal, 5 has another signature
+    sig = {0: "a", 1: "a", 2: "a", 3: "b", 4: "b", 5: "c"}
+    assert fusion_groups(areas, sig, 0.2) == [[0, 1, 2], [3, 4], [5]]
+    assert fusion_groups(areas, {0: "a", 2: "a"}, 0.2) == [[0], [1], [2], [3], [4], [5]]
+    assert fusion_groups(areas, sig, 0.125) == [[i] for i in range(6)]  # strictly closer
+    assert fusion_groups(areas[:1], sig, 1.0) == [[0]] and fusion_groups([], {}, 1.0) == []
+
+
+def test_normalized_distance_is_the_mahalanobis_distance_in_n_sigma():
+    rng = np.random.default_rng(2)
+    a = rng.normal(size=(3, 3))
+    cov = a @ a.T * 1e-3 + np.eye(3) * 1e-4
+    area = LocationArea("LA1", [0.2, -0.1, 0.7], 0.3, cov, 50)
+    points = area.center + rng.normal(0.0, 0.05, (20, 3))
+    shapes = membership_shapes([area], metric="mahalanobis", min_radius_m=0.0, assign_margin_m=0.0,
+                               n_sigma=2.5)
+    q = normalized_distances(points, shapes)[:, 0]
+    vi = np.linalg.inv(cov)
+    np.testing.assert_allclose(q, [mahalanobis(p, area.center, vi) / 2.5 for p in points], rtol=1e-10)
+    sphere = membership_shapes([area], metric="euclidean", min_radius_m=0.0, assign_margin_m=0.1,
+                               n_sigma=2.5)
+    np.testing.assert_allclose(normalized_distances(points, sphere)[:, 0],
+                               np.linalg.norm(points - area.center, axis=1) / 0.4, rtol=1e-12)

@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import json
+import subprocess
+import sys
 
 import numpy as np
 import pytest
@@ -167,20 +169,20 @@ def cup_prior(**changes):
 
 
 def test_first_query_is_answered_from_the_prior():
-    oc = ObjectContainer("cup-7").with_prior(cup_prior())
+    oc = ObjectContainer("cup-7").set_prior(cup_prior())
     assert oc.class_name == "cup" and oc.state == "filled"
     assert oc.evidence == 0
     assert oc.max_acceleration == 2.0 and oc.acceleration_limit == 2.0
     assert oc.allow_rotation is True and oc.rotation_fraction == 1.0
     assert oc.grasp == "handle"
     assert oc.max_acceleration_robust is None
-    no_rot = ObjectContainer("cup-8").with_prior(cup_prior(allow_rotation=False, weight=0.0))
+    no_rot = ObjectContainer("cup-8").set_prior(cup_prior(allow_rotation=False, weight=0.0))
     assert no_rot.allow_rotation is False and no_rot.rotation_fraction == 0.0
     assert ObjectContainer("vase").acceleration_limit is None  # no prior, no evidence
 
 
 def test_evidence_takes_over_from_the_prior():
-    oc = ObjectContainer("cup-7").with_prior(cup_prior())
+    oc = ObjectContainer("cup-7").set_prior(cup_prior())
     acts = [act(1, False, acc=0.5, obj="cup-7", cls="cup", grasp="side") for _ in range(20)]
     limits = []
     for a in acts:
@@ -209,8 +211,25 @@ def test_without_prior_nothing_changes_and_bad_priors_are_rejected():
     assert d["acceleration_limit"] == d["max_acceleration_robust"]
     assert d["rotation_fraction"] == pytest.approx(6 / 18)
     with pytest.raises(ConfigurationError, match="class"):
-        oc.with_prior(cup_prior())  # a carton is not a cup
+        oc.set_prior(cup_prior())  # a carton is not a cup
     with pytest.raises(ConfigurationError, match="state"):
-        ObjectContainer("cup-1", state="empty").with_prior(cup_prior())
+        ObjectContainer("cup-1", state="empty").set_prior(cup_prior())
     with pytest.raises(ConfigurationError, match="HandlingPrior"):
-        ObjectContainer("cup-1").with_prior({"class": "cup"})
+        ObjectContainer("cup-1").set_prior({"class": "cup"})
+
+
+def test_set_prior_changes_the_container_in_place():
+    oc = ObjectContainer("cup-7")
+    assert oc.set_prior(cup_prior()) is oc  # no copy: the container itself now has the prior
+    assert oc.prior == cup_prior() and oc.class_name == "cup" and oc.state == "filled"
+    oc.set_prior(cup_prior(max_acceleration=1.0))  # a second prior replaces the first
+    assert oc.max_acceleration == 1.0
+    assert not hasattr(ObjectContainer, "with_prior")
+
+
+def test_object_container_and_area_record_import_no_scikit_learn():
+    # what the map and the store's summaries need of them stays light (start-up of `knowledge show`)
+    code = ("import sys, knowledge.maps.object_container, knowledge.areas.geometry; "
+            "print(sorted(m for m in ('sklearn', 'scipy') if m in sys.modules))")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=False)
+    assert out.returncode == 0 and out.stdout.strip() == "[]", out.stderr or out.stdout

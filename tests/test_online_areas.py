@@ -6,6 +6,9 @@ import json
 
 import numpy as np
 import pytest
+from sklearn.base import clone
+from sklearn.exceptions import NotFittedError as SklearnNotFittedError
+from sklearn.utils.validation import check_is_fitted
 
 from knowledge.areas.batch import LocationAreaModel
 from knowledge.areas.online import AreaEvent, OnlineLocationAreas
@@ -84,6 +87,12 @@ def test_first_point_on_an_empty_model():
     m = OnlineLocationAreas()
     assert m.areas_ == [] and m.assign([0, 0, 0]) is None
     assert m.normalized_distance([0, 0, 0]).shape == (0,)
+    assert not m.has_area("LA1") and m.fuse_by_signature({}) == []
+    assert m.to_dict()["areas"] == [] and m.to_dict()["n_points"] == 0
+    # reading created no learned state: still unfitted for scikit-learn
+    assert not hasattr(m, "n_points_") and not hasattr(m, "next_index_")
+    with pytest.raises(SklearnNotFittedError):
+        check_is_fitted(m)
     assert m.add_point([0.1, 0.2, 0.3]) == [AreaEvent("created", "LA1")]
     assert m.add_point([0.11, 0.2, 0.3]) == [AreaEvent("moved", "LA1")]
     np.testing.assert_allclose(m.area("LA1").center, [0.105, 0.2, 0.3])
@@ -170,7 +179,7 @@ def test_state_is_bounded_and_json_safe():
             text = json.dumps(d)
             assert json.loads(text) == d
             sizes[i] = len(text)
-            leaves[i] = sum(len(a["reservoir"]) for a in d["areas"]), len(d["areas"])
+            leaves[i] = sum(len(a["recent_points"]) for a in d["areas"]), len(d["areas"])
     assert sizes[20_000] < 50_000
     # the same amount of state after 2 000 and 20 000 points (only float digits differ)
     assert leaves[2_000] == leaves[20_000] == (3 * 64, 3)
@@ -209,8 +218,8 @@ def test_bad_input_is_rejected_with_the_problem_named():
     assert m.n_points_ == 1 and len(m.areas_) == 1
     with pytest.raises(ConfigurationError, match="metric"):
         OnlineLocationAreas(metric="manhattan").add_point([0, 0, 0])
-    with pytest.raises(ConfigurationError, match="reservoir_size"):
-        OnlineLocationAreas(reservoir_size=1).add_point([0, 0, 0])
+    with pytest.raises(ConfigurationError, match="split_window_size"):
+        OnlineLocationAreas(split_window_size=1).add_point([0, 0, 0])
     with pytest.raises(ConfigurationError, match="min_split_fraction"):
         OnlineLocationAreas(min_split_fraction=0.7).add_point([0, 0, 0])
     d = m.to_dict()
@@ -227,3 +236,105 @@ def test_euclidean_metric():
     feed(m, three_places(60))
     assert [a.id for a in m.areas_] == ["LA1", "LA2", "LA3"]
     assert m.model().metric == "euclidean"
+
+
+# ------------------------------------------------------- scikit-learn contract
+def test_hyper_parameters_are_stored_untouched_and_clone_gives_an_unlearned_copy():
+    m = OnlineLocationAreas(cluster_distance_m=0.2, metric="euclidean", split_window_size=8, seed=3)
+    assert m.get_params()["split_window_size"] == 8 and m.get_params()["metric"] == "euclidean"
+    bad = OnlineLocationAreas(metric="manhattan")  # validated when learning, not stored altered
+    assert bad.get_params()["metric"] == "manhattan"
+    m.fit(three_places(60))
+    check_is_fitted(m)
+    fresh = clone(m)
+    assert fresh.get_params() == m.get_params()
+    assert not hasattr(fresh, "n_points_") and fresh.areas_ == []
+    assert [a.id for a in fresh.fit(three_places(60)).areas_] == [a.id for a in m.areas_]
+    assert fresh.to_dict() == m.to_dict()
+
+
+def test_fit_equals_partial_fit_equals_add_point_over_the_same_points():
+    pts = np.vstack([split_sequence(2), three_places(90, seed=6) + [1.0, 0, 0]])
+    one_by_one = OnlineLocationAreas(seed=1)
+    events = feed(one_by_one, pts)
+    assert {e.kind for e in events} >= {"created", "split"}
+    fitted = OnlineLocationAreas(seed=1)
+    assert fitted.fit(pts) is fitted
+    chunks = OnlineLocationAreas(seed=1)
+    for part in np.array_split(pts, [1, 40, 41, 200]):
+        assert chunks.partial_fit(part) is chunks
+    assert fitted.to_dict() == one_by_one.to_dict() == chunks.to_dict()
+    assert fitted.n_points_ == len(pts)
+    # fit starts over; partial_fit continues
+    again = fitted.fit(pts[:10])
+    assert again.n_points_ == 10 and again.to_dict() == OnlineLocationAreas(seed=1).fit(pts[:10]).to_dict()
+    assert OnlineLocationAreas().fit(np.zeros((0, 3))).n_points_ == 0
+
+
+def test_fit_rejects_bad_points_before_forgetting_anything():
+    m = OnlineLocationAreas().fit(three_places(30))
+    before = m.to_dict()
+    with pytest.raises(TrajectoryError, match="index 2"):
+        m.fit([[0.0, 0, 0], [0.1, 0, 0], [np.nan, 0, 0]])
+    with pytest.raises(TrajectoryError, match="shape"):
+        m.partial_fit(np.zeros((4, 2)))
+    assert m.to_dict() == before
+    with pytest.raises(ConfigurationError, match="metric"):
+        OnlineLocationAreas(metric="manhattan").fit(three_places(3))
+
+
+#: A state written before the window was renamed (``reservoir_size`` / ``reservoir``):
+#: 6 points at two places with reservoir_size=4 and seed=2, as the Working Memory stored it.
+OLD_RECORD = {
+    "params": {"assign_margin_m": 0.05, "cluster_distance_m": 0.15, "fuse_distance_m": 0.1,
+               "metric": "mahalanobis", "min_radius_m": 0.04, "min_split_fraction": 0.2,
+               "n_sigma": 2.5, "reservoir_size": 4, "seed": 2, "split_check_every": 16},
+    "next_index": 2, "n_points": 6,
+    "areas": [
+        {"id": "LA1", "center": [0.003333333333333333, 0.0033333333333333335, 0.8],
+         "radius": 0.00872677996249965,
+         "covariance": [[2.2222222222222223e-05, -1.1111111111111112e-05, 0.0],
+                        [-1.1111111111111112e-05, 2.2222222222222223e-05, 0.0], [0.0, 0.0, 0.0]],
+         "count": 3, "first_index": 0, "merged_from": [],
+         "scatter": [[6.666666666666667e-05, -3.3333333333333335e-05, 0.0],
+                     [-3.3333333333333335e-05, 6.666666666666667e-05, 0.0], [0.0, 0.0, 0.0]],
+         "reservoir": [[0.0, 0.0, 0.8], [0.01, 0.0, 0.8], [0.0, 0.01, 0.8]], "since_check": 3},
+        {"id": "LA2", "center": [0.49666666666666665, 0.006666666666666666, 0.8],
+         "radius": 0.014714045207910333,
+         "covariance": [[2.222222222222226e-05, 2.222222222222224e-05, 0.0],
+                        [2.222222222222224e-05, 8.888888888888889e-05, 0.0], [0.0, 0.0, 0.0]],
+         "count": 3, "first_index": 1, "merged_from": [],
+         "scatter": [[6.666666666666678e-05, 6.666666666666672e-05, 0.0],
+                     [6.666666666666672e-05, 0.0002666666666666667, 0.0], [0.0, 0.0, 0.0]],
+         "reservoir": [[0.5, 0.0, 0.8], [0.5, 0.02, 0.8], [0.49, 0.0, 0.8]], "since_check": 3},
+    ],
+}
+OLD_POINTS = [[0.0, 0.0, 0.8], [0.5, 0.0, 0.8], [0.01, 0.0, 0.8], [0.5, 0.02, 0.8],
+              [0.0, 0.01, 0.8], [0.49, 0.0, 0.8]]
+
+
+def test_state_written_with_the_old_names_loads_and_continues_identically():
+    old = OnlineLocationAreas.from_dict(json.loads(json.dumps(OLD_RECORD)))
+    assert old.split_window_size == 4 and "reservoir_size" not in old.get_params()
+    fresh = OnlineLocationAreas(split_window_size=4, seed=2).fit(OLD_POINTS)
+    assert old.to_dict() == fresh.to_dict()
+    written = fresh.to_dict()
+    assert written["params"]["split_window_size"] == 4 and "reservoir_size" not in written["params"]
+    assert [a["recent_points"] for a in written["areas"]] == [a["reservoir"] for a in OLD_RECORD["areas"]]
+    assert all("reservoir" not in a for a in written["areas"])
+    more = [[0.02, 0.0, 0.8], [0.51, 0.01, 0.8], [0.01, 0.01, 0.8], [1.0, 1.0, 0.8]]
+    assert feed(old, more) == feed(fresh, more)
+    assert old.to_dict() == fresh.to_dict()
+    # the window slides: LA1 keeps its 4 most recent points
+    assert old.to_dict()["areas"][0]["recent_points"] == [[0.01, 0.0, 0.8], [0.0, 0.01, 0.8],
+                                                          [0.02, 0.0, 0.8], [0.01, 0.01, 0.8]]
+    # a store holds area rows of both ages side by side
+    mixed = json.loads(json.dumps(OLD_RECORD))
+    mixed["params"]["split_window_size"] = mixed["params"].pop("reservoir_size")
+    mixed["areas"][1]["recent_points"] = mixed["areas"][1].pop("reservoir")
+    assert OnlineLocationAreas.from_dict(mixed).to_dict() == \
+        OnlineLocationAreas.from_dict(OLD_RECORD).to_dict()
+    missing = json.loads(json.dumps(OLD_RECORD))
+    del missing["areas"][0]["reservoir"]
+    with pytest.raises(ConfigurationError, match="recent_points"):
+        OnlineLocationAreas.from_dict(missing)

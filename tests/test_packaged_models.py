@@ -26,3 +26,12 @@ def test_packaged_model_is_regenerated_by_the_documented_command(tmp_path, prese
     rng = np.random.default_rng(0)
     probe = [rng.uniform(0, 0.6, size=(int(n), model.n_features_in_)) for n in rng.integers(5, 60, 20)]
     np.testing.assert_array_equal(model.predict(probe), again.predict(probe))
+
+
+@pytest.mark.parametrize("name", ["default", "paper-tracking", "paper-vision"])
+def test_packaged_model_loads_unchanged(name):
+    shipped = json.loads(resources.files("knowledge").joinpath(f"data/rotation_{name}.json").read_text())
+    model = RotationClassifier.load_packaged(name)
+    assert model.to_dict() == shipped  # every field read back exactly, none dropped or altered
+    assert model.get_params() == shipped["params"]
+    assert model.n_features_in_ == shipped["n_features_in"]

@@ -4,13 +4,18 @@ from __future__ import annotations
 
 import json
 import math
+import subprocess
+import sys
 
 import numpy as np
 import pytest
 from hmmlearn.hmm import CategoricalHMM
+from scipy.stats import qmc
 from sklearn.base import clone
+from sklearn.exceptions import NotFittedError as SklearnNotFittedError
+from sklearn.utils.validation import check_is_fitted
 
-from knowledge.errors import ConfigurationError, NotFittedError, TrajectoryError
+from knowledge.errors import ConfigurationError, KnowledgeError, NotFittedError, TrajectoryError
 from knowledge.features.orientation import gravity_tilt_features
 from knowledge.rotation.classifier import RotationClassifier, halton_points
 from knowledge.trajectories import quaternion as quat
@@ -203,6 +208,16 @@ def test_fixed_initial_centres_are_the_halton_points():
     assert big.min() > 0 and big.max() < 1 and len(np.unique(big, axis=0)) == 64
 
 
+@pytest.mark.parametrize(("n", "d"), [(1, 1), (4, 2), (64, 3), (65, 7), (200, 12)])
+def test_halton_points_are_scipys_unscrambled_halton_without_the_origin(n, d):
+    reference = qmc.Halton(d, scramble=False).random(n + 1)
+    np.testing.assert_array_equal(reference[0], np.zeros(d))  # scipy starts at the origin ...
+    np.testing.assert_allclose(halton_points(n, d), reference[1:], rtol=0, atol=1e-15)  # ... we skip it
+    skipped = qmc.Halton(d, scramble=False)
+    skipped.fast_forward(1)
+    np.testing.assert_allclose(halton_points(n, d), skipped.random(n), rtol=0, atol=1e-15)
+
+
 def test_same_random_state_gives_identical_models(data):
     (x, y), _ = data
     a = RotationClassifier(n_symbols=16, n_restarts=2, n_iter=20, random_state=5).fit(x, y)
@@ -252,6 +267,29 @@ def test_not_fitted_raises():
                  lambda: clf.decision_function(seq), clf.to_dict):
         with pytest.raises(NotFittedError):
             call()
+
+
+def test_not_fitted_error_is_also_scikit_learns():
+    mro = NotFittedError.__mro__
+    for base in (KnowledgeError, SklearnNotFittedError, ValueError, AttributeError):
+        assert base in mro
+    assert mro.index(KnowledgeError) < mro.index(SklearnNotFittedError) < mro.index(ValueError)
+    clf = RotationClassifier()
+    for caught in (SklearnNotFittedError, KnowledgeError, ValueError, AttributeError):
+        with pytest.raises(caught, match="not fitted"):
+            clf.predict([np.zeros((3, 3))])
+    assert not hasattr(clf, "models_")
+    with pytest.raises(SklearnNotFittedError):
+        check_is_fitted(clf)
+
+
+def test_the_error_module_imports_scikit_learn_only_for_not_fitted_error():
+    code = ("import sys; from knowledge.errors import KnowledgeError, ConfigurationError; "
+            "assert 'sklearn' not in sys.modules; from knowledge import NotFittedError as a; "
+            "from knowledge.errors import NotFittedError as b; import sklearn.exceptions as e; "
+            "assert a is b and issubclass(a, e.NotFittedError); print('ok')")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=False)
+    assert out.returncode == 0 and out.stdout.strip() == "ok", out.stderr
 
 
 def test_malformed_sequences_are_rejected_naming_the_sequence(fitted):

@@ -2,19 +2,28 @@
 
 from __future__ import annotations
 
+from collections.abc import Mapping
+from typing import Any
+
 import numpy as np
+from sklearn.base import BaseEstimator
 
 from knowledge.errors import ConfigurationError, NotFittedError
 
 
-class AccelerationClasses:
+class AccelerationClasses(BaseEstimator):
     """Acceleration classes with equal-count boundaries (the paper's Table III).
+
+    A scikit-learn estimator: the constructor stores ``n_classes`` untouched
+    (it is checked by :meth:`fit`), so ``get_params``, ``set_params`` and
+    ``sklearn.base.clone`` work; ``boundaries_`` exists only after :meth:`fit`
+    (or :meth:`from_dict`).
 
     Parameters
     ----------
     n_classes : int
-        Number of classes; each holds about the same share of the values seen in
-        ``fit``. Class 1 is the gentlest.
+        Number of classes, >= 1; each holds about the same share of the values
+        seen in ``fit``. Class 1 is the gentlest.
 
     Attributes
     ----------
@@ -25,13 +34,23 @@ class AccelerationClasses:
     def __init__(self, n_classes: int = 3):
         self.n_classes = n_classes
 
-    def fit(self, max_accelerations) -> AccelerationClasses:
+    def fit(self, max_accelerations, y=None) -> AccelerationClasses:
         """Learn the boundaries from observed maximal accelerations.
 
         Parameters
         ----------
         max_accelerations : array_like, shape (N,)
             m/s^2, N >= 1.
+        y : ignored
+
+        Returns
+        -------
+        self
+
+        Raises
+        ------
+        ConfigurationError
+            No value, a non-finite value, or ``n_classes`` < 1.
         """
         a = np.asarray(max_accelerations, dtype=float).reshape(-1)
         if a.size == 0 or not np.isfinite(a).all():
@@ -43,30 +62,48 @@ class AccelerationClasses:
         return self
 
     def predict(self, max_accelerations) -> np.ndarray:
-        """Class (1 .. n_classes) of each value.
+        """Class (1 .. n_classes) of each value; a value equal to a boundary goes to the lower class.
 
         Parameters
         ----------
         max_accelerations : array_like, shape (N,)
+            m/s^2.
 
         Returns
         -------
         ndarray of int, shape (N,)
+
+        Raises
+        ------
+        NotFittedError
+            Before :meth:`fit`.
         """
         if not hasattr(self, "boundaries_"):
             raise NotFittedError("AccelerationClasses.predict called before fit")
         a = np.asarray(max_accelerations, dtype=float).reshape(-1)
         return np.searchsorted(self.boundaries_, a, side="left").astype(int) + 1
 
-    def to_dict(self) -> dict:
-        """JSON-safe parameters and boundaries."""
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-safe parameters and boundaries.
+
+        Raises
+        ------
+        NotFittedError
+            Before :meth:`fit`.
+        """
         if not hasattr(self, "boundaries_"):
             raise NotFittedError("AccelerationClasses.to_dict called before fit")
         return {"n_classes": self.n_classes, "boundaries": self.boundaries_.tolist()}
 
     @classmethod
-    def from_dict(cls, d: dict) -> AccelerationClasses:
-        """Inverse of :meth:`to_dict`."""
+    def from_dict(cls, d: Mapping[str, Any]) -> AccelerationClasses:
+        """Inverse of :meth:`to_dict`.
+
+        Raises
+        ------
+        ConfigurationError
+            A missing or malformed field.
+        """
         try:
             self = cls(int(d["n_classes"]))
             b = np.asarray(d["boundaries"], dtype=float)

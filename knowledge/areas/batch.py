@@ -22,7 +22,9 @@ covariance are ``max(n_sigma * sigma_j, min_radius_m) + assign_margin_m``; a
 point belongs to the area whose ellipsoid contains it with the smallest
 normalised distance, or to no area (-1) -- an unknown place is a fact, not an
 error. ``metric="euclidean"`` uses spheres of radius
-``max(radius, min_radius_m) + assign_margin_m`` instead.
+``max(radius, min_radius_m) + assign_margin_m`` instead. The area record, the
+membership test and the moment union of fused areas are shared with the online
+areas, in :mod:`knowledge.areas.geometry`.
 
 Area ids are ordered by first appearance: the area containing the earliest
 point of the ``fit`` input is ``LA1``, and so on. Feeding the points in time
@@ -35,155 +37,32 @@ from __future__ import annotations
 import logging
 from collections import Counter, defaultdict
 from collections.abc import Hashable, Iterable, Mapping, Sequence
-from dataclasses import dataclass, field, replace
-from typing import Any
+from dataclasses import replace
 
 import numpy as np
 from sklearn.base import BaseEstimator, ClusterMixin
 from sklearn.cluster import AgglomerativeClustering
 
-from knowledge.errors import (
-    ConfigurationError,
-    NotFittedError,
-    TrajectoryError,
-    UnknownNameError,
+from knowledge.areas.geometry import (
+    AREA_PREFIX,
+    LocationArea,
+    ShapeCache,
+    Shapes,
+    area_id,
+    check_area_params,
+    check_points,
+    fusion_groups,
+    merge_areas,
+    normalized_distances,
+    point_moments,
 )
+from knowledge.errors import ConfigurationError, NotFittedError, UnknownNameError
 from knowledge.records.action import MODES, PATHS, ActionRecord
 
 logger = logging.getLogger(__name__)
 
-#: Prefix of Location Area ids.
-AREA_PREFIX = "LA"
-
-
-def area_id(index: int) -> str:
-    """The id of the area at 0-based ``index``: ``0 -> "LA1"``."""
-    return f"{AREA_PREFIX}{index + 1}"
-
-
-@dataclass
-class LocationArea:
-    """One Location Area.
-
-    Attributes
-    ----------
-    id : str
-        ``"LA1"``, ``"LA2"``, ... (1-based, ordered by first appearance).
-    center : ndarray, shape (3,)
-        Mean of the member points, metres, world frame.
-    radius : float
-        Extent: largest distance of a member point from ``center``, metres
-        (0 for a single point). After fusing without the member points it is an
-        upper bound.
-    covariance : ndarray, shape (3, 3)
-        Maximum-likelihood (``ddof=0``) covariance of the member points, m^2.
-    count : int
-        Number of member points (starts plus ends).
-    first_index : int
-        Index, in the ``fit`` input, of the first member point (orders the ids).
-    merged_from : tuple of str
-        Ids (before fusing) of the areas this one was fused from; empty if never fused.
-    """
-
-    id: str
-    center: np.ndarray
-    radius: float
-    covariance: np.ndarray
-    count: int
-    first_index: int = 0
-    merged_from: tuple[str, ...] = field(default_factory=tuple)
-
-    def __post_init__(self):
-        c = np.asarray(self.center, dtype=float).reshape(-1)
-        cov = np.asarray(self.covariance, dtype=float)
-        if c.shape != (3,) or not np.isfinite(c).all():
-            raise ConfigurationError(
-                f"Location Area {self.id!r}: center must be 3 finite numbers, got {self.center!r}"
-            )
-        if cov.shape != (3, 3) or not np.isfinite(cov).all():
-            raise ConfigurationError(
-                f"Location Area {self.id!r}: covariance must be a finite 3x3 matrix, "
-                f"got shape {cov.shape}"
-            )
-        if not np.isfinite(self.radius) or self.radius < 0:
-            raise ConfigurationError(
-                f"Location Area {self.id!r}: radius must be a finite number >= 0 m, "
-                f"got {self.radius!r}"
-            )
-        if int(self.count) < 1:
-            raise ConfigurationError(
-                f"Location Area {self.id!r}: count must be >= 1, got {self.count!r}"
-            )
-        self.center = c
-        self.covariance = 0.5 * (cov + cov.T)
-        self.radius = float(self.radius)
-        self.count = int(self.count)
-        self.first_index = int(self.first_index)
-        self.merged_from = tuple(self.merged_from)
-
-    def to_dict(self) -> dict[str, Any]:
-        """JSON-safe fields (plain lists and numbers)."""
-        return {
-            "id": self.id,
-            "center": [float(v) for v in self.center],
-            "radius": float(self.radius),
-            "covariance": [[float(v) for v in row] for row in self.covariance],
-            "count": int(self.count),
-            "first_index": int(self.first_index),
-            "merged_from": list(self.merged_from),
-        }
-
-    @classmethod
-    def from_dict(cls, d: Mapping[str, Any]) -> LocationArea:
-        """Inverse of :meth:`to_dict`.
-
-        Raises
-        ------
-        ConfigurationError
-            When a required field (``id``, ``center``, ``radius``, ``covariance``,
-            ``count``) is missing or malformed.
-        """
-        try:
-            return cls(
-                id=str(d["id"]),
-                center=np.asarray(d["center"], dtype=float),
-                radius=float(d["radius"]),
-                covariance=np.asarray(d["covariance"], dtype=float),
-                count=int(d["count"]),
-                first_index=int(d.get("first_index", 0)),
-                merged_from=tuple(d.get("merged_from", ())),
-            )
-        except KeyError as exc:
-            raise ConfigurationError(
-                f"Location Area record {dict(d)!r}: missing field {exc.args[0]!r}"
-            ) from None
-        except (TypeError, ValueError) as exc:
-            raise ConfigurationError(f"Location Area record {dict(d)!r}: {exc}") from None
-
-
-def _check_points(points, name: str = "points") -> np.ndarray:
-    """Points as a float (N, 3) array, or :class:`TrajectoryError` naming the bad row."""
-    p = np.asarray(points, dtype=float)
-    if p.ndim == 1 and p.shape == (3,):
-        p = p[None, :]
-    if p.ndim == 1 and p.size == 0:
-        p = p.reshape(0, 3)
-    if p.ndim != 2 or p.shape[1] != 3:
-        raise TrajectoryError(f"{name}: expected positions of shape (N, 3) in metres, got shape {p.shape}")
-    bad = ~np.isfinite(p).all(axis=1)
-    if bad.any():
-        i = int(np.argmax(bad))
-        raise TrajectoryError(f"{name}: non-finite position at index {i}: {p[i].tolist()}")
-    return p
-
-
-def _moments(points: np.ndarray) -> tuple[np.ndarray, np.ndarray, float]:
-    """Mean (3,), ML covariance (3, 3) and extent (largest distance to the mean) of points."""
-    c = points.mean(axis=0)
-    d = points - c
-    cov = d.T @ d / len(points)
-    radius = float(np.sqrt((d * d).sum(axis=1).max()))
-    return c, cov, radius
+__all__ = ["AREA_PREFIX", "LocationArea", "LocationAreaModel", "action_points", "area_id",
+           "assign_areas", "connection_signature", "learn_location_areas"]
 
 
 class LocationAreaModel(ClusterMixin, BaseEstimator):
@@ -243,25 +122,10 @@ class LocationAreaModel(ClusterMixin, BaseEstimator):
 
     # ------------------------------------------------------------------ checks
     def _check_params(self) -> None:
-        for name in ("cluster_distance_m", "fuse_distance_m", "min_radius_m",
-                     "assign_margin_m", "n_sigma"):
-            v = getattr(self, name)
-            try:
-                ok = np.isfinite(float(v)) and float(v) >= 0
-            except (TypeError, ValueError):
-                ok = False
-            if not ok:
-                raise ConfigurationError(
-                    f"LocationAreaModel: {name} must be a finite number >= 0, got {v!r}"
-                )
-        if float(self.cluster_distance_m) <= 0:
-            raise ConfigurationError(
-                f"LocationAreaModel: cluster_distance_m must be > 0 m, got {self.cluster_distance_m!r}"
-            )
-        if self.metric not in ("mahalanobis", "euclidean"):
-            raise ConfigurationError(
-                f"LocationAreaModel: metric must be 'mahalanobis' or 'euclidean', got {self.metric!r}"
-            )
+        check_area_params("LocationAreaModel", cluster_distance_m=self.cluster_distance_m,
+                          fuse_distance_m=self.fuse_distance_m, min_radius_m=self.min_radius_m,
+                          assign_margin_m=self.assign_margin_m, n_sigma=self.n_sigma,
+                          metric=self.metric)
         if not isinstance(self.min_count, (int, np.integer)) or self.min_count < 1:
             raise ConfigurationError(
                 f"LocationAreaModel: min_count must be an integer >= 1, got {self.min_count!r}"
@@ -295,7 +159,7 @@ class LocationAreaModel(ClusterMixin, BaseEstimator):
             An invalid hyper-parameter.
         """
         self._check_params()
-        p = _check_points(points)
+        p = check_points(points)
         n = len(p)
         if n == 0:
             raw = np.zeros(0, dtype=int)
@@ -318,7 +182,7 @@ class LocationAreaModel(ClusterMixin, BaseEstimator):
         areas = []
         for k in range(len(order)):
             members = np.flatnonzero(labels == k)
-            c, cov, r = _moments(p[members])
+            c, cov, r = point_moments(p[members])
             areas.append(LocationArea(area_id(k), c, r, cov, len(members), int(members[0])))
         self.areas_ = areas
         self.labels_ = labels
@@ -350,38 +214,17 @@ class LocationAreaModel(ClusterMixin, BaseEstimator):
         return model
 
     # ------------------------------------------------------------- assignment
-    def _shapes(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    def _shapes(self) -> Shapes:
         """Centres (K, 3), principal axes (K, 3, 3) as columns, semi-axes (K, 3) in metres.
 
         Cached on the areas' values and the hyper-parameters, which assignment
         reads again and again.
         """
-        key = (self.metric, float(self.min_radius_m), float(self.assign_margin_m), float(self.n_sigma),
-               tuple((a.center.tobytes(), a.covariance.tobytes(), a.radius) for a in self.areas_))
-        cached = getattr(self, "_shapes_cache", None)
-        if cached is not None and cached[0] == key:
-            return cached[1]
-        shapes = self._compute_shapes()
-        for a in shapes:
-            a.setflags(write=False)
-        self._shapes_cache = (key, shapes)
-        return shapes
-
-    def _compute_shapes(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        k = len(self.areas_)
-        centers = np.array([a.center for a in self.areas_], dtype=float).reshape(k, 3)
-        floor = float(self.min_radius_m)
-        margin = float(self.assign_margin_m)
-        if self.metric == "euclidean":
-            radii = np.array([max(a.radius, floor) for a in self.areas_], dtype=float)
-            axes = np.broadcast_to(np.eye(3), (k, 3, 3))
-            semi = np.repeat((radii + margin)[:, None], 3, axis=1)
-            return centers, axes, semi
-        covs = np.array([a.covariance for a in self.areas_], dtype=float).reshape(k, 3, 3)
-        eigval, axes = np.linalg.eigh(covs)
-        sigma = np.sqrt(np.clip(eigval, 0.0, None))
-        semi = np.maximum(float(self.n_sigma) * sigma, floor) + margin
-        return centers, axes, semi
+        cache = getattr(self, "_shape_cache", None)
+        if cache is None:
+            cache = self._shape_cache = ShapeCache("LocationAreaModel")
+        return cache.get(self.areas_, metric=self.metric, min_radius_m=self.min_radius_m,
+                         assign_margin_m=self.assign_margin_m, n_sigma=self.n_sigma)
 
     def normalized_distance(self, points) -> np.ndarray:
         """Distance of each point from each area in units of the area's membership bound.
@@ -398,18 +241,7 @@ class LocationAreaModel(ClusterMixin, BaseEstimator):
             surprise score for "unknown place".
         """
         self._check_fitted()
-        p = _check_points(points)
-        if not self.areas_:
-            return np.zeros((len(p), 0))
-        centers, axes, semi = self._shapes()
-        d = p[:, None, :] - centers[None, :, :]  # (M, K, 3)
-        proj = np.einsum("mkd,kdj->mkj", d, axes)  # coordinates along principal axes
-        if semi.min() > 0:
-            return np.sqrt(((proj / semi[None]) ** 2).sum(axis=2))
-        with np.errstate(divide="ignore", invalid="ignore"):  # zero floor and margin
-            q = (proj / semi[None]) ** 2
-        q = np.where(np.abs(proj) == 0, 0.0, q)
-        return np.sqrt(q.sum(axis=2))
+        return normalized_distances(check_points(points), self._shapes())
 
     def predict(self, points) -> np.ndarray:
         """Area index of each point, or -1 when it lies in no area.
@@ -500,31 +332,9 @@ class LocationAreaModel(ClusterMixin, BaseEstimator):
         self._check_fitted()
         areas = self.areas_
         k = len(areas)
-        parent = list(range(k))
-
-        def root(i: int) -> int:
-            while parent[i] != i:
-                parent[i] = parent[parent[i]]
-                i = parent[i]
-            return i
-
-        if k > 1:
-            centers = np.array([a.center for a in areas])
-            dist = np.linalg.norm(centers[:, None, :] - centers[None, :, :], axis=2)
-            for i in range(k):
-                if i not in signatures:
-                    continue
-                for j in range(i + 1, k):
-                    if j in signatures and dist[i, j] < self.fuse_distance_m \
-                            and signatures[i] == signatures[j]:
-                        ri, rj = root(i), root(j)
-                        if ri != rj:
-                            parent[max(ri, rj)] = min(ri, rj)
-        groups: dict[int, list[int]] = defaultdict(list)
-        for i in range(k):
-            groups[root(i)].append(i)
+        groups = fusion_groups(areas, signatures, self.fuse_distance_m)
         # New order: by first appearance of each group (the min first_index of its members).
-        ordered = sorted(groups.values(), key=lambda g: min(areas[i].first_index for i in g))
+        ordered = sorted(groups, key=lambda g: min(areas[i].first_index for i in g))
         old_to_new = np.full(k, -1, dtype=int)
         new_areas: list[LocationArea] = []
         fusion_map: dict[str, str] = {}
@@ -548,25 +358,12 @@ class LocationAreaModel(ClusterMixin, BaseEstimator):
         return self
 
     def _merge(self, parts: list[LocationArea], indices: list[int], new_id: str) -> LocationArea:
-        counts = np.array([a.count for a in parts], dtype=float)
-        centers = np.array([a.center for a in parts])
-        total = counts.sum()
-        c = (counts[:, None] * centers).sum(axis=0) / total
-        cov = np.zeros((3, 3))
-        for n, a in zip(counts, parts, strict=True):
-            d = (a.center - c)[:, None]
-            cov += n * (a.covariance + d @ d.T)
-        cov /= total
+        """The exact moment union of ``parts`` (areas ``indices``), its radius exact when possible."""
+        merged, _ = merge_areas(parts, new_id)
         if self.points_ is not None and len(self.labels_):
             members = np.isin(self.labels_, indices)
-            radius = float(np.linalg.norm(self.points_[members] - c, axis=1).max())
-        else:
-            radius = float(max(np.linalg.norm(a.center - c) + a.radius for a in parts))
-        merged_from: list[str] = []
-        for a in parts:
-            merged_from.extend(a.merged_from or (a.id,))
-        return LocationArea(new_id, c, radius, cov, int(total),
-                            min(a.first_index for a in parts), tuple(merged_from))
+            merged.radius = float(np.linalg.norm(self.points_[members] - merged.center, axis=1).max())
+        return merged
 
 
 # ---------------------------------------------------------------------- helpers
@@ -588,7 +385,7 @@ def action_points(actions: Sequence[ActionRecord]) -> np.ndarray:
     for a in actions:
         rows.append(a.start_position)
         rows.append(a.end_position)
-    return _check_points(rows, name="action start/end positions")
+    return check_points(rows, name="action start/end positions")
 
 
 def _majority(counter: Counter, order: Sequence[str]) -> str:

@@ -4,8 +4,11 @@
 positions at once. A Working Memory that learns action by action cannot reread
 every earlier position; :class:`OnlineLocationAreas` updates the areas one
 point at a time with a state whose size does not depend on the number of
-points (``K`` areas, each its exact moments and a bounded reservoir of member
-points), so the cost per point stays flat as the memory grows.
+points (``K`` areas, each its exact moments and a bounded window of its most
+recent member points), so the cost per point stays flat as the memory grows.
+:meth:`OnlineLocationAreas.fit` and :meth:`OnlineLocationAreas.partial_fit`
+follow scikit-learn; :meth:`OnlineLocationAreas.add_point` learns one point and
+reports what changed.
 
 One step (:meth:`OnlineLocationAreas.add_point`):
 
@@ -14,8 +17,8 @@ One step (:meth:`OnlineLocationAreas.add_point`):
    :meth:`LocationAreaModel.predict` (``n_sigma``, ``min_radius_m``,
    ``assign_margin_m``, ``metric``). The area's count, centre and ML covariance
    are updated exactly (Welford), its extent as an upper bound, and its
-   reservoir -- a window of its ``reservoir_size`` most recent points -- takes
-   the point. A point in no area founds a new area (radius 0, zero
+   window of recent points -- its ``split_window_size`` most recent points --
+   takes the point. A point in no area founds a new area (radius 0, zero
    covariance).
 2. **Merge.** When the touched area's centre now lies inside another area's
    ellipsoid, or closer to another centre than ``cluster_distance_m / 2``, the
@@ -26,7 +29,7 @@ One step (:meth:`OnlineLocationAreas.add_point`):
    ``2 * split_check_every`` points), 2-means on its recent points; the area is
    split when the two sub-centres are farther apart than
    ``cluster_distance_m``, the smaller part holds at least
-   ``min_split_fraction`` of the reservoir, and neither sub-centre lies inside
+   ``min_split_fraction`` of the window, and neither sub-centre lies inside
    the other part's ellipsoid (else step 2 would undo the split).
 
 Ids are ``"LA1"``, ``"LA2"``, ... in order of creation and never reused: an id
@@ -34,7 +37,10 @@ retired by a merge stays retired, and a split-off part gets a new one. Every
 structural change is reported as an :class:`AreaEvent`, so the caller (the
 Working Memory) can rename the areas of stored actions and edges.
 
-Randomness (subsampling the reservoirs of fused areas) is derived
+The area record, the membership test and the moment union of fused areas are
+those of the batch model (:mod:`knowledge.areas.geometry`).
+
+Randomness (subsampling the windows of fused areas) is derived
 from ``(seed, point number)`` by a counter-based generator, and 2-means uses
 ``random_state=seed``: the same point sequence gives the same areas and ids,
 also when the state is saved with :meth:`OnlineLocationAreas.to_dict` and
@@ -45,26 +51,43 @@ from __future__ import annotations
 
 import logging
 import warnings
-from collections import defaultdict
 from collections.abc import Hashable, Mapping
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, fields, replace
 from typing import Any
 
 import numpy as np
 from sklearn.base import BaseEstimator
 from sklearn.cluster import KMeans
 
-from knowledge.areas.batch import LocationArea, LocationAreaModel, area_id
-from knowledge.errors import ConfigurationError, TrajectoryError, UnknownNameError
+from knowledge.areas.batch import LocationAreaModel
+from knowledge.areas.geometry import (
+    MAX_MERGED_FROM,
+    LocationArea,
+    ShapeCache,
+    area_id,
+    area_index,
+    center_distances,
+    check_area_params,
+    check_point,
+    check_points,
+    fusion_groups,
+    membership_shapes,
+    merge_areas,
+    normalized_distances,
+    point_moments,
+)
+from knowledge.errors import ConfigurationError, UnknownNameError
 
 logger = logging.getLogger(__name__)
 
+__all__ = ["EVENT_KINDS", "MAX_MERGED_FROM", "AreaEvent", "OnlineLocationAreas"]
+
 #: Kinds of :class:`AreaEvent`.
 EVENT_KINDS = ("created", "moved", "fused", "split")
-#: Most ids kept in an area's ``merged_from`` (its own first, then the latest
-#: retired ones), which keeps the state bounded; the events are the full record.
-MAX_MERGED_FROM = 16
-
+#: Names that records written before the rename still use, read by
+#: :meth:`OnlineLocationAreas.from_dict`: old name -> current name.
+_OLD_PARAM_NAMES = {"reservoir_size": "split_window_size"}
+_OLD_AREA_FIELDS = {"reservoir": "recent_points"}
 
 
 @dataclass(frozen=True)
@@ -105,37 +128,31 @@ class AreaEvent:
 class _AreaState:
     """An area with what the online updates need beyond :class:`LocationArea`."""
 
-    __slots__ = ("area", "index", "scatter", "reservoir", "since_check")
+    __slots__ = ("area", "index", "scatter", "recent_points", "since_check")
 
     def __init__(self, area: LocationArea, index: int, scatter: np.ndarray,
-                 reservoir: np.ndarray, since_check: int = 0):
+                 recent_points: np.ndarray, since_check: int = 0):
         self.area = area
         self.index = int(index)  # 0-based creation number: area.id == area_id(index)
         self.scatter = scatter  # (3, 3) sum of outer products of deviations, m^2
-        self.reservoir = reservoir  # (r, 3), r <= reservoir_size, metres
+        self.recent_points = recent_points  # (r, 3), r <= split_window_size, metres
         self.since_check = int(since_check)
-
-
-def _check_point(point, where: str) -> np.ndarray:
-    p = np.asarray(point, dtype=float)
-    if p.shape != (3,):
-        raise TrajectoryError(f"{where}: expected one position of shape (3,) in metres, "
-                              f"got shape {p.shape}")
-    if not np.isfinite(p).all():
-        bad = [int(i) for i in np.flatnonzero(~np.isfinite(p))]
-        raise TrajectoryError(f"{where}: non-finite coordinate at index {bad[0]}: {p.tolist()}")
-    return p
-
-
-def _index_of_id(a: str) -> int:
-    try:
-        return int(a[2:]) - 1
-    except ValueError:
-        raise ConfigurationError(f"area id {a!r}: expected 'LA<n>'") from None
 
 
 class OnlineLocationAreas(BaseEstimator):
     """Location Areas learned one start / end position at a time.
+
+    A scikit-learn estimator: the constructor stores the hyper-parameters
+    untouched, :meth:`fit` learns a sequence of points from scratch and
+    :meth:`partial_fit` (or :meth:`add_point`, which also reports the
+    changes) continues learning. The learned state (``next_index_``,
+    ``n_points_`` and the areas) exists only after one of them or
+    :meth:`from_dict`; ``sklearn.utils.validation.check_is_fitted`` raises
+    before. Reading never creates it: before learning, ``areas_`` is an empty
+    list and every query answers as for a model without areas (:meth:`assign`
+    gives ``None``, :meth:`normalized_distance` shape (0,), :meth:`has_area`
+    ``False``), because an unknown place is a fact, not an error -- a Working
+    Memory reads the areas of a scene that has learned no action yet.
 
     Parameters
     ----------
@@ -146,24 +163,26 @@ class OnlineLocationAreas(BaseEstimator):
         :meth:`fuse_by_signature` merges areas whose centres are closer, metres.
     min_radius_m, assign_margin_m, n_sigma, metric
         The membership test, as :class:`LocationAreaModel`.
-    reservoir_size : int
-        Most recent member points kept per area (the split test's evidence), >= 2.
+    split_window_size : int
+        Most recent member points kept per area, >= 2: the window the split
+        test decides on (where the area is used now, not long ago).
     split_check_every : int
         Points added to an area between two split checks, >= 1.
     min_split_fraction : float
-        Smallest share of the reservoir the smaller part of a split must hold, in (0, 0.5].
+        Smallest share of the window the smaller part of a split must hold, in (0, 0.5].
     seed : int
-        Seeds the subsampling of fused reservoirs and 2-means, >= 0.
+        Seeds the subsampling of fused windows and 2-means, >= 0.
 
     Attributes
     ----------
     areas_ : list of LocationArea
         Active areas in creation order (``first_index`` is the number of the
-        point that created the area; ``count`` the points it represents).
+        point that created the area; ``count`` the points it represents);
+        empty before learning (a view of the learned state, not part of it).
     next_index_ : int
         The next area gets id ``area_id(next_index_)``.
     n_points_ : int
-        Points added so far.
+        Points learned so far.
     """
 
     def __init__(
@@ -174,7 +193,7 @@ class OnlineLocationAreas(BaseEstimator):
         assign_margin_m: float = 0.05,
         n_sigma: float = 2.5,
         metric: str = "mahalanobis",
-        reservoir_size: int = 64,
+        split_window_size: int = 64,
         split_check_every: int = 16,
         min_split_fraction: float = 0.2,
         seed: int = 0,
@@ -185,34 +204,27 @@ class OnlineLocationAreas(BaseEstimator):
         self.assign_margin_m = assign_margin_m
         self.n_sigma = n_sigma
         self.metric = metric
-        self.reservoir_size = reservoir_size
+        self.split_window_size = split_window_size
         self.split_check_every = split_check_every
         self.min_split_fraction = min_split_fraction
         self.seed = seed
 
     # ------------------------------------------------------------------ checks
-    def _model_params(self) -> dict[str, Any]:
-        return {"cluster_distance_m": self.cluster_distance_m,
-                "fuse_distance_m": self.fuse_distance_m, "min_radius_m": self.min_radius_m,
-                "assign_margin_m": self.assign_margin_m, "n_sigma": self.n_sigma,
-                "metric": self.metric}
+    def _membership_params(self) -> dict[str, Any]:
+        return {"metric": self.metric, "min_radius_m": self.min_radius_m,
+                "assign_margin_m": self.assign_margin_m, "n_sigma": self.n_sigma}
 
-    def _membership_model(self) -> LocationAreaModel:
-        """The :class:`LocationAreaModel` whose test decides membership (rebuilt on new params)."""
-        params = self._model_params()
-        cached = getattr(self, "_membership", None)
-        if cached is None or cached[0] != params:
-            try:
-                model = LocationAreaModel.from_areas([], **params)
-            except ConfigurationError as exc:
-                raise ConfigurationError(str(exc).replace("LocationAreaModel", "OnlineLocationAreas")) \
-                    from None
-            self._membership = (params, model)
-        return self._membership[1]
+    def _model_params(self) -> dict[str, Any]:
+        """Hyper-parameters of the equivalent :class:`LocationAreaModel`."""
+        return {"cluster_distance_m": self.cluster_distance_m,
+                "fuse_distance_m": self.fuse_distance_m, **self._membership_params()}
 
     def _check_params(self) -> None:
-        self._membership_model()
-        for name, low in (("reservoir_size", 2), ("split_check_every", 1), ("seed", 0)):
+        check_area_params("OnlineLocationAreas", cluster_distance_m=self.cluster_distance_m,
+                          fuse_distance_m=self.fuse_distance_m, min_radius_m=self.min_radius_m,
+                          assign_margin_m=self.assign_margin_m, n_sigma=self.n_sigma,
+                          metric=self.metric)
+        for name, low in (("split_window_size", 2), ("split_check_every", 1), ("seed", 0)):
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < low:
                 raise ConfigurationError(
@@ -223,29 +235,37 @@ class OnlineLocationAreas(BaseEstimator):
             raise ConfigurationError(
                 f"OnlineLocationAreas: min_split_fraction must be a number in (0, 0.5], got {f!r}")
 
+    # ------------------------------------------------------------------ state
+    def _reset(self) -> None:
+        """Validate the hyper-parameters and start from no area and no point."""
+        self._check_params()
+        self._areas: list[_AreaState] = []
+        self.next_index_ = 0
+        self.n_points_ = 0
+
+    def __sklearn_is_fitted__(self) -> bool:
+        return hasattr(self, "_areas")
+
     def _state(self) -> list[_AreaState]:
-        """The learned state, created (empty) on first use."""
-        if not hasattr(self, "_areas"):
-            self._check_params()
-            self._areas: list[_AreaState] = []
-            self.next_index_ = 0
-            self.n_points_ = 0
-        return self._areas
+        """The learned areas; an empty list (not stored) before learning."""
+        return getattr(self, "_areas", [])
 
     @property
     def areas_(self) -> list[LocationArea]:
-        """Active areas in creation order (the records themselves; do not modify)."""
+        """Active areas in creation order (the records themselves; do not modify).
+
+        Empty before learning; reading it creates no state.
+        """
         return [s.area for s in self._state()]
 
     # ------------------------------------------------------------ membership
     def _distances(self, points: np.ndarray) -> np.ndarray:
-        """Normalised distances, shape (M, K), of points (M, 3) from the active areas."""
-        states = self._state()
-        if not states:
-            return np.zeros((len(points), 0))
-        model = self._membership_model()
-        model.areas_ = [s.area for s in states]
-        return model.normalized_distance(points)
+        """Normalised distances, shape (M, K), of checked points (M, 3) from the active areas."""
+        areas = [s.area for s in self._state()]
+        cache = getattr(self, "_shape_cache", None)
+        if cache is None:
+            cache = self._shape_cache = ShapeCache("OnlineLocationAreas")
+        return normalized_distances(points, cache.get(areas, **self._membership_params()))
 
     def normalized_distance(self, point) -> np.ndarray:
         """Distance of ``point`` from each area in units of its membership bound.
@@ -260,7 +280,7 @@ class OnlineLocationAreas(BaseEstimator):
         ndarray, shape (K,)
             In the order of ``areas_``; ``<= 1`` means inside.
         """
-        p = _check_point(point, "OnlineLocationAreas.normalized_distance")
+        p = check_point(point, "OnlineLocationAreas.normalized_distance")
         return self._distances(p[None, :])[0]
 
     def _best(self, p: np.ndarray) -> int:
@@ -273,7 +293,7 @@ class OnlineLocationAreas(BaseEstimator):
 
     def assign(self, point) -> str | None:
         """Id of the area containing ``point`` (shape (3,), metres), or ``None``; no update."""
-        p = _check_point(point, "OnlineLocationAreas.assign")
+        p = check_point(point, "OnlineLocationAreas.assign")
         k = self._best(p)
         return None if k < 0 else self._state()[k].area.id
 
@@ -302,8 +322,47 @@ class OnlineLocationAreas(BaseEstimator):
                                             **self._model_params())
 
     # -------------------------------------------------------------- learning
+    def fit(self, X, y=None) -> OnlineLocationAreas:
+        """Forget what was learned, then :meth:`partial_fit` the points of ``X``.
+
+        ``X`` (shape (n, 3), metres; n = 0 leaves no area) is checked first:
+        on a :class:`TrajectoryError` nothing is forgotten. Returns ``self``;
+        raises as :meth:`partial_fit`.
+        """
+        points = check_points(X, "OnlineLocationAreas.fit")
+        self._reset()
+        return self.partial_fit(points)
+
+    def partial_fit(self, X, y=None) -> OnlineLocationAreas:
+        """Learn the points of ``X`` one by one, in order (:meth:`add_point` each).
+
+        Parameters
+        ----------
+        X : array_like, shape (n, 3)
+            Start and end positions, metres, world frame. All are checked
+            before the first is learned.
+        y : ignored
+
+        Returns
+        -------
+        self
+
+        Raises
+        ------
+        TrajectoryError
+            Wrong shape or a non-finite position (its index is named).
+        ConfigurationError
+            An invalid hyper-parameter.
+        """
+        points = check_points(X, "OnlineLocationAreas.partial_fit")
+        if not hasattr(self, "_areas"):
+            self._reset()
+        for p in points:
+            self.add_point(p)
+        return self
+
     def add_point(self, point) -> list[AreaEvent]:
-        """Learn one start or end position.
+        """Learn one start or end position and report what changed.
 
         Parameters
         ----------
@@ -322,8 +381,10 @@ class OnlineLocationAreas(BaseEstimator):
         ConfigurationError
             An invalid hyper-parameter.
         """
-        p = _check_point(point, f"OnlineLocationAreas.add_point (point {getattr(self, 'n_points_', 0)})")
-        states = self._state()
+        p = check_point(point, f"OnlineLocationAreas.add_point (point {getattr(self, 'n_points_', 0)})")
+        if not hasattr(self, "_areas"):
+            self._reset()
+        states = self._areas
         step = self.n_points_
         self.n_points_ += 1
         events: list[AreaEvent] = []
@@ -364,14 +425,13 @@ class OnlineLocationAreas(BaseEstimator):
         a.center = center
         a.count = n
         a.covariance = s.scatter / n
-        # The reservoir is a window of the area's most recent points: a split is decided
-        # on where the area is used now, not on where it was used long ago (after two
-        # areas drifted together and fused, their old places must not split them again).
-        size = int(self.reservoir_size)
-        if len(s.reservoir) < size:
-            s.reservoir = np.vstack([s.reservoir, p[None, :]])
+        # The window holds the area's most recent points: a split is decided on where
+        # the area is used now, not on where it was used long ago (after two areas
+        # drifted together and fused, their old places must not split them again).
+        if len(s.recent_points) < int(self.split_window_size):
+            s.recent_points = np.vstack([s.recent_points, p[None, :]])
         else:
-            s.reservoir = np.vstack([s.reservoir[1:], p[None, :]])
+            s.recent_points = np.vstack([s.recent_points[1:], p[None, :]])
 
     # ----------------------------------------------------------------- merge
     def _merge_touched(self, s: _AreaState, step: int, events: list[AreaEvent]) -> _AreaState:
@@ -380,8 +440,7 @@ class OnlineLocationAreas(BaseEstimator):
             states = self._areas
             me = states.index(s)
             q = self._distances(s.area.center[None, :])[0]
-            centers = np.array([t.area.center for t in states])
-            dist = np.linalg.norm(centers - s.area.center, axis=1)
+            dist = center_distances([t.area for t in states], to=s.area.center)
             hit = (q <= 1.0) | (dist < half)
             hit[me] = False
             if not hit.any():
@@ -401,39 +460,22 @@ class OnlineLocationAreas(BaseEstimator):
         return keep
 
     def _absorb(self, keep: _AreaState, others: list[_AreaState], step: int) -> None:
-        """Exact moment union of ``keep`` and ``others`` into ``keep``; reservoirs subsampled."""
+        """Exact moment union of ``keep`` and ``others`` into ``keep``; windows subsampled."""
         parts = [keep, *others]
-        counts = np.array([t.area.count for t in parts], dtype=float)
-        total = counts.sum()
-        centers = np.array([t.area.center for t in parts])
-        c = (counts[:, None] * centers).sum(axis=0) / total
-        scatter = np.zeros((3, 3))
-        for n, t in zip(counts, parts):
-            d = t.area.center - c
-            scatter += t.scatter + n * np.outer(d, d)
-        radius = float(max(np.linalg.norm(t.area.center - c) + t.area.radius for t in parts))
-        merged_from: list[str] = []
-        for t in parts:
-            merged_from.extend(t.area.merged_from or (t.area.id,))
-        if len(merged_from) > MAX_MERGED_FROM:
-            merged_from = merged_from[:1] + merged_from[1 - MAX_MERGED_FROM:]
-        keep.reservoir = self._combine_reservoirs(parts, step)
+        merged, scatter = merge_areas([t.area for t in parts], keep.area.id,
+                                      [t.scatter for t in parts])
+        keep.recent_points = self._combine_windows(parts, step)
         keep.scatter = scatter
         keep.since_check = max(t.since_check for t in parts)
-        a = keep.area
-        a.center = c
-        a.covariance = scatter / total
-        a.radius = radius
-        a.count = int(total)
-        a.first_index = min(t.area.first_index for t in parts)
-        a.merged_from = tuple(merged_from)
+        for f in fields(LocationArea):  # in place: the record keeps its identity
+            setattr(keep.area, f.name, getattr(merged, f.name))
 
-    def _combine_reservoirs(self, parts: list[_AreaState], step: int) -> np.ndarray:
-        """A reservoir of at most ``reservoir_size`` points, each part in proportion to its count."""
-        size = int(self.reservoir_size)
-        lengths = np.array([len(t.reservoir) for t in parts])
-        if lengths.sum() <= size and all(len(t.reservoir) == t.area.count for t in parts):
-            return np.vstack([t.reservoir for t in parts])
+    def _combine_windows(self, parts: list[_AreaState], step: int) -> np.ndarray:
+        """A window of at most ``split_window_size`` points, each part in proportion to its count."""
+        size = int(self.split_window_size)
+        lengths = np.array([len(t.recent_points) for t in parts])
+        if lengths.sum() <= size and all(len(t.recent_points) == t.area.count for t in parts):
+            return np.vstack([t.recent_points for t in parts])
         counts = np.array([t.area.count for t in parts], dtype=float)
         target = min(size, int(lengths.sum()))
         quota = np.minimum(lengths, np.floor(target * counts / counts.sum()).astype(int))
@@ -444,25 +486,23 @@ class OnlineLocationAreas(BaseEstimator):
                 quota[i] += extra
         rng = np.random.default_rng([int(self.seed), int(step), 1])
         chosen = []
-        for t, k in zip(parts, quota):
-            if k >= len(t.reservoir):
-                chosen.append(t.reservoir)
+        for t, k in zip(parts, quota, strict=True):
+            if k >= len(t.recent_points):
+                chosen.append(t.recent_points)
             elif k > 0:
-                idx = np.sort(rng.choice(len(t.reservoir), size=int(k), replace=False))
-                chosen.append(t.reservoir[idx])
+                idx = np.sort(rng.choice(len(t.recent_points), size=int(k), replace=False))
+                chosen.append(t.recent_points[idx])
         return np.vstack(chosen)
 
     # ----------------------------------------------------------------- split
-    def _part_shape(self, pts: np.ndarray, count: int) -> tuple[np.ndarray, np.ndarray, float]:
-        c = pts.mean(axis=0)
-        d = pts - c
-        cov = d.T @ d / len(pts)
-        cov = 0.5 * (cov + cov.T)
-        radius = float(np.sqrt((d * d).sum(axis=1).max()))
+    @staticmethod
+    def _part_shape(pts: np.ndarray, count: int) -> tuple[np.ndarray, np.ndarray, float]:
+        """Centre (3,), scatter (3, 3) scaled to ``count`` points and extent of a split part."""
+        c, cov, radius = point_moments(pts)
         return c, cov * count, radius
 
     def _try_split(self, s: _AreaState, step: int, events: list[AreaEvent]) -> None:
-        res = s.reservoir
+        res = s.recent_points
         r = len(res)
         f = float(self.min_split_fraction)
         cd = float(self.cluster_distance_m)
@@ -487,7 +527,7 @@ class OnlineLocationAreas(BaseEstimator):
         if sizes[0] != sizes[1]:
             big = int(np.argmax(sizes))
         else:
-            big = int(labels[0])  # tie: the part holding the reservoir's first point
+            big = int(labels[0])  # tie: the part holding the window's first point
         small = 1 - big
         n = s.area.count
         n_big = int(round(n * sizes[big] / r))
@@ -497,15 +537,15 @@ class OnlineLocationAreas(BaseEstimator):
         cb, sb, rb = self._part_shape(pts_big, n_big)
         cs, ss, rs = self._part_shape(pts_small, n_small)
         # Refuse a split that the merge rule would undo at once.
-        probe = LocationAreaModel.from_areas(
+        probe = membership_shapes(
             [LocationArea("big", cb, rb, sb / n_big, n_big), LocationArea("small", cs, rs, ss / n_small, n_small)],
-            **self._model_params())
-        q = probe.normalized_distance(np.array([cs, cb]))
+            **self._membership_params())
+        q = normalized_distances(np.array([cs, cb]), probe)
         if q[0, 0] <= 1.0 or q[1, 1] <= 1.0:
             return
         a = s.area
         a.center, a.covariance, a.radius, a.count = cb, sb / n_big, rb, n_big
-        s.scatter, s.reservoir, s.since_check = sb, pts_big.copy(), 0
+        s.scatter, s.recent_points, s.since_check = sb, pts_big.copy(), 0
         index = self.next_index_
         self.next_index_ += 1
         new = LocationArea(area_id(index), cs, rs, ss / n_small, n_small, step)
@@ -535,36 +575,13 @@ class OnlineLocationAreas(BaseEstimator):
             One ``("fused", kept, retired)`` per retired id.
         """
         states = self._state()
-        k = len(states)
-        if k < 2:
+        if len(states) < 2:
             return []
-        parent = list(range(k))
-
-        def root(i: int) -> int:
-            while parent[i] != i:
-                parent[i] = parent[parent[i]]
-                i = parent[i]
-            return i
-
-        centers = np.array([s.area.center for s in states])
-        dist = np.linalg.norm(centers[:, None, :] - centers[None, :, :], axis=2)
-        ids = [s.area.id for s in states]
-        for i in range(k):
-            if ids[i] not in signatures:
-                continue
-            for j in range(i + 1, k):
-                if ids[j] in signatures and dist[i, j] < float(self.fuse_distance_m) \
-                        and signatures[ids[i]] == signatures[ids[j]]:
-                    ri, rj = root(i), root(j)
-                    if ri != rj:
-                        parent[max(ri, rj)] = min(ri, rj)
-        groups: dict[int, list[int]] = defaultdict(list)
-        for i in range(k):
-            groups[root(i)].append(i)
+        by_index = {i: signatures[s.area.id] for i, s in enumerate(states) if s.area.id in signatures}
         events: list[AreaEvent] = []
         step = self.n_points_
         gone: list[_AreaState] = []
-        for members in groups.values():
+        for members in fusion_groups([s.area for s in states], by_index, self.fuse_distance_m):
             if len(members) < 2:
                 continue
             keep = states[members[0]]  # states are in creation order
@@ -579,22 +596,29 @@ class OnlineLocationAreas(BaseEstimator):
 
     # ---------------------------------------------------------------- export
     def to_dict(self) -> dict[str, Any]:
-        """The whole state as plain JSON data (bounded: K areas x ``reservoir_size`` points).
+        """The whole state as plain JSON data (bounded: K areas x ``split_window_size`` points).
 
         Keys: ``params`` (the constructor's), ``next_index``, ``n_points`` and
         ``areas`` (each :meth:`LocationArea.to_dict` plus ``scatter`` (3x3, m^2),
-        ``reservoir`` (list of [x, y, z], m) and ``since_check``).
+        ``recent_points`` (the window, list of [x, y, z], m) and ``since_check``).
+        Before learning: the state of no point learned (0, 0 and no area).
+
+        Raises
+        ------
+        ConfigurationError
+            An invalid hyper-parameter.
         """
+        self._check_params()
         states = self._state()
         params = self.get_params()
         return {
             "params": {k: (v if isinstance(v, str) else (int(v) if isinstance(v, (int, np.integer))
                                                         else float(v))) for k, v in params.items()},
-            "next_index": int(self.next_index_),
-            "n_points": int(self.n_points_),
+            "next_index": int(getattr(self, "next_index_", 0)),
+            "n_points": int(getattr(self, "n_points_", 0)),
             "areas": [{**s.area.to_dict(),
                        "scatter": [[float(v) for v in row] for row in s.scatter],
-                       "reservoir": [[float(v) for v in row] for row in s.reservoir],
+                       "recent_points": [[float(v) for v in row] for row in s.recent_points],
                        "since_check": int(s.since_check)} for s in states],
         }
 
@@ -602,17 +626,26 @@ class OnlineLocationAreas(BaseEstimator):
     def from_dict(cls, d: Mapping[str, Any]) -> OnlineLocationAreas:
         """Inverse of :meth:`to_dict`; learning continues exactly as without the round trip.
 
+        Also reads records written before the window was renamed: parameter
+        ``reservoir_size`` (now ``split_window_size``) and area field
+        ``reservoir`` (now ``recent_points``), also mixed within one record.
+
         Raises
         ------
         ConfigurationError
             A missing or malformed field (named).
         """
         where = "online Location Areas record"
+        params = dict(d.get("params", {}))
+        for old, new in _OLD_PARAM_NAMES.items():
+            if old in params:
+                value = params.pop(old)
+                params.setdefault(new, value)
         try:
-            self = cls(**dict(d.get("params", {})))
+            self = cls(**params)
         except TypeError as exc:
             raise ConfigurationError(f"{where}: field 'params': {exc}") from None
-        self._state()
+        self._reset()
         try:
             self.next_index_ = int(d["next_index"])
             self.n_points_ = int(d["n_points"])
@@ -624,16 +657,18 @@ class OnlineLocationAreas(BaseEstimator):
         last = -1
         for pos, r in enumerate(records):
             area = LocationArea.from_dict(r)
+            r = {_OLD_AREA_FIELDS.get(k, k): v for k, v in r.items()
+                 if not (k in _OLD_AREA_FIELDS and _OLD_AREA_FIELDS[k] in r)}
             try:
                 scatter = np.asarray(r["scatter"], dtype=float)
-                res = np.asarray(r["reservoir"], dtype=float).reshape(-1, 3)
+                window = np.asarray(r["recent_points"], dtype=float).reshape(-1, 3)
                 since = int(r.get("since_check", 0))
             except KeyError as exc:
                 raise ConfigurationError(f"{where}: area {pos} ({area.id}): missing field "
                                          f"{exc.args[0]!r}") from None
             except (TypeError, ValueError) as exc:
                 raise ConfigurationError(f"{where}: area {pos} ({area.id}): {exc}") from None
-            index = _index_of_id(area.id)
+            index = area_index(area.id)
             if area_id(index) != area.id or not last < index < self.next_index_:
                 raise ConfigurationError(
                     f"{where}: area {pos}: id {area.id!r} out of order or >= next_index "
@@ -641,9 +676,9 @@ class OnlineLocationAreas(BaseEstimator):
             last = index
             if scatter.shape != (3, 3) or not np.isfinite(scatter).all():
                 raise ConfigurationError(f"{where}: area {area.id}: field 'scatter' must be a finite 3x3 matrix")
-            if not 1 <= len(res) <= int(self.reservoir_size) or not np.isfinite(res).all():
+            if not 1 <= len(window) <= int(self.split_window_size) or not np.isfinite(window).all():
                 raise ConfigurationError(
-                    f"{where}: area {area.id}: field 'reservoir' must hold 1..{self.reservoir_size} "
-                    "finite positions")
-            self._areas.append(_AreaState(area, index, scatter, res, since))
+                    f"{where}: area {area.id}: field 'recent_points' must hold "
+                    f"1..{self.split_window_size} finite positions")
+            self._areas.append(_AreaState(area, index, scatter, window, since))
         return self

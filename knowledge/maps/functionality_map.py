@@ -46,7 +46,7 @@ from typing import Any
 import networkx as nx
 import numpy as np
 
-from knowledge.areas.batch import LocationArea
+from knowledge.areas.geometry import LocationArea
 from knowledge.errors import ConfigurationError, UnknownNameError
 from knowledge.maps.object_container import ObjectContainer
 from knowledge.records.action import MODES, PATHS, ActionRecord

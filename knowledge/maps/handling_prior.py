@@ -6,7 +6,7 @@ is the part of that knowledge the learning core needs: the Working Memory seeds
 a newly registered object's Object Container with it, weighted as ``weight``
 pseudo-observations, so the first queries are answered from the Atlas and real
 observations take over as they accumulate (see
-:meth:`knowledge.maps.object_container.ObjectContainer.with_prior`).
+:meth:`knowledge.maps.object_container.ObjectContainer.set_prior`).
 
 The class lives in :mod:`knowledge` (not in :mod:`atlas`) because the core
 consumes it; the Atlas builds it from its YAML classes.

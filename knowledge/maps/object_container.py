@@ -10,7 +10,7 @@ Functionality Map):
   all actions (m/s^2, the paper's "maximal acceleration value"), and beside it a
   robust figure, the ``acceleration_quantile`` quantile (default 0.9) of the
   per-action maxima, which a single tracking spike cannot inflate. The per-action
-  maxima are kept in a bounded :class:`~knowledge.acceleration_classes.streaming.LogHistogram`
+  maxima are kept in a bounded :class:`~knowledge.acceleration_classes.sketch.LogHistogram`
   (exact values up to :data:`EXACT_ACCELERATIONS` actions, then log bins with 1 %
   relative error), so the container stays the same size however many actions it
   has learned from;
@@ -25,7 +25,7 @@ With no actions, ``max_acceleration``, ``allow_rotation`` and
 ``rotation_fraction`` are ``None`` (no evidence; the planner falls back on the
 Atlas).
 
-**Atlas priors.** :meth:`ObjectContainer.with_prior` attaches a
+**Atlas priors.** :meth:`ObjectContainer.set_prior` attaches a
 :class:`~knowledge.maps.handling_prior.HandlingPrior` worth ``w = prior.weight``
 pseudo-observations. Then the first query is answered from the prior and the
 evidence takes over as actions accumulate:
@@ -52,7 +52,7 @@ from typing import Any
 
 import numpy as np
 
-from knowledge.acceleration_classes.streaming import LogHistogram
+from knowledge.acceleration_classes.sketch import LogHistogram
 from knowledge.errors import ConfigurationError
 from knowledge.maps.handling_prior import HandlingPrior
 from knowledge.records.action import ActionRecord
@@ -104,7 +104,7 @@ class ObjectContainer:
     grasps : collections.Counter
         Grasp type -> number of actions (actions without grasp are not counted).
     prior : HandlingPrior or None
-        Atlas prior set by :meth:`with_prior`.
+        Atlas prior set by :meth:`set_prior`.
     """
 
     def __init__(
@@ -200,11 +200,13 @@ class ObjectContainer:
             self.grasps[action.grasp] += 1
         return self
 
-    def with_prior(self, prior: HandlingPrior) -> ObjectContainer:
-        """Blend the Atlas prior ``prior`` into the estimates (see the module docstring).
+    def set_prior(self, prior: HandlingPrior) -> ObjectContainer:
+        """Set the Atlas prior ``prior`` of this container, in place (see the module docstring).
 
-        ``class_name`` and ``state`` are taken from the prior when unset
-        (``None`` / ``"default"``).
+        From now on the estimates blend the prior with the evidence. Setting
+        another prior replaces it. ``class_name`` and ``state`` are taken from
+        the prior when unset (``None`` / ``"default"``). Returns ``self``, as
+        :meth:`add` does, so calls can be chained; nothing is copied.
 
         Parameters
         ----------

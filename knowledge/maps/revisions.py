@@ -22,7 +22,7 @@ from typing import Any
 
 import networkx as nx
 
-from knowledge.areas.batch import LocationArea
+from knowledge.areas.geometry import LocationArea
 from knowledge.maps.functionality_map import PROPERTIES, new_functionality_map, relevance_of
 from knowledge.maps.object_container import ObjectContainer
 

@@ -206,7 +206,7 @@ class SceneKnowledge:
         container = ObjectContainer(name, class_name, state,
                                     n_acceleration_classes=self.preset.acceleration.n_classes)
         if prior is not None:
-            container.with_prior(prior)
+            container.set_prior(prior)
         self.containers[name] = container
         return KnowledgeUpdate(objects_changed={name})
 

@@ -76,11 +76,17 @@ def _first_primes(n: int) -> list[int]:
 
 
 def halton_points(n: int, d: int) -> np.ndarray:
-    """The first ``n`` points of the unscrambled Halton sequence in [0, 1)^d.
+    """The first ``n`` points of the unscrambled Halton sequence in [0, 1)^d, origin skipped.
 
     Point ``i`` (1-based, so the origin is skipped) has as coordinate ``j`` the
     radical inverse of ``i`` in the ``j``-th prime base. Deterministic and
     evenly spread: the fixed initial K-means centres the paper asks for.
+
+    This is ``scipy.stats.qmc.Halton(d, scramble=False).random(n + 1)[1:]``:
+    scipy's sequence starts at index 0, the origin (a centre in the corner of
+    the feature cube), which this one skips -- it is offset by one point. It
+    is written out here because :mod:`knowledge` does not depend on scipy
+    (``tests/test_rotation.py`` holds it against scipy's).
 
     Parameters
     ----------
@@ -780,6 +786,11 @@ class RotationClassifier(ClassifierMixin, BaseEstimator):
     def from_dict(cls, d: dict, *, source: str | None = None) -> RotationClassifier:
         """Rebuild a fitted classifier from :meth:`to_dict` output, validating it.
 
+        The record is read in four steps, each validating its part
+        (:class:`_ModelRecord`): format and version, hyper-parameters,
+        codebook (with the training windows and their symbols), and each
+        HMM's arrays.
+
         Parameters
         ----------
         d : dict
@@ -792,100 +803,20 @@ class RotationClassifier(ClassifierMixin, BaseEstimator):
             A missing or unknown field, or an array of the wrong shape or
             values, naming the field (e.g. ``models.rotation.transmat``).
         """
-        where = f"{source}: " if source else ""
-
-        def fail(field: str, msg: str) -> ConfigurationError:
-            return ConfigurationError(f"{where}rotation model field '{field}': {msg}")
-
-        if not isinstance(d, dict):
-            raise ConfigurationError(f"{where}rotation model: expected a JSON object, got {type(d).__name__}")
-        if d.get("format") != FORMAT:
-            raise fail("format", f"expected {FORMAT!r}, got {d.get('format')!r}")
-        if d.get("version") != FORMAT_VERSION:
-            raise fail("version", f"expected {FORMAT_VERSION}, got {d.get('version')!r}")
-        for key in ("params", "n_features_in", "n_symbols", "codebook", "train_windows",
-                    "train_symbols", "models"):
-            if key not in d:
-                raise fail(key, "missing")
-        params = d["params"]
-        if not isinstance(params, dict):
-            raise fail("params", "expected an object of hyper-parameters")
-        allowed = set(cls().get_params())
-        unknown = sorted(set(params) - allowed)
-        if unknown:
-            raise fail(f"params.{unknown[0]}", f"unknown hyper-parameter; expected one of {sorted(allowed)}")
-        self = cls(**params)
-        try:
-            self._check_params()
-        except ConfigurationError as exc:
-            raise ConfigurationError(f"{where}rotation model field 'params': {exc}") from None
-
-        def integer(field: str, value, low: int) -> int:
-            if isinstance(value, bool) or not isinstance(value, int) or value < low:
-                raise fail(field, f"expected an integer >= {low}, got {value!r}")
-            return value
-
-        def array(field: str, value, shape: tuple, dtype=float) -> np.ndarray:
-            try:
-                a = np.asarray(value, dtype=dtype)
-            except (TypeError, ValueError):
-                raise fail(field, f"expected a numeric array of shape {shape}") from None
-            if a.shape != shape:
-                raise fail(field, f"expected shape {shape}, got {a.shape}")
-            if dtype is float and not np.isfinite(a).all():
-                raise fail(field, "expected finite numbers")
-            return a
-
-        n_feat = integer("n_features_in", d["n_features_in"], 1)
-        k = integer("n_symbols", d["n_symbols"], 1)
-        if k > self.n_symbols:
-            raise fail("n_symbols", f"expected at most params.n_symbols = {self.n_symbols}, got {k}")
-        codebook = array("codebook", d["codebook"], (k, n_feat))
-        tw = d["train_windows"]
-        n = len(tw) if isinstance(tw, list) else -1
-        if n < 1:
-            raise fail("train_windows", "expected a non-empty list of windows")
-        windows = array("train_windows", tw, (n, n_feat))
-        ts = d["train_symbols"]
-        if not (isinstance(ts, list) and all(isinstance(v, int) and not isinstance(v, bool) for v in ts)):
-            raise fail("train_symbols", "expected a list of integers")
-        symbols = array("train_symbols", ts, (n,), dtype=np.intp)
-        if symbols.min() < 0 or symbols.max() >= k:
-            raise fail("train_symbols", f"expected symbols in 0..{k - 1}, got {symbols.min()}..{symbols.max()}")
-        models_in = d["models"]
-        if not isinstance(models_in, dict):
-            raise fail("models", "expected an object with 'no_rotation' and 'rotation'")
-        s = int(self.n_states)
-        shapes = {"startprob": (s,), "transmat": (s, s), "emissionprob": (s, k)}
-        models = {}
-        for label, key in _MODEL_KEYS.items():
-            m = models_in.get(key)
-            if not isinstance(m, dict):
-                raise fail(f"models.{key}", "missing")
-            params_m = {}
-            for name, shape in shapes.items():
-                field = f"models.{key}.{name}"
-                if name not in m:
-                    raise fail(field, "missing")
-                a = array(field, m[name], shape)
-                if (a < 0).any() or not np.allclose(a.sum(axis=-1), 1.0, atol=1e-6):
-                    raise fail(field, "expected non-negative probabilities summing to 1 per row")
-                low = self.emission_floor / k * (1.0 - 1e-9)
-                if name == "emissionprob" and a.min() < low:
-                    raise fail(field, f"expected every probability >= emission_floor / n_symbols = "
-                                      f"{low:.3g} (smoothed emissions), got {a.min():.3g}")
-                params_m[name] = a
-            models[label] = params_m
-        ll_in = d.get("log_likelihood", {})
+        record = _ModelRecord(d, source)
+        record.check_format()
+        self = record.estimator(cls)
+        n_feat, codebook, windows, symbols = record.codebook(max_symbols=int(self.n_symbols))
+        models = record.models(n_states=int(self.n_states), n_symbols=len(codebook),
+                               emission_floor=self.emission_floor)
         self.n_features_in_ = n_feat
-        self.n_symbols_ = k
+        self.n_symbols_ = len(codebook)
         self.codebook_ = codebook
         self.train_windows_ = windows
         self.train_symbols_ = symbols
         self.classes_ = np.array([False, True])
         self.models_ = models
-        self.log_likelihood_ = {label: float(ll_in.get(key, float("nan"))) if isinstance(ll_in, dict)
-                                else float("nan") for label, key in _MODEL_KEYS.items()}
+        self.log_likelihood_ = record.log_likelihood()
         self._prepare()
         self._stack_models()
         return self
@@ -960,3 +891,159 @@ class RotationClassifier(ClassifierMixin, BaseEstimator):
                 f"packaged rotation model knowledge/data/{filename} not found; regenerate it with "
                 f"`knowledge train-rotation`") from None
         return cls._from_text(text, f"knowledge/data/{filename}")
+
+
+class _ModelRecord:
+    """Reads and validates the parts of a :meth:`RotationClassifier.to_dict` record.
+
+    Every error is a :class:`ConfigurationError` naming the file (``source``)
+    and the field: ``"<source>: rotation model field '<field>': <problem>"``.
+
+    Parameters
+    ----------
+    d : object
+        The decoded JSON record.
+    source : str or None
+        File it was read from.
+    """
+
+    #: Top-level fields a record must have.
+    REQUIRED = ("params", "n_features_in", "n_symbols", "codebook", "train_windows",
+                "train_symbols", "models")
+
+    def __init__(self, d: object, source: str | None):
+        self.d = d
+        self.where = f"{source}: " if source else ""
+
+    # ------------------------------------------------------------ primitives
+    def fail(self, field: str, msg: str) -> ConfigurationError:
+        return ConfigurationError(f"{self.where}rotation model field '{field}': {msg}")
+
+    def integer(self, field: str, value: object, low: int) -> int:
+        """``value`` as an integer >= ``low`` (booleans rejected)."""
+        if isinstance(value, bool) or not isinstance(value, int) or value < low:
+            raise self.fail(field, f"expected an integer >= {low}, got {value!r}")
+        return value
+
+    def array(self, field: str, value: object, shape: tuple, dtype=float) -> np.ndarray:
+        """``value`` as an array of exactly ``shape`` (finite, for floats)."""
+        try:
+            a = np.asarray(value, dtype=dtype)
+        except (TypeError, ValueError):
+            raise self.fail(field, f"expected a numeric array of shape {shape}") from None
+        if a.shape != shape:
+            raise self.fail(field, f"expected shape {shape}, got {a.shape}")
+        if dtype is float and not np.isfinite(a).all():
+            raise self.fail(field, "expected finite numbers")
+        return a
+
+    # ----------------------------------------------------------------- steps
+    def check_format(self) -> None:
+        """Step 1: a JSON object of this format and version, with every required field."""
+        d = self.d
+        if not isinstance(d, dict):
+            raise ConfigurationError(
+                f"{self.where}rotation model: expected a JSON object, got {type(d).__name__}")
+        if d.get("format") != FORMAT:
+            raise self.fail("format", f"expected {FORMAT!r}, got {d.get('format')!r}")
+        if d.get("version") != FORMAT_VERSION:
+            raise self.fail("version", f"expected {FORMAT_VERSION}, got {d.get('version')!r}")
+        for key in self.REQUIRED:
+            if key not in d:
+                raise self.fail(key, "missing")
+
+    def estimator(self, cls: type[RotationClassifier]) -> RotationClassifier:
+        """Step 2: an unfitted ``cls`` with the record's known, valid hyper-parameters."""
+        params = self.d["params"]
+        if not isinstance(params, dict):
+            raise self.fail("params", "expected an object of hyper-parameters")
+        allowed = set(cls().get_params())
+        unknown = sorted(set(params) - allowed)
+        if unknown:
+            raise self.fail(f"params.{unknown[0]}",
+                            f"unknown hyper-parameter; expected one of {sorted(allowed)}")
+        model = cls(**params)
+        try:
+            model._check_params()
+        except ConfigurationError as exc:
+            raise ConfigurationError(f"{self.where}rotation model field 'params': {exc}") from None
+        return model
+
+    def codebook(self, max_symbols: int) -> tuple[int, np.ndarray, np.ndarray, np.ndarray]:
+        """Step 3: the codebook and the training windows with their symbols.
+
+        Parameters
+        ----------
+        max_symbols : int
+            ``params.n_symbols``: the codebook may be smaller, never larger.
+
+        Returns
+        -------
+        n_features : int
+            ``d``.
+        codebook : ndarray, shape (K, d)
+        windows : ndarray, shape (N, d)
+        symbols : ndarray of int, shape (N,)
+            Each in ``0 .. K - 1``.
+        """
+        d = self.d
+        n_feat = self.integer("n_features_in", d["n_features_in"], 1)
+        k = self.integer("n_symbols", d["n_symbols"], 1)
+        if k > max_symbols:
+            raise self.fail("n_symbols", f"expected at most params.n_symbols = {max_symbols}, got {k}")
+        codebook = self.array("codebook", d["codebook"], (k, n_feat))
+        tw = d["train_windows"]
+        n = len(tw) if isinstance(tw, list) else -1
+        if n < 1:
+            raise self.fail("train_windows", "expected a non-empty list of windows")
+        windows = self.array("train_windows", tw, (n, n_feat))
+        ts = d["train_symbols"]
+        if not (isinstance(ts, list) and all(isinstance(v, int) and not isinstance(v, bool) for v in ts)):
+            raise self.fail("train_symbols", "expected a list of integers")
+        symbols = self.array("train_symbols", ts, (n,), dtype=np.intp)
+        if symbols.min() < 0 or symbols.max() >= k:
+            raise self.fail("train_symbols",
+                            f"expected symbols in 0..{k - 1}, got {symbols.min()}..{symbols.max()}")
+        return n_feat, codebook, windows, symbols
+
+    def models(self, n_states: int, n_symbols: int, emission_floor: float) -> dict:
+        """Step 4: both HMMs, ``{False: {...}, True: {...}}``, each validated by :meth:`hmm`."""
+        models_in = self.d["models"]
+        if not isinstance(models_in, dict):
+            raise self.fail("models", "expected an object with 'no_rotation' and 'rotation'")
+        return {label: self.hmm(key, models_in.get(key), n_states, n_symbols, emission_floor)
+                for label, key in _MODEL_KEYS.items()}
+
+    def hmm(self, key: str, m: object, n_states: int, n_symbols: int,
+            emission_floor: float) -> dict[str, np.ndarray]:
+        """One HMM's arrays: probability rows of the right shapes, emissions smoothed.
+
+        Returns
+        -------
+        dict
+            ``startprob`` (S,), ``transmat`` (S, S), ``emissionprob`` (S, K).
+        """
+        if not isinstance(m, dict):
+            raise self.fail(f"models.{key}", "missing")
+        s, k = n_states, n_symbols
+        shapes = {"startprob": (s,), "transmat": (s, s), "emissionprob": (s, k)}
+        out = {}
+        for name, shape in shapes.items():
+            field = f"models.{key}.{name}"
+            if name not in m:
+                raise self.fail(field, "missing")
+            a = self.array(field, m[name], shape)
+            if (a < 0).any() or not np.allclose(a.sum(axis=-1), 1.0, atol=1e-6):
+                raise self.fail(field, "expected non-negative probabilities summing to 1 per row")
+            low = emission_floor / k * (1.0 - 1e-9)
+            if name == "emissionprob" and a.min() < low:
+                raise self.fail(field, f"expected every probability >= emission_floor / n_symbols = "
+                                       f"{low:.3g} (smoothed emissions), got {a.min():.3g}")
+            out[name] = a
+        return out
+
+    def log_likelihood(self) -> dict[bool, float]:
+        """The training log-likelihood of each model (optional field; NaN when absent)."""
+        ll_in = self.d.get("log_likelihood", {})
+        return {label: float(ll_in.get(key, float("nan"))) if isinstance(ll_in, dict)
+                else float("nan") for label, key in _MODEL_KEYS.items()}
