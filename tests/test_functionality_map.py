@@ -11,19 +11,16 @@ import pytest
 
 from knowledge.areas.batch import LocationArea
 from knowledge.errors import ConfigurationError, UnknownNameError
+from knowledge.maps.export import from_node_link, to_dot, to_node_link, write_graphml
 from knowledge.maps.functionality_map import (
     add_action,
     build_functionality_map,
     connection_kind,
     edge_relevance,
-    from_node_link,
     new_functionality_map,
     pickup_speed_limit,
     property_counts,
     targets,
-    to_dot,
-    to_node_link,
-    write_graphml,
 )
 from knowledge.maps.object_container import ObjectContainer
 from knowledge.records.action import ActionRecord

@@ -107,7 +107,7 @@ def reference(tracking_logs, tmp_path_factory):
     memory = WorkingMemory(url)
     G = memory.functionality_map(tracking_logs["scene_name"])
     memory.close()
-    from knowledge.maps.functionality_map import to_node_link
+    from knowledge.maps.export import to_node_link
     del write_map
     return {"url": url, "map": to_node_link(G)}
 

@@ -14,7 +14,8 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from knowledge.maps.functionality_map import area_signatures, relabel_area, to_node_link
+from knowledge.maps.export import to_node_link
+from knowledge.maps.functionality_map import area_signatures, relabel_area
 from knowledge.maps.scene_knowledge import SceneKnowledge
 from knowledge.pipeline.presets import get_preset
 from knowledge.records.action import ActionRecord

@@ -22,7 +22,7 @@ from typing import Any
 from sqlalchemy import delete, insert, or_, select, update
 from sqlalchemy.orm import Session
 
-from knowledge.maps.functionality_map import jsonable
+from knowledge.maps.export import jsonable
 from knowledge.maps.revisions import area_summary, edge_summary, object_summary
 from knowledge.maps.scene_knowledge import EdgeId, KnowledgeUpdate, SceneKnowledge, StructuralChange
 from knowledge.records.action import ActionRecord

@@ -149,7 +149,7 @@ def write_map(G: nx.MultiDiGraph, fmt: str, output: str | Path | None, *, title:
     CommandError
         A picture without a file, an unknown format, or the file cannot be written.
     """
-    from knowledge.maps.functionality_map import to_dot, to_graphml_graph, to_node_link
+    from knowledge.maps.export import to_dot, to_graphml_graph, to_node_link
 
     if fmt in PICTURE_FORMATS:
         if not output:
