@@ -455,7 +455,8 @@ def read_rosbag(path: str | PathLike[str], *, topics: str | Iterable[str] | None
             f"no valid pose samples on topics {', '.join(sorted({c.topic for c in selected}))}"
             f"{first}", source=source)
     if issues.items:
-        logger.warning("%s: skipped %d samples (first: %s)", source, len(issues.items),
+        n = len(issues.items)
+        logger.warning("%s: skipped %d sample%s (first: %s)", source, n, "" if n == 1 else "s",
                        issues.items[0])
     return Recording(source=source, bodies=bodies, issues=issues.items)
 
@@ -513,7 +514,7 @@ def _finish(name: str, buffer: _Buffer, issues: _Issues, source: str) -> Tracked
     for i in np.flatnonzero(~keep):
         topic, index = buffer.origin[i]
         issues.add(topic, f"message {index}: body {name!r} has a non-finite time or pose "
-                          f"(t={t[i]!r}, pose={values[i].tolist()})")
+                          f"(t={float(t[i])!r}, pose={values[i].tolist()})")
     bad_q = keep & (np.abs(norm - 1.0) > QUATERNION_NORM_TOLERANCE)
     for i in np.flatnonzero(bad_q):
         topic, index = buffer.origin[i]
@@ -526,13 +527,15 @@ def _finish(name: str, buffer: _Buffer, issues: _Issues, source: str) -> Tracked
         repeat = np.flatnonzero(np.diff(t[rows]) <= 0) + 1
         for j in repeat:
             topic, index = buffer.origin[rows[j]]
-            issues.add(topic, f"message {index}: body {name!r} repeats time t={t[rows[j]]!r}; "
-                              "expected strictly increasing times per body")
+            issues.add(topic, f"message {index}: body {name!r} repeats time "
+                              f"t={float(t[rows[j]])!r}; expected strictly increasing times "
+                              "per body")
         rows = np.delete(rows, repeat)
     if len(rows) < 2:
         topic = buffer.origin[0][0]
-        issues.add(topic, f"body {name!r} has {len(rows)} valid sample(s); a trajectory needs "
-                          "at least 2, so the body is dropped")
+        count = f"{len(rows)} valid sample" + ("" if len(rows) == 1 else "s")
+        issues.add(topic, f"body {name!r} has {count}; a trajectory needs at least 2, so the "
+                          "body is dropped")
         return None
     try:
         trajectory = Trajectory(t[rows], values[rows, :3], values[rows, 3:], name=name)
