@@ -82,6 +82,27 @@ def test_analyze_learns_what_replay_learns(tmp_path, protocol_logs, preset_name,
     assert all(d["prior"] is not None for d in G_replay.graph["objects"].values())
 
 
+def test_reading_the_map_equals_the_learner_rebuilt(tmp_path, protocol_logs):
+    """``show`` reads the map from the stored parts without rebuilding the learner: the same map."""
+    paths, scene = protocol_logs
+    preset = get_preset("default")
+    model = RotationClassifier.load_packaged("default")
+    with WorkingMemory(f"sqlite:///{tmp_path / 'k.db'}", atlas=default_atlas()) as memory:
+        replay(paths[:2], scene, preset, model, memory, batch_size=5)
+        head = memory.scene_info(scene.name)["revision"]
+        read = memory.functionality_map(scene.name)
+        rebuilt = memory.knowledge(scene.name).functionality_map(revision=head)
+        n, boundaries = memory.acceleration_boundaries(scene.name)
+        learner_classes = memory.knowledge(scene.name).acceleration
+    assert read.graph["revision"] == head and read.graph["actions"] == rebuilt.graph["actions"]
+    assert read.graph["objects"] == rebuilt.graph["objects"]
+    assert read.graph["unassigned_actions"] == rebuilt.graph["unassigned_actions"]
+    assert _nodes(read) == _nodes(rebuilt) and list(read.nodes) == list(rebuilt.nodes)
+    assert _edges(read) == _edges(rebuilt)
+    assert n == learner_classes.n_classes
+    assert boundaries == [float(b) for b in learner_classes.boundaries_] and len(boundaries) == n - 1
+
+
 @pytest.mark.parametrize("how", ["motion", "hands"])
 def test_one_path_without_a_grasp_column(tmp_path, how):
     """Segmented from motion or hands, with several objects interleaved in one log."""

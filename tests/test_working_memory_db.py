@@ -535,3 +535,13 @@ def test_which_driver_errors_are_a_lost_connection():
     assert is_connection_lost(wrapped)
     assert not is_connection_lost(OperationalError("SELECT 1", {}, pg.LockNotAvailable("x")))
 
+
+
+def test_head_revision_constant_is_the_migrations_head():
+    """Opening a current memory skips Alembic: the written-out head must be the scripts' head."""
+    from alembic.script import ScriptDirectory
+
+    from working_memory.engine import HEAD_REVISION
+
+    script = ScriptDirectory.from_config(alembic_config())
+    assert script.get_current_head() == HEAD_REVISION == head_revision()

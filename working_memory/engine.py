@@ -37,12 +37,8 @@ import os
 import re
 import time
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
-from alembic import command
-from alembic.config import Config
-from alembic.migration import MigrationContext
-from alembic.script import ScriptDirectory
 from sqlalchemy import Connection, Engine, column, create_engine, event, inspect, select, table
 from sqlalchemy import exc as sa_exc
 from sqlalchemy import text as sql_text
@@ -50,6 +46,10 @@ from sqlalchemy.engine import URL, ExceptionContext, make_url
 from sqlalchemy.orm import Session
 
 from knowledge.errors import KnowledgeError
+
+if TYPE_CHECKING:  # alembic is imported where a migration runs: opening a current memory needs none
+    from alembic.config import Config
+    from alembic.script import ScriptDirectory
 
 __all__ = [
     "DEFAULT_URL",
@@ -515,6 +515,8 @@ def alembic_config(engine_or_connection: Engine | Connection | None = None) -> C
     alembic.config.Config
         With ``script_location = "working_memory:migrations"``.
     """
+    from alembic.config import Config
+
     config = Config()
     config.set_main_option("script_location", SCRIPT_LOCATION)
     config.set_main_option("path_separator", "os")
@@ -524,20 +526,25 @@ def alembic_config(engine_or_connection: Engine | Connection | None = None) -> C
 
 
 def _script_directory() -> ScriptDirectory:
+    from alembic.script import ScriptDirectory
+
     return ScriptDirectory.from_config(alembic_config())
 
 
+#: The newest schema revision this software ships (``working_memory/migrations/versions/``).
+#: Written out so that opening a memory that is up to date needs no Alembic import;
+#: a test holds it against the migration scripts' head.
+HEAD_REVISION = "0002"
+
+
 def head_revision() -> str:
-    """Alembic revision id of the newest schema this software knows.
+    """Alembic revision id of the newest schema this software knows (:data:`HEAD_REVISION`).
 
     Returns
     -------
     str
     """
-    head = _script_directory().get_current_head()
-    if head is None:  # pragma: no cover - the package ships its migrations
-        raise StoreError("the Working Memory migrations are missing from this installation")
-    return head
+    return HEAD_REVISION
 
 
 def current_revision(engine: Engine | Connection) -> str | None:
@@ -575,7 +582,12 @@ def _schema_revision(conn: Connection) -> str | None:
     tables = set(inspect(conn).get_table_names())
     current: str | None = None
     if _VERSION_TABLE in tables:
-        current = MigrationContext.configure(conn).get_current_revision()
+        versions = conn.execute(select(column("version_num")).select_from(
+            table(_VERSION_TABLE))).scalars().all()
+        if len(versions) > 1:
+            raise StoreError(f"database {_mask(conn.engine.url)}: several schema heads "
+                             f"({', '.join(map(str, versions))}); run `knowledge db upgrade`")
+        current = str(versions[0]) if versions else None
     others = sorted(tables - {_VERSION_TABLE})
     if current is None and others:
         shown = ", ".join(others[:10]) + (", ..." if len(others) > 10 else "")
@@ -594,11 +606,11 @@ def _check_schema(conn: Connection, *, upgrade: bool) -> str | None:
     and (unless ``upgrade``) one older than the head.
     """
     masked = _mask(conn.engine.url)
-    script = _script_directory()
-    head = script.get_current_head()
+    head = HEAD_REVISION
     current = _schema_revision(conn)
     if current == head:
         return current
+    script = _script_directory()
     if current is not None and current not in {rev.revision for rev in script.walk_revisions()}:
         raise StoreError(
             f"database {masked}: schema revision {current} is newer than this software "
@@ -638,6 +650,8 @@ def _bring_to_head(engine: Engine, *, upgrade: bool) -> tuple[str | None, str]:
             "database %s: upgrading schema from %s to %s",
             masked, current or "nothing (new database)", head,
         )
+        from alembic import command
+
         command.upgrade(alembic_config(conn), "head")
     return current, head
 

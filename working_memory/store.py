@@ -42,7 +42,7 @@ import time
 from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass
 from datetime import datetime, timezone
-from typing import Any, TypeVar
+from typing import TYPE_CHECKING, Any, TypeVar
 
 import networkx as nx
 from sqlalchemy import Engine, func, select
@@ -50,10 +50,12 @@ from sqlalchemy.exc import IntegrityError
 from sqlalchemy.orm import Session
 
 from atlas import Atlas, default_atlas
+from knowledge.areas.geometry import LocationArea
 from knowledge.errors import ConfigurationError, UnknownNameError
+from knowledge.maps.functionality_map import map_from_state, with_map_attributes
 from knowledge.maps.handling_prior import HandlingPrior
+from knowledge.maps.object_container import ObjectContainer
 from knowledge.maps.revisions import map_as_of
-from knowledge.maps.scene_knowledge import SceneKnowledge
 from knowledge.pipeline.presets import get_preset
 from knowledge.records.action import ActionRecord
 from knowledge.records.scene import Scene
@@ -78,6 +80,9 @@ from working_memory.models import (
 )
 from working_memory.models import Scene as SceneRow
 from working_memory.writer import BatchWriter, SceneRows
+
+if TYPE_CHECKING:
+    from knowledge.maps.scene_knowledge import SceneKnowledge
 
 logger = logging.getLogger(__name__)
 
@@ -450,25 +455,64 @@ class WorkingMemory:
         raise AssertionError("unreachable")
 
     # -------------------------------------------------------------- knowledge
-    def _load(self, s: Session, row: SceneRow) -> SceneKnowledge:
-        preset = get_preset(row.preset)
+    def _stored_parts(self, s: Session, row: SceneRow) -> dict[str, Any]:
+        """The scene's knowledge as stored: area records (id order), containers, edges, counters."""
         state = dict(row.state or {})
-        areas_state = None
-        if "areas" in state:
-            area_rows = s.execute(select(AreaRow.label, AreaRow.data).where(
-                AreaRow.scene_id == row.id, AreaRow.active.is_(True))).all()
-            areas_state = dict(state["areas"])
-            areas_state["areas"] = [dict(data) for _, data in
-                                    sorted(area_rows, key=lambda r: int(r[0][len("LA"):]))]
+        area_rows = s.execute(select(AreaRow.label, AreaRow.data).where(
+            AreaRow.scene_id == row.id, AreaRow.active.is_(True))).all()
         containers = [c for (c,) in s.execute(select(SceneObject.container).where(
             SceneObject.scene_id == row.id).order_by(SceneObject.id))]
         edges = [d for (d,) in s.execute(select(EdgeRow.data).where(
             EdgeRow.scene_id == row.id).order_by(EdgeRow.id))]
+        return {"state": state, "containers": containers, "edges": edges,
+                "areas": [dict(data) for _, data in
+                          sorted(area_rows, key=lambda r: int(r[0][len("LA"):]))]}
+
+    def _load(self, s: Session, row: SceneRow) -> SceneKnowledge:
+        """The scene's learning core rebuilt from the store (what a writer learns into)."""
+        # The learner (its online estimators are scikit-learn estimators) is imported
+        # where it is needed: reading a map (``show``) does not pay for it.
+        from knowledge.maps.scene_knowledge import SceneKnowledge
+
+        parts = self._stored_parts(s, row)
+        state = parts["state"]
+        areas_state = None
+        if "areas" in state:
+            areas_state = {**state["areas"], "areas": parts["areas"]}
         return SceneKnowledge.from_state(
-            row.name, preset, areas_state=areas_state, acceleration_state=state.get("acceleration"),
-            containers=containers, edges=edges, n_actions=int(row.n_actions),
+            row.name, get_preset(row.preset), areas_state=areas_state,
+            acceleration_state=state.get("acceleration"), containers=parts["containers"],
+            edges=parts["edges"], n_actions=int(row.n_actions),
             unassigned_actions=int(state.get("unassigned_actions", 0)),
             aliases=state.get("aliases"))
+
+    def _read_map(self, s: Session, row: SceneRow) -> nx.MultiDiGraph:
+        """The current map read from the stored parts, without rebuilding the learner.
+
+        Equal to ``self._load(s, row).functionality_map(revision=row.revision)``
+        (a test holds them together).
+        """
+        parts = self._stored_parts(s, row)
+        areas = [LocationArea.from_dict(a) for a in parts["areas"]] if "areas" in parts["state"] else []
+        G = map_from_state(row.name, areas, parts["edges"], n_actions=int(row.n_actions),
+                           unassigned_actions=int(parts["state"].get("unassigned_actions", 0)))
+        return with_map_attributes(G, row.name, int(row.revision),
+                                   (ObjectContainer.from_dict(c) for c in parts["containers"]))
+
+    def acceleration_boundaries(self, scene: str) -> tuple[int, list[float]]:
+        """The scene's acceleration classes as stored: ``(n_classes, boundaries in m/s²)``.
+
+        ``boundaries`` (ascending, ``n_classes - 1`` of them) is empty before
+        the first action. Read from the stored state, without the learner.
+        """
+        def read() -> tuple[int, list[float]]:
+            with Session(self._reader) as s:
+                row = self._scene_row(s, scene)
+                acc = dict(row.state or {}).get("acceleration") or {}
+                n = int(acc.get("n_classes", get_preset(row.preset).acceleration.n_classes))
+                return n, [float(b) for b in acc.get("boundaries", [])]
+
+        return self._retrying(read)
 
     def _cached_for(self, s: Session, row: SceneRow) -> _Cached:
         """The process's copy of the scene if it is current, else a fresh load."""
@@ -639,7 +683,7 @@ class WorkingMemory:
                 row = self._scene_row(s, scene)
                 head = int(row.revision)
                 if revision is None:
-                    G = self._load(s, row).functionality_map(revision=head)
+                    G = self._read_map(s, row)
                 else:
                     if not 0 <= int(revision) <= head:
                         raise ConfigurationError(

@@ -17,14 +17,13 @@ from __future__ import annotations
 from collections.abc import Iterator
 from dataclasses import dataclass, field, replace
 from datetime import datetime, timezone
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from sqlalchemy import delete, insert, or_, select, update
 from sqlalchemy.orm import Session
 
 from knowledge.maps.export import jsonable
 from knowledge.maps.revisions import area_summary, edge_summary, object_summary
-from knowledge.maps.scene_knowledge import EdgeId, KnowledgeUpdate, SceneKnowledge, StructuralChange
 from knowledge.records.action import ActionRecord
 from knowledge.trajectories.trajectory import Trajectory
 from working_memory.models import (
@@ -37,6 +36,14 @@ from working_memory.models import (
     encode_trajectory,
 )
 from working_memory.models import Scene as SceneRow
+
+if TYPE_CHECKING:  # the learner's types only: writing rows needs no scikit-learn import
+    from knowledge.maps.scene_knowledge import (
+        EdgeId,
+        KnowledgeUpdate,
+        SceneKnowledge,
+        StructuralChange,
+    )
 
 
 @dataclass

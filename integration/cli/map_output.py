@@ -33,13 +33,17 @@ def acceleration_classes_line(classes: Any) -> str:
 
     Parameters
     ----------
-    classes : StreamingAccelerationClasses or AccelerationClasses
-        Anything with ``n_classes`` and ``boundaries_`` (m/s², ascending).
+    classes : StreamingAccelerationClasses, AccelerationClasses or tuple
+        Anything with ``n_classes`` and ``boundaries_`` (m/s², ascending), or
+        the pair ``(n_classes, boundaries)`` that
+        ``WorkingMemory.acceleration_boundaries`` reads from the store.
     """
-    n = int(classes.n_classes)
+    if isinstance(classes, tuple):
+        n, bounds = int(classes[0]), list(classes[1])
+    else:
+        n, bounds = int(classes.n_classes), list(getattr(classes, "boundaries_", ()))
     if n == 1:
         return "acceleration classes: 1 (a single class)"
-    bounds = list(getattr(classes, "boundaries_", ()))
     if len(bounds) != n - 1:
         return f"acceleration classes: 1..{n}, boundaries not known yet (no action learned)"
     parts = ["1"]
@@ -94,9 +98,9 @@ def print_knowledge(G: nx.MultiDiGraph, acceleration: Any = None, *, note: str =
     ----------
     G : networkx.MultiDiGraph
         The map, with the contract's graph attributes (``objects``, ``scene``).
-    acceleration : StreamingAccelerationClasses or AccelerationClasses, optional
-        The scene's acceleration classes: their boundaries are printed under
-        the Object Containers.
+    acceleration : StreamingAccelerationClasses, AccelerationClasses or tuple, optional
+        The scene's acceleration classes (see :func:`acceleration_classes_line`):
+        their boundaries are printed under the Object Containers.
     note : str
         Appended to that line (``(as of revision 40)``).
     """

@@ -90,7 +90,7 @@ def replay(args: argparse.Namespace) -> int:
             print(format_table(["object", "t_start [s]", "from", "to", "mode", "path", "rotation",
                                 f"max_acc [{ACC_UNIT}]", "acc_class", "revision"], rows,
                                title=f"learned {plural(len(rows), 'action')}"))
-            print(acceleration_classes_line(memory.knowledge(scene.name).acceleration))
+            print(acceleration_classes_line(memory.acceleration_boundaries(scene.name)))
         for path in summary.already_in_memory:
             print(f"{path}: already in memory, nothing added")
         info = memory.scene_info(scene.name)
@@ -105,7 +105,7 @@ def show(args: argparse.Namespace) -> int:
     fmt = map_format(args.format, args.output, args.json)  # before the database is opened
     with open_memory(args, create=False) as memory:
         G = memory.functionality_map(args.scene, revision=args.revision)
-        acceleration = memory.knowledge(args.scene).acceleration if fmt is None else None
+        acceleration = memory.acceleration_boundaries(args.scene) if fmt is None else None
         head = memory.scene_info(args.scene)["revision"] if args.revision is not None else None
     revision = G.graph.get("revision")
     if fmt is None:

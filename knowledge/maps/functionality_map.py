@@ -112,6 +112,42 @@ def new_functionality_map(scene_name: str, areas: Sequence[LocationArea] = (),
     return G
 
 
+def map_from_state(scene_name: str, areas: Iterable[LocationArea],
+                   edges: Iterable[Mapping[str, Any]], *, n_actions: int = 0,
+                   unassigned_actions: int = 0) -> nx.MultiDiGraph:
+    """A map rebuilt from stored parts: the active areas and the edge records.
+
+    Parameters
+    ----------
+    scene_name : str
+    areas : iterable of LocationArea
+        The active areas, in id order.
+    edges : iterable of mapping
+        Edge attribute records (with ``source``, ``target``, ``object``, ``grasp``).
+    n_actions, unassigned_actions : int
+        The graph's action counters.
+    """
+    G = new_functionality_map(scene_name, list(areas))
+    for d in edges:
+        d = dict(d)
+        G.add_edge(d["source"], d["target"], edge_key(d["object"], d.get("grasp")), **d)
+    G.graph["actions"] = int(n_actions)
+    G.graph["unassigned_actions"] = int(unassigned_actions)
+    return G
+
+
+def with_map_attributes(G: nx.MultiDiGraph, scene_name: str, revision: int | None,
+                        containers: Iterable[ObjectContainer]) -> nx.MultiDiGraph:
+    """Fill in the contract's graph attributes ``scene``, ``revision`` and ``objects``; returns ``G``.
+
+    ``objects`` maps each object name to its container's :meth:`ObjectContainer.to_dict`.
+    """
+    G.graph["scene"] = scene_name
+    G.graph["revision"] = revision
+    G.graph["objects"] = {c.object: c.to_dict() for c in containers}
+    return G
+
+
 def add_area(G: nx.MultiDiGraph, area: LocationArea) -> None:
     """Add a Location Area as a node, or replace the attributes of the node with its id."""
     G.add_node(area.id, id=area.id, center=[float(v) for v in area.center],

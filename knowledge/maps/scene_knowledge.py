@@ -53,9 +53,10 @@ from knowledge.maps.functionality_map import (
     check_action,
     count_connection,
     count_in_edge,
-    edge_key,
+    map_from_state,
     new_functionality_map,
     relabel_area,
+    with_map_attributes,
 )
 from knowledge.maps.handling_prior import HandlingPrior
 from knowledge.maps.object_container import ObjectContainer
@@ -392,11 +393,8 @@ class SceneKnowledge:
         """
         G = self.graph.copy()
         G.graph = dict(self.graph.graph)
-        G.graph["scene"] = self.scene
-        G.graph["revision"] = revision
         G.graph["actions"] = self.n_actions
-        G.graph["objects"] = {name: c.to_dict() for name, c in self.containers.items()}
-        return G
+        return with_map_attributes(G, self.scene, revision, self.containers.values())
 
     def container(self, name: str) -> ObjectContainer:
         """The Object Container of ``name``.
@@ -445,16 +443,11 @@ class SceneKnowledge:
             k.areas = OnlineLocationAreas.from_dict(areas_state)
         if acceleration_state is not None:
             k.acceleration = StreamingAccelerationClasses.from_dict(acceleration_state)
-        for a in k.areas.areas_:
-            add_area(k.graph, a)
+        k.graph = map_from_state(scene, k.areas.areas_, edges, n_actions=n_actions,
+                                 unassigned_actions=unassigned_actions)
         for d in containers:
             c = ObjectContainer.from_dict(d)
             k.containers[c.object] = c
-        for d in edges:
-            d = dict(d)
-            k.graph.add_edge(d["source"], d["target"], edge_key(d["object"], d.get("grasp")), **d)
         k.n_actions = int(n_actions)
         k.aliases = {str(a): str(b) for a, b in dict(aliases or {}).items()}
-        k.graph.graph["actions"] = int(n_actions)
-        k.graph.graph["unassigned_actions"] = int(unassigned_actions)
         return k
