@@ -1,15 +1,21 @@
-"""Throughput of segmentation + extraction + classification (issue 2, section 5).
+"""Throughput of segmentation + extraction + classification (issues 2 and 7).
 
 Prints, for recordings of the demonstration generator:
 
-* samples per second through the pipeline for one object and for 20 objects
-  interleaved, each beside the baseline: a single numpy pass that reads every
-  sample once (``np.diff`` over the log's time, position and orientation arrays);
+* samples per second through the pipeline for one object (nearly every sample
+  belongs to an action) and for 20 objects interleaved, each beside the baseline:
+  a single numpy pass that reads every sample once (``np.diff`` over the log's
+  time, position and orientation arrays), measured in the same run;
+* the pipeline with the batched extraction
+  (:func:`knowledge.pipeline.extraction.extract_features_batch`) and, for
+  comparison in the same run, with one :func:`extract_features` call per action;
+* where the time of the one-object log goes (segmentation, extraction,
+  classification);
 * the CPU time of one 10 s action at 50 Hz through the pipeline.
 
 Goals: one 10 s action in under 1 ms of CPU; the pipeline within 30x of the
-baseline. CPU time is ``time.process_time`` (the machines are noisy; ratios are
-measured in the same run).
+baseline. CPU time is ``time.process_time`` (best of 3; the machines are noisy,
+so ratios are measured in the same run).
 
 Run: ``python bench/bench_pipeline.py [--quick]``; ``--markdown FILE`` also writes
 the figures as a Markdown table.
@@ -26,13 +32,17 @@ from integration.demonstrations import continuous_log
 from knowledge.acceleration_classes.batch import AccelerationClasses
 from knowledge.areas.batch import LocationAreaModel
 from knowledge.pipeline.analysis import location_area_points, rotation_sequences
-from knowledge.pipeline.extraction import extract_features
+from knowledge.pipeline.extraction import extract_features, extract_features_batch
 from knowledge.pipeline.presets import get_preset
 from knowledge.records.scene import Scene
 from knowledge.records.segment import Segment
 from knowledge.rotation.classifier import RotationClassifier
 from knowledge.segmentation import segment_by_grasp_flag, segment_recording
+from knowledge.trajectories.recording import TrackedBody
 from knowledge.trajectories.trajectory import Trajectory
+
+#: The pipeline within this many times the numpy pass (issue 2).
+RATIO_GOAL = 30.0
 
 
 def cpu_time(fn, repeat: int) -> float:
@@ -55,15 +65,23 @@ def baseline(recording) -> None:
         np.diff(tr.orientation, axis=0)
 
 
+def per_action(segments, preset, scene) -> list:
+    """The extraction before issue 7: one :func:`extract_features` call per segment."""
+    return [extract_features(s, preset, scene) for s in segments]
+
+
 class Pipeline:
     """Segmentation + extraction + classification with models fitted beforehand."""
 
-    def __init__(self, preset, scene, model, areas, classes):
+    def __init__(self, preset, scene, model, areas, classes, extract=extract_features_batch):
         self.preset, self.scene, self.model, self.areas, self.classes = preset, scene, model, areas, classes
+        self.extract = extract
+
+    def segments(self, recording) -> list[Segment]:
+        return segment_recording(recording, self.scene, self.preset.segmentation)
 
     def run(self, recording) -> int:
-        segments = segment_recording(recording, self.scene, self.preset.segmentation)
-        return self.classify([extract_features(s, self.preset, self.scene) for s in segments])
+        return self.classify(self.extract(self.segments(recording), self.preset, self.scene))
 
     def classify(self, features) -> int:
         if not features:
@@ -72,6 +90,18 @@ class Pipeline:
         self.classes.predict([f.max_acceleration for f in features])
         self.areas.predict(location_area_points(features))
         return len(features)
+
+
+def one_action_body() -> tuple[TrackedBody, Trajectory]:
+    """A 10 s action at 50 Hz with 1 s of rest on both sides, grasp flag given."""
+    rng = np.random.default_rng(0)
+    t = np.arange(600) / 50.0
+    s = np.clip((t - 1.0) / 10.0, 0, 1)
+    prof = 10 * s**3 - 15 * s**4 + 6 * s**5
+    p = np.c_[0.6 * prof, 0.1 * np.sin(np.pi * s), 0.8 + 0.1 * np.sin(np.pi * s)] + rng.normal(0, 3e-4, (600, 3))
+    q = np.tile([0, 0, 0, 1.0], (600, 1))
+    tr = Trajectory(t, p, q, name="cup")
+    return TrackedBody("cup", tr, (t >= 1.0) & (t <= 11.0)), tr
 
 
 def main() -> None:
@@ -88,53 +118,63 @@ def main() -> None:
     many, _ = continuous_log(seed=2, n_objects=20, duration_s=duration / 2, rate_hz=50.0)
 
     # Fit the batch-level models once (they are learned state, not per-action work).
-    feats = [extract_features(s, preset, scene) for s in segment_recording(single, scene, preset.segmentation)]
+    feats = extract_features_batch(segment_recording(single, scene, preset.segmentation), preset, scene)
     areas = LocationAreaModel(**preset.location_areas.model_params()).fit(location_area_points(feats))
     classes = AccelerationClasses(preset.acceleration.n_classes).fit([f.max_acceleration for f in feats])
     pipe = Pipeline(preset, scene, model, areas, classes)
+    before = Pipeline(preset, scene, model, areas, classes, extract=per_action)
 
-    rows = []
+    rows, worst = [], 0.0
     for label, rec in (("1 object", single), ("20 objects interleaved", many)):
         n = sum(len(b.trajectory) for b in rec.bodies.values())
         t_base = cpu_time(lambda rec=rec: baseline(rec), 20)
-        t_pipe = cpu_time(lambda rec=rec: pipe.run(rec), 1)
+        t_pipe = cpu_time(lambda rec=rec: pipe.run(rec), 3)
+        t_before = cpu_time(lambda rec=rec: before.run(rec), 1)
         n_actions = pipe.run(rec)
+        worst = max(worst, t_pipe / t_base)
         rows.append((f"pipeline, {label} ({n} samples, {n_actions} actions)",
-                     n / t_pipe, n / t_base, t_pipe / t_base))
+                     f"{n / t_pipe:,.0f} samples/s", f"{n / t_base:,.0f} samples/s",
+                     f"{t_pipe / t_base:.1f}x"))
+        rows.append((f"same pipeline, extraction one action at a time (before issue 7), {label}",
+                     f"{n / t_before:,.0f} samples/s", "", f"{t_before / t_base:.1f}x"))
 
-    # One 10 s action at 50 Hz, with 1 s of rest on both sides, grasp flag given.
-    rng = np.random.default_rng(0)
-    t = np.arange(600) / 50.0
-    s = np.clip((t - 1.0) / 10.0, 0, 1)
-    prof = 10 * s**3 - 15 * s**4 + 6 * s**5
-    p = np.c_[0.6 * prof, 0.1 * np.sin(np.pi * s), 0.8 + 0.1 * np.sin(np.pi * s)] + rng.normal(0, 3e-4, (600, 3))
-    q = np.tile([0, 0, 0, 1.0], (600, 1))
-    tr = Trajectory(t, p, q, name="cup")
-    from knowledge.trajectories.recording import TrackedBody
+    # Where the one-object log's time goes.
+    segs = pipe.segments(single)
+    t_base = cpu_time(lambda: baseline(single), 20)
+    feats = extract_features_batch(segs, preset, scene)
+    parts = (("segmentation", lambda: pipe.segments(single), 5),
+             ("extraction, batched", lambda: extract_features_batch(segs, preset, scene), 5),
+             ("extraction, per action", lambda: per_action(segs, preset, scene), 1),
+             ("classification (rotation HMMs, acceleration class, Location Area)",
+              lambda: pipe.classify(feats), 5),
+             ("of which the rotation HMMs", lambda: model.predict(rotation_sequences(feats, preset)), 5))
+    for label, fn, repeat in parts:
+        t = cpu_time(fn, repeat)
+        rows.append((f"1 object: {label}", f"{1e3 * t:.2f} ms", f"{1e3 * t_base:.3f} ms",
+                     f"{t / t_base:.1f}x"))
 
-    body = TrackedBody("cup", tr, (t >= 1.0) & (t <= 11.0))
+    body, tr = one_action_body()
 
     def one_action():
-        segs = segment_by_grasp_flag(body, preset.segmentation)
-        pipe.classify([extract_features(sg, preset, scene) for sg in segs])
+        pipe.classify(extract_features_batch(segment_by_grasp_flag(body, preset.segmentation), preset, scene))
 
     t_action = cpu_time(one_action, 200)
     t_action_base = cpu_time(lambda: (np.diff(tr.t), np.diff(tr.position, axis=0),
                                       np.diff(tr.orientation, axis=0)), 2000)
     seg = Segment("cup", tr, 50, 550, "grasped")
-    t_extract = cpu_time(lambda: extract_features(seg, preset, scene), 200)
+    t_extract = cpu_time(lambda: extract_features_batch([seg], preset, scene), 200)
+    t_extract_one = cpu_time(lambda: extract_features(seg, preset, scene), 200)
+    rows.append(("one 10 s action at 50 Hz (segment + extract + classify), CPU", f"{1e3 * t_action:.3f} ms",
+                 f"{1e3 * t_action_base:.4f} ms", f"{t_action / t_action_base:.0f}x"))
+    rows.append(("of which extraction (batch of one)", f"{1e3 * t_extract:.3f} ms", "", ""))
+    rows.append(("extraction by extract_features", f"{1e3 * t_extract_one:.3f} ms", "", ""))
 
     lines = ["| measurement | pipeline | baseline (numpy pass) | ratio |", "|---|---|---|---|"]
-    for label, sps, bps, ratio in rows:
-        lines.append(f"| {label} | {sps:,.0f} samples/s | {bps:,.0f} samples/s | {ratio:.1f}x |")
-    lines.append(f"| one 10 s action at 50 Hz (segment + extract + classify), CPU | {1e3 * t_action:.3f} ms | "
-                 f"{1e3 * t_action_base:.4f} ms | {t_action / t_action_base:.0f}x |")
-    lines.append(f"| of which extraction only | {1e3 * t_extract:.3f} ms | | |")
+    lines += [f"| {' | '.join(r)} |" for r in rows]
     out = "\n".join(lines)
     print(out)
     print(f"goal: one action < 1 ms CPU: {'met' if t_action < 1e-3 else 'MISSED'}; "
-          f"pipeline within 30x of the numpy pass: "
-          f"{'met' if max(r[3] for r in rows) <= 30 else 'MISSED'}")
+          f"pipeline within {RATIO_GOAL:.0f}x of the numpy pass: {'met' if worst <= RATIO_GOAL else 'MISSED'}")
     if args.markdown:
         with open(args.markdown, "w", encoding="utf-8") as fh:
             fh.write(out + "\n")

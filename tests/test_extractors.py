@@ -5,10 +5,28 @@ import pytest
 
 from knowledge.acceleration_classes.batch import AccelerationClasses
 from knowledge.errors import NotFittedError
-from knowledge.features.acceleration import AccelerationParams, max_acceleration
-from knowledge.features.path_shape import PathParams, classify_path, window_starts
-from knowledge.features.pickup import PickupParams, pickup_speed
-from knowledge.features.support import SupportParams, classify_support, find_support, noise_sigma
+from knowledge.features import ragged
+from knowledge.features.acceleration import (
+    AccelerationParams,
+    max_acceleration,
+    max_acceleration_batch,
+)
+from knowledge.features.path_shape import (
+    PathParams,
+    classify_path,
+    classify_path_batch,
+    window_starts,
+)
+from knowledge.features.pickup import PickupParams, pickup_speed, pickup_speed_batch
+from knowledge.features.ragged import RaggedTrajectories, offsets_of, sample_periods
+from knowledge.features.support import (
+    SupportParams,
+    classify_support,
+    find_support,
+    noise_sigma,
+    support_test,
+    support_test_batch,
+)
 from knowledge.records.scene import Surface
 from knowledge.records.segment import Segment
 from tests.conftest import make_trajectory, min_jerk
@@ -160,3 +178,99 @@ def test_pickup_phase_can_start_at_motion_onset_not_at_the_grasp():
     assert pickup_speed(tr, at_grasp) < 0.05  # the first second is the still hand
     assert pickup_speed(tr, at_onset) == pytest.approx(pickup_speed(late_cut, at_onset), abs=0.01)
     assert pickup_speed(tr, at_onset) > 0.15
+
+
+# ---------------------------------------------------------------------------
+# Batched kernels (issue 7): each equals its per-action function on every action.
+
+def _batch_of(trajs):
+    batch = RaggedTrajectories(np.concatenate([tr.t for tr in trajs]),
+                               np.concatenate([tr.position for tr in trajs]),
+                               np.concatenate([tr.orientation for tr in trajs]),
+                               offsets_of(np.array([len(tr) for tr in trajs])))
+    return batch, sample_periods(batch)
+
+
+def _motions(rng, lengths=(5, 6, 9, 17, 60, 250, 400, 31), rate=RATE):
+    trajs = []
+    for k, n in enumerate(lengths):
+        t = np.arange(n) / rate
+        x = (0.2 + 0.1 * k) * min_jerk(t / max(t[-1], 1e-9))
+        lift = (0.03 if k % 2 else 0.001) * np.sin(np.pi * t / max(t[-1], 1e-9))
+        wiggle = (0.08 if k % 3 == 0 else 0.0) * np.sin(6 * t)
+        p = np.c_[x, wiggle, 0.8 + lift] + rng.normal(0, 0.0004, (n, 3))
+        trajs.append(make_trajectory(p, rate, t0=20.0 * k))
+    return trajs
+
+
+@pytest.mark.parametrize("params", [AccelerationParams(), AccelerationParams(window_s=0.008, smoothing_s=0.0),
+                                    AccelerationParams(window_s=0.3, smoothing_s=0.1)])
+def test_batched_max_acceleration_equals_per_action(rng, params):
+    trajs = _motions(rng)
+    batch, periods = _batch_of(trajs)
+    got = max_acceleration_batch(batch, params, periods)
+    np.testing.assert_allclose(got, [max_acceleration(tr, params) for tr in trajs], rtol=1e-12)
+
+
+@pytest.mark.parametrize("params", [PickupParams(window=1.0, unit="s", smoothing_s=0.3, onset_m=0.01),
+                                    PickupParams(window=50, unit="samples", smoothing_s=0.0),
+                                    PickupParams(window=0.5, unit="s", smoothing_s=0.0, onset_m=0.05)])
+def test_batched_pickup_speed_equals_per_action(rng, params):
+    trajs = _motions(rng)
+    batch, periods = _batch_of(trajs)
+    smoothed = None
+    if params.smoothing_s > 0:
+        w = np.rint(params.smoothing_s / periods).astype(int)
+        smoothed = ragged.moving_average_columns(batch.position_columns, batch.offsets, w)
+    want = [pickup_speed(tr, params, None if smoothed is None else
+                         smoothed[:, batch.offsets[k]:batch.offsets[k + 1]].T)
+            for k, tr in enumerate(trajs)]
+    np.testing.assert_allclose(pickup_speed_batch(batch, params, smoothed), want, rtol=1e-12)
+    if params.smoothing_s > 0:
+        with pytest.raises(ValueError):
+            pickup_speed_batch(batch, params)
+
+
+@pytest.mark.parametrize("params", [SupportParams(), SupportParams(smoothing_s=0.0, noise_factor=0.0, quantile=1.0)])
+def test_batched_support_test_equals_per_action(rng, params):
+    trajs = _motions(rng)
+    batch, periods = _batch_of(trajs)
+    rests = [tr.position[:max(1, len(tr) // 5)] + [0, 0, 0.0005] for tr in trajs]
+    starts = np.array([np.median(r, axis=0) for r in rests])
+    starts[2] += [5.0, 0, 0]  # off the table: supported by no surface
+    table = Surface("table", center=np.array([0.3, 0.0, 0.75]), normal=np.array([0, 0, 1.0]), size=(1.2, 0.4))
+    smoothed = None
+    if params.smoothing_s > 0:
+        w = np.rint(params.smoothing_s / periods).astype(int)
+        smoothed = ragged.moving_average_columns(batch.position_columns, batch.offsets, w)
+    for surfaces in ((), (table,)):
+        got = support_test_batch(batch.position_columns, batch.offsets, starts,
+                                 np.ascontiguousarray(np.concatenate(rests).T),
+                                 offsets_of(np.array([len(r) for r in rests])), params,
+                                 surfaces=surfaces, smoothed_position=smoothed)
+        for k, tr in enumerate(trajs):
+            sm = None if smoothed is None else smoothed[:, batch.offsets[k]:batch.offsets[k + 1]].T
+            want = support_test(tr.position, starts[k], rests[k], params, surfaces=surfaces,
+                                smoothed_position=sm)
+            assert (got[k].mode, got[k].surface) == (want.mode, want.surface)
+            np.testing.assert_allclose([got[k].max_deviation_m, got[k].tested_deviation_m, got[k].tolerance_m],
+                                       [want.max_deviation_m, want.tested_deviation_m, want.tolerance_m],
+                                       rtol=1e-9, atol=1e-15)
+        assert {r.mode for r in got} == {"push", "lift"}
+
+
+@pytest.mark.parametrize("params", [PathParams(), PathParams(method="reversals", smoothing_s=0.3)])
+def test_batched_path_classes_equal_per_action(rng, params):
+    t = np.arange(400) / RATE
+    scribble = 0.1 * np.c_[np.sin(3.0 * t), np.sin(4.1 * t), np.sin(5.3 * t)] + [0.0, 0.0, 0.9]
+    trajs = _motions(rng) + [make_trajectory(scribble + rng.normal(0, 0.0004, (400, 3)), RATE, t0=500.0)]
+    batch, _ = _batch_of(trajs)
+    got = classify_path_batch(batch.t, batch.position_columns, batch.offsets, params)
+    for k, tr in enumerate(trajs):
+        want = classify_path(tr, params.__class__(**{**params.__dict__, "smoothing_s": 0.0}))
+        assert got[k].path == want.path
+        np.testing.assert_array_equal(got[k].arbitrary_windows, want.arbitrary_windows)
+        np.testing.assert_allclose(got[k].components, want.components, rtol=1e-9, atol=1e-13)
+        np.testing.assert_allclose(got[k].extents, want.extents, rtol=1e-9, atol=1e-13)
+        assert got[k].reversal_ratio == pytest.approx(want.reversal_ratio, rel=1e-9)
+    assert {r.path for r in got} == {"constrained", "arbitrary"}

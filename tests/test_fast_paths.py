@@ -7,10 +7,34 @@ import math
 import numpy as np
 import pytest
 
+from integration.demonstrations import (
+    continuous_log,
+    continuous_log_scene,
+    tracking_protocol,
+    vision_protocol,
+)
+from integration.experiment import demonstration_segment, protocol_scene
 from knowledge.features.orientation import gravity_tilt_features
-from knowledge.features.support import rest_bounds
+from knowledge.features.path_shape import PathResult
+from knowledge.features.ragged import (
+    RaggedTrajectories,
+    Ranges,
+    frozen_instance,
+    offsets_of,
+    range_median,
+    range_order_statistics,
+    range_quantile_nearest,
+    range_reduce,
+    sample_periods,
+)
+from knowledge.features.support import SupportResult, rest_bounds
+from knowledge.pipeline.analysis import classify_actions
+from knowledge.pipeline.extraction import MIN_BATCH, extract_features, extract_features_batch
+from knowledge.pipeline.presets import get_preset
+from knowledge.records.scene import ObjectSpec, Scene, Surface
+from knowledge.records.segment import Segment
 from knowledge.rotation.classifier import RotationClassifier
-from knowledge.segmentation import SegmentationParams
+from knowledge.segmentation import SegmentationParams, segment_recording
 from knowledge.segmentation.smoothing import Smoothed, run_excursions
 from knowledge.statistics import median, quantile_nearest
 from knowledge.trajectories import quaternion as quat
@@ -137,3 +161,181 @@ def test_tilt_features_of_an_upright_action_are_zero(wobble_deg, upright):
     traj = Trajectory(t, np.zeros((300, 3)), q)
     f = gravity_tilt_features(traj, deadband_rad=math.radians(15.0), smoothing_samples=10)
     assert (f == 0).all() == upright
+
+
+# ---------------------------------------------------------------------------
+# Batched extraction (issue 7): extract_features_batch equals extract_features.
+
+PRESETS = ("default", "paper-tracking", "paper-vision")
+
+
+def assert_features_equal(batched, single, rtol=1e-9):
+    """Every field of two ActionFeatures: decisions and samples exactly, measurements to ``rtol``."""
+    assert batched.segment is single.segment
+    for name in ("t", "position", "orientation"):
+        np.testing.assert_array_equal(getattr(batched.trajectory, name), getattr(single.trajectory, name))
+    assert batched.trajectory.name == single.trajectory.name
+    assert (batched.class_name, batched.grasp) == (single.class_name, single.grasp)
+    assert batched.max_acceleration == pytest.approx(single.max_acceleration, rel=rtol, abs=1e-12)
+    assert batched.pickup_speed == pytest.approx(single.pickup_speed, rel=rtol, abs=1e-12)
+    a, b = batched.support, single.support
+    assert (a.mode, a.surface) == (b.mode, b.surface)
+    for field in ("max_deviation_m", "tested_deviation_m", "tolerance_m"):
+        assert getattr(a, field) == pytest.approx(getattr(b, field), rel=rtol, abs=1e-12), field
+    a, b = batched.path, single.path
+    assert a.path == b.path
+    np.testing.assert_array_equal(a.arbitrary_windows, b.arbitrary_windows)
+    np.testing.assert_allclose(a.components, b.components, rtol=rtol, atol=1e-12)
+    np.testing.assert_allclose(a.extents, b.extents, rtol=rtol, atol=1e-12)
+    assert a.reversal_ratio == pytest.approx(b.reversal_ratio, rel=rtol)
+    assert batched.orientation_features.shape == single.orientation_features.shape
+    np.testing.assert_allclose(batched.orientation_features, single.orientation_features,
+                               rtol=rtol, atol=1e-12)
+    # Upright windows are exactly 0 on both paths (the codebook has a symbol for them).
+    np.testing.assert_array_equal(batched.orientation_features == 0, single.orientation_features == 0)
+    np.testing.assert_allclose(batched.start_position, single.start_position, rtol=rtol, atol=1e-12)
+    np.testing.assert_allclose(batched.end_position, single.end_position, rtol=rtol, atol=1e-12)
+
+
+def _generated_batches():
+    """(label, segments, scene) of generated recordings: dense, interleaved, 30 Hz vision, protocols."""
+    out = []
+    for label, kw in (("1 object", dict(seed=1, n_objects=1, duration_s=120.0)),
+                      ("5 objects", dict(seed=2, n_objects=5, duration_s=90.0)),
+                      ("vision 30 Hz", dict(seed=3, n_objects=3, duration_s=90.0, rate_hz=30.0,
+                                            sensor="vision"))):
+        rec, _ = continuous_log(**kw)
+        scene = continuous_log_scene(kw["n_objects"])
+        out.append((label, rec, scene))
+    batches = []
+    for label, rec, scene in out:
+        batches.append((label, lambda preset, rec=rec, scene=scene: segment_recording(
+            rec, scene, preset.segmentation), scene))
+    for label, proto in (("tracking protocol", tracking_protocol(seed=0)),
+                         ("vision protocol", vision_protocol(seed=0))):
+        segs = [demonstration_segment(d) for d in proto.demonstrations]
+        batches.append((label, lambda preset, segs=segs: segs, protocol_scene(proto)))
+    return batches
+
+
+@pytest.fixture(scope="module")
+def generated_batches():
+    return _generated_batches()
+
+
+@pytest.mark.parametrize("preset_name", PRESETS)
+def test_batched_extraction_equals_per_action_on_generated_recordings(generated_batches, preset_name):
+    preset = get_preset(preset_name)
+    model = RotationClassifier.load_packaged(preset.rotation_model)
+    for label, segments_of, scene in generated_batches:
+        segments = segments_of(preset)
+        assert len(segments) >= 8, label
+        batched = extract_features_batch(segments, preset, scene)
+        single = [extract_features(s, preset, scene) for s in segments]
+        assert len(batched) == len(single)
+        for a, b in zip(batched, single, strict=True):
+            assert_features_equal(a, b)
+        # The decisions that need a trained model are the same too.
+        decided = [(r.object, r.mode, r.path, r.rotation, r.grasp, r.class_name)
+                   for r in classify_actions(batched, preset, model)]
+        assert decided == [(r.object, r.mode, r.path, r.rotation, r.grasp, r.class_name)
+                           for r in classify_actions(single, preset, model)], label
+
+
+def test_batched_extraction_of_mixed_odd_and_short_segments():
+    """Any order, several bodies and rates, duplicates, overlaps, segments at a body's ends, short ones."""
+    rng = np.random.default_rng(7)
+
+    def body(n, rate, name):
+        t = np.arange(n) / rate
+        t[n // 2:] += 0.55  # a dropout longer than an orientation window
+        p = np.c_[0.3 * np.sin(t / 3), 0.2 * np.cos(t / 2), 0.8 + 0.05 * np.sin(t)] + rng.normal(0, 5e-4, (n, 3))
+        p[10:14] = p[10]  # repeated samples
+        angle = 0.6 * np.sin(t / 4) ** 2
+        q = quat.from_axis_angle(np.tile([1.0, 0.2, 0.0], (n, 1)), angle)
+        q[10:14] = q[10]
+        q[40:80] *= -1  # the same rotations with the other sign
+        return Trajectory(t, p, q, name=name)
+
+    a, b = body(900, 50.0, "cup"), body(500, 30.0, "milk")
+    segs = [Segment("cup", a, 100, 400, "grasped", grasp="handle"), Segment("milk", b, 0, 200),
+            Segment("cup", a, 350, 900), Segment("milk", b, 250, 254), Segment("cup", a, 5, 16),
+            Segment("milk", b, 210, 500), Segment("cup", a, 100, 400), Segment("cup", a, 600, 603)]
+    table = Surface("table", center=np.array([0.0, 0.0, 0.75]), normal=np.array([0, 0, 1.0]),
+                    size=(2.0, 2.0))
+    scenes = (Scene(), Scene(name="lab", surfaces=(table,), objects={"cup": ObjectSpec("cup", "side")}))
+    assert len(segs) >= MIN_BATCH
+    for preset_name in PRESETS:
+        preset = get_preset(preset_name)
+        for scene in scenes:
+            for order in (range(len(segs)), rng.permutation(len(segs))):
+                batch = [segs[i] for i in order]
+                for x, y in zip(extract_features_batch(batch, preset, scene),
+                                (extract_features(s, preset, scene) for s in batch), strict=True):
+                    assert_features_equal(x, y)
+    assert extract_features_batch([], get_preset("default")) == []
+
+
+# ---------------------------------------------------------------------------
+# Segment-wise primitives (knowledge.features.ragged) against per-range numpy.
+
+def _ranges(rng):
+    n_values = 3000
+    starts = np.r_[rng.integers(0, n_values - 1, 40), 0, n_values - 1, 100, 2500]
+    lengths = np.r_[rng.integers(1, 60, 20), rng.integers(60, 400, 20), n_values, 1, 700, 500]
+    stops = np.minimum(starts + lengths, n_values)
+    return Ranges(starts, stops), n_values
+
+
+def test_range_reductions_and_order_statistics_equal_numpy_per_range():
+    rng = np.random.default_rng(5)
+    ranges, n_values = _ranges(rng)  # overlapping, unordered, touching the end
+    x = rng.normal(size=(3, n_values))
+    x[:, 200:260] = 1.25  # ties
+    spans = list(zip(ranges.starts.tolist(), ranges.stops.tolist(), strict=True))
+    for ufunc in (np.maximum, np.minimum, np.add):
+        got = range_reduce(ufunc, x, ranges)
+        want = np.array([ufunc.reduce(x[:, a:b], axis=1) for a, b in spans]).T
+        if ufunc is np.add:
+            np.testing.assert_allclose(got, want, rtol=1e-12)
+        else:
+            np.testing.assert_array_equal(got, want)
+    np.testing.assert_array_equal(range_median(x, ranges),
+                                  np.array([median(x[:, a:b], axis=1) for a, b in spans]).T)
+    np.testing.assert_array_equal(range_median(x[0], ranges), [median(x[0, a:b]) for a, b in spans])
+    for q in (0.0, 0.3, 0.9, 1.0):
+        np.testing.assert_array_equal(range_quantile_nearest(x[1], ranges, q),
+                                      [quantile_nearest(x[1, a:b], q) for a, b in spans])
+    low = np.array([rng.integers(0, b - a) for a, b in spans])
+    high = np.minimum(low + 1, ranges.lengths - 1)
+    at_low, at_high = range_order_statistics(x[2], ranges, low, high)
+    for k, (a, b) in enumerate(spans):
+        s = np.sort(x[2, a:b])
+        assert (at_low[k], at_high[k]) == (s[low[k]], s[high[k]])
+
+
+@pytest.mark.parametrize("jitter_s", [0.0, 1e-4])
+def test_sample_periods_are_the_trajectories_median_steps(jitter_s):
+    rng = np.random.default_rng(6)
+    lengths = np.array([1, 2, 3, 4, 50, 51, 300, 7])
+    t = np.concatenate([100.0 * k + np.arange(n) / 50.0 for k, n in enumerate(lengths)])
+    t[60:] += 0.1  # a dropout inside one action
+    t += rng.uniform(0, jitter_s, len(t))
+    offsets = offsets_of(lengths)
+    for k in range(len(lengths)):
+        t[offsets[k]:offsets[k + 1]].sort()
+    batch = RaggedTrajectories(t, np.zeros((len(t), 3)), np.tile([0, 0, 0, 1.0], (len(t), 1)), offsets)
+    want = [Trajectory.trusted(t[a:b], np.zeros((b - a, 3)), np.zeros((b - a, 4))).sample_period
+            for a, b in zip(offsets[:-1], offsets[1:], strict=True)]
+    np.testing.assert_array_equal(sample_periods(batch), want)
+
+
+def test_frozen_instance_equals_the_constructed_dataclass():
+    a = frozen_instance(SupportResult, mode="push", max_deviation_m=0.01, tested_deviation_m=0.004,
+                        tolerance_m=0.005, surface=None)
+    assert a == SupportResult("push", 0.01, 0.004, 0.005, None) and repr(a).startswith("SupportResult(")
+    with pytest.raises(AttributeError):
+        a.mode = "lift"
+    p = frozen_instance(PathResult, path="arbitrary", components=np.ones((1, 3)),
+                        arbitrary_windows=np.array([True]), reversal_ratio=2.0, extents=np.zeros(3))
+    assert p.path == "arbitrary" and p.reversal_ratio == 2.0

@@ -12,8 +12,12 @@ from knowledge.features.orientation import (
     PerObjectAngleScale,
     axis_angle_features,
     gravity_tilt_features,
+    gravity_tilt_features_batch,
     window_bounds,
+    window_bounds_batch,
+    window_counts_batch,
 )
+from knowledge.features.ragged import RaggedTrajectories, offsets_of
 from knowledge.trajectories import quaternion as quat
 from knowledge.trajectories.trajectory import Trajectory
 
@@ -217,3 +221,63 @@ def test_per_object_scale_round_trips_through_a_dict():
     bad["overall_scale"] = -1
     with pytest.raises(ConfigurationError, match="overall_scale"):
         PerObjectAngleScale.from_dict(bad)
+
+
+# ------------------------------------------------- batched features (issue 7)
+def _actions(rng, lengths, rate_hz=RATE_HZ, gap_at=None):
+    """Tilting trajectories (some upright), optional dropouts, and their concatenation."""
+    trajs = []
+    for k, n in enumerate(lengths):
+        t = 5.0 * k + np.arange(n) / rate_hz
+        if gap_at is not None and n > gap_at:
+            t[gap_at:] += 0.9  # longer than a window: some windows hold no sample
+        tilt = np.radians(40.0 if k % 3 else 4.0) * np.sin(np.linspace(0, np.pi, n)) ** 2
+        axis = np.c_[np.cos(t), np.sin(t), 0.2 * np.ones(n)]
+        q = quat.from_axis_angle(axis, tilt + rng.normal(0, 0.01, n))
+        trajs.append(Trajectory(t, np.zeros((n, 3)), q, min_samples=1))
+    batch = RaggedTrajectories(np.concatenate([tr.t for tr in trajs]), np.zeros((sum(lengths), 3)),
+                               np.concatenate([tr.orientation for tr in trajs]),
+                               offsets_of(np.array(lengths)))
+    return trajs, batch
+
+
+@pytest.mark.parametrize("gap_at", [None, 30])
+def test_batched_windows_equal_the_per_action_windows(gap_at):
+    rng = np.random.default_rng(0)
+    lengths = [1, 2, 20, 21, 22, 31, 50, 120, 333]
+    trajs, batch = _actions(rng, lengths, gap_at=gap_at)
+    offsets, windows = window_bounds_batch(batch.t, batch.offsets, 0.4, 0.2)
+    np.testing.assert_array_equal(np.diff(offsets), window_counts_batch(batch.t, batch.offsets, 0.4, 0.2))
+    for k, tr in enumerate(trajs):
+        starts, stops = window_bounds(tr.t, 0.4, 0.2)
+        w = slice(offsets[k], offsets[k + 1])
+        np.testing.assert_array_equal(windows.starts[w] - batch.offsets[k], starts)
+        np.testing.assert_array_equal(windows.stops[w] - batch.offsets[k], stops)
+    # With the dropout, some actions have windows without samples, left out on both paths.
+    full = [int(np.floor((tr.duration - 0.4) / 0.2 + 1e-9)) + 1 if tr.duration > 0.4 + 1e-6 else 1
+            for tr in trajs]
+    assert (np.diff(offsets) < full).any() == (gap_at is not None)
+
+
+@pytest.mark.parametrize(("deadband_deg", "smoothing", "with_rest"), [
+    (15.0, 10, True), (0.0, 10, True), (15.0, 10, False), (15.0, 1, True), (0.0, 3, False)])
+def test_batched_tilt_features_equal_the_per_action_features(deadband_deg, smoothing, with_rest):
+    rng = np.random.default_rng(1)
+    lengths = [3, 12, 40, 200, 333, 90, 61]
+    trajs, batch = _actions(rng, lengths, gap_at=50)
+    rests = [quat.from_axis_angle(np.tile([1.0, 0, 0], (r, 1)), rng.normal(0, 0.02, r))
+             for r in (1, 5, 0, 25, 2, 0, 8)] if with_rest else [np.zeros((0, 4))] * len(lengths)
+    refs = (np.concatenate(rests), offsets_of(np.array([len(r) for r in rests])))
+    gravity = (0.1, 0.0, -9.81)
+    feats, offsets = gravity_tilt_features_batch(
+        batch, gravity, 0.4, 0.2, refs, math.radians(deadband_deg), np.full(len(lengths), smoothing))
+    tilted = 0
+    for k, tr in enumerate(trajs):
+        want = gravity_tilt_features(tr, gravity, 0.4, 0.2, rests[k] if len(rests[k]) else None,
+                                     math.radians(deadband_deg), smoothing)
+        got = feats[offsets[k]:offsets[k + 1]]
+        assert got.shape == want.shape
+        np.testing.assert_allclose(got, want, rtol=1e-9, atol=1e-12)
+        np.testing.assert_array_equal(got == 0, want == 0)
+        tilted += bool(want.any())
+    assert 0 < tilted < len(trajs) or deadband_deg == 0

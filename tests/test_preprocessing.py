@@ -7,7 +7,11 @@ from knowledge.features.preprocessing import (
     drop_repeated_samples,
     moving_average,
     preprocess,
+    preprocess_batch,
 )
+from knowledge.features.ragged import RaggedTrajectories, moving_average_columns, offsets_of
+from knowledge.trajectories import quaternion as quat
+from knowledge.trajectories.trajectory import Trajectory
 from tests.conftest import make_trajectory
 
 
@@ -51,3 +55,64 @@ def test_smoothing_reduces_noise(rng):
     p = rng.normal(0, 0.001, (500, 3))
     tr = preprocess(make_trajectory(p), PreprocessingParams(smoothing_window=0.5))
     assert tr.position.std() < 0.25 * p.std()
+
+
+# ---------------------------------------------------------------------------
+# Batched preprocessing (knowledge.features.ragged): bit for bit the per-trajectory results.
+
+def _ragged_trajectories(rng, lengths, rate_hz=50.0):
+    """Trajectories of the given lengths with repeated samples and sign flips, and their concatenation."""
+    trajs = []
+    for k, n in enumerate(lengths):
+        t = 10.0 * k + np.arange(n) / rate_hz
+        p = np.cumsum(rng.normal(0, 0.003, (n, 3)), axis=0) + [0.1 * k, 0.0, 0.8]
+        q = quat.from_axis_angle(rng.normal(size=(n, 3)) * 0.1 + [0, 0, 1], np.linspace(0, 1.5, n))
+        if n > 6:
+            p[2:5] = p[2]  # a tracker repeating its frame
+            q[2:5] = q[2]
+            p[n // 2] = p[n // 2 - 1] + 2e-6  # a tiny move with the same orientation
+            q[n // 2] = q[n // 2 - 1]
+            q[n // 3:] *= -1
+        trajs.append(Trajectory(t, p, q, name=f"obj{k}", min_samples=1))
+    batch = RaggedTrajectories(np.concatenate([tr.t for tr in trajs]),
+                               np.concatenate([tr.position for tr in trajs]),
+                               np.concatenate([tr.orientation for tr in trajs]),
+                               offsets_of(np.array(lengths)))
+    return trajs, batch
+
+
+@pytest.mark.parametrize("params", [
+    PreprocessingParams(),
+    PreprocessingParams(drop_repeated=False),
+    PreprocessingParams(min_step_m=1e-5),
+    PreprocessingParams(smoothing_window=1.4, smoothing_unit="s"),  # paper-tracking
+    PreprocessingParams(min_step_m=1e-5, smoothing_window=140, smoothing_unit="samples",
+                        trim_samples=20),  # paper-vision
+    PreprocessingParams(smoothing_window=5, smoothing_unit="samples", trim_samples=3),
+])
+def test_batched_preprocessing_is_bit_for_bit_the_per_trajectory_one(rng, params):
+    lengths = [1, 2, 3, 4, 7, 40, 150, 400, 3, 260]
+    trajs, batch = _ragged_trajectories(rng, lengths)
+    out = preprocess_batch(batch, params)
+    assert len(out) == len(trajs)
+    for k, tr in enumerate(trajs):
+        want = preprocess(tr, params)
+        a, b = out.offsets[k], out.offsets[k + 1]
+        np.testing.assert_array_equal(out.t[a:b], want.t)
+        np.testing.assert_array_equal(out.position[a:b], want.position)
+        np.testing.assert_array_equal(out.orientation[a:b], want.orientation)
+    # The column copies the kernels read are the same samples.
+    np.testing.assert_array_equal(out.position_columns, out.position.T)
+    np.testing.assert_array_equal(out.orientation_columns, out.orientation.T)
+
+
+def test_batched_moving_average_is_bit_for_bit_per_range(rng):
+    lengths = np.array([1, 2, 3, 5, 9, 30, 31, 200, 701, 64, 2, 1500])
+    offsets = offsets_of(lengths)
+    x = rng.normal(size=(3, offsets[-1])) * 100.0 + 7.0
+    for windows in (np.full(len(lengths), 15), rng.integers(0, 90, len(lengths)), lengths + 3,
+                    np.ones(len(lengths), dtype=int)):
+        out = moving_average_columns(x, offsets, windows)
+        for k in range(len(lengths)):
+            a, b = offsets[k], offsets[k + 1]
+            np.testing.assert_array_equal(out[:, a:b].T, moving_average(x[:, a:b].T, int(windows[k])))

@@ -12,4 +12,8 @@ parameters as a frozen dataclass:
 * :mod:`~knowledge.features.pickup` -- the speed of the pick-up phase (m/s).
 
 :func:`knowledge.pipeline.extraction.extract_features` runs them all on a segment.
+Each module also has a ``*_batch`` version that measures many actions at once,
+their samples stored end to end (:mod:`~knowledge.features.ragged`: segment-wise
+reductions, order statistics and moving averages); it gives the per-action
+results, which :func:`knowledge.pipeline.extraction.extract_features_batch` uses.
 """

@@ -17,7 +17,9 @@ from dataclasses import dataclass
 import numpy as np
 
 from knowledge.errors import ConfigurationError
+from knowledge.features import ragged
 from knowledge.features.preprocessing import moving_average
+from knowledge.features.ragged import RaggedTrajectories, Ranges, range_reduce
 from knowledge.trajectories.trajectory import Trajectory
 
 
@@ -98,3 +100,67 @@ def max_acceleration(trajectory: Trajectory, params: AccelerationParams,
     """Maximal acceleration magnitude during an action, m/s^2 (0 for < 3 samples)."""
     a = acceleration_magnitudes(trajectory, params, smoothed_position)
     return float(a.max()) if a.size else 0.0
+
+
+def max_acceleration_batch(samples: RaggedTrajectories, params: AccelerationParams,
+                           sample_periods: np.ndarray,
+                           smoothed_position: np.ndarray | None = None) -> np.ndarray:
+    """:func:`max_acceleration` of every action, m/s^2, shape (n,).
+
+    Parameters
+    ----------
+    samples : RaggedTrajectories
+        n actions (preprocessed), N samples.
+    params : AccelerationParams
+    sample_periods : ndarray, shape (n,)
+        Each action's :attr:`Trajectory.sample_period`, seconds.
+    smoothed_position : ndarray, shape (3, N), optional
+        The positions as columns, smoothed over each action's
+        ``round(smoothing_s / period)`` samples
+        (:func:`knowledge.features.ragged.moving_average_columns`); computed
+        when not given.
+
+    Returns
+    -------
+    ndarray, shape (n,)
+        The per-action values: the same second differences of the same
+        (smoothed) positions, their squared magnitudes summed in another order
+        (a few units of rounding).
+    """
+    n = samples.lengths
+    out = np.zeros(len(n))
+    ok = n >= 3
+    if not ok.any():
+        return out
+    offsets, t = samples.offsets, samples.t
+    dt = np.where(ok, sample_periods, 1.0)
+    p = samples.position_columns
+    edge = np.zeros(len(n), dtype=np.intp)
+    if params.smoothing_s > 0:
+        w = np.rint(params.smoothing_s / dt).astype(np.intp)
+        if (w[ok] > 1).any():
+            p = (ragged.moving_average_columns(p, offsets, w) if smoothed_position is None
+                 else smoothed_position)
+        edge = np.where(w > 1, w // 2, 0)
+    k = np.maximum(1, np.rint(params.window_s / dt).astype(np.intp))
+    k = np.where(n <= 2 * k, np.maximum(1, (n - 1) // 2), k)
+    for step in np.unique(k[ok]).tolist():
+        mine = np.flatnonzero(ok & (k == step))
+        # Velocities over `step` samples; the two of a second difference are `step` apart.
+        # Differences across two actions are meaningless (and may divide by 0): never read.
+        v = p[:, step:] - p[:, :-step]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            v /= t[step:] - t[:-step]
+            a = v[:, step:] - v[:, :-step]
+            a /= 0.5 * (t[2 * step:] - t[:-2 * step])
+            a *= a
+        mag = a[0]
+        mag += a[1]
+        mag += a[2]
+        m = n[mine] - 2 * step
+        e = edge[mine]
+        e = np.where((e > 0) & (m > 2 * e + 1), e, 0)
+        first = offsets[mine]
+        # sqrt is monotonic: the root of the largest square is the largest magnitude.
+        out[mine] = np.sqrt(range_reduce(np.maximum, mag, Ranges(first + e, first + m - e)))
+    return out

@@ -29,7 +29,9 @@ import numpy as np
 from sklearn.base import BaseEstimator
 
 from knowledge.errors import ConfigurationError, NotFittedError, TrajectoryError
+from knowledge.features import ragged
 from knowledge.features.preprocessing import moving_average
+from knowledge.features.ragged import Ranges, local_index, offsets_of, owners, range_reduce
 from knowledge.trajectories.quaternion import inverse_rotate
 from knowledge.trajectories.trajectory import Trajectory
 
@@ -178,6 +180,91 @@ def _check_trajectory_arg(trajectory) -> tuple[np.ndarray, np.ndarray]:
             f"and orientation {q.shape}"
         )
     return t, q
+
+
+def window_bounds_batch(t: np.ndarray, offsets: np.ndarray, window_s: float = WINDOW_S,
+                        step_s: float = STEP_S) -> tuple[np.ndarray, Ranges]:
+    """:func:`window_bounds` of every action, as rows of the concatenated samples.
+
+    Parameters
+    ----------
+    t : ndarray, shape (N,)
+        The actions' sample times end to end (action ``i`` is rows
+        ``offsets[i] .. offsets[i + 1] - 1``, at least one), seconds.
+    offsets : ndarray of int, shape (n + 1,)
+    window_s, step_s : float
+        Seconds.
+
+    Returns
+    -------
+    window_offsets : ndarray of int, shape (n + 1,)
+        Action ``i``'s windows are ``window_offsets[i] .. window_offsets[i + 1] - 1``.
+    windows : Ranges
+        Rows of each window (W windows in all); equal to the per-action windows
+        shifted by the action's offset.
+    """
+    window_s, step_s = _check_window(window_s, step_s)
+    first = offsets[:-1]
+    t0 = t[first]
+    count, long = _window_count(t, offsets, window_s, step_s)
+    window_offsets = offsets_of(count)
+    owner = owners(window_offsets)
+    begin = step_s * local_index(window_offsets)
+    begin += t0[owner]
+    # searchsorted within each action: complex numbers order by (real, imaginary),
+    # so (action, time) keys are sorted and each search stays in its action.
+    keys = owners(offsets) + 1j * t
+    starts = keys.searchsorted(owner + 1j * (begin - TIME_TOLERANCE_S), side="left")
+    begin += window_s
+    stops = keys.searchsorted(owner + 1j * (begin + TIME_TOLERANCE_S), side="right")
+    single = np.repeat(~long, count)
+    starts[single] = first[owner[single]]
+    stops[single] = offsets[1:][owner[single]]
+    keep = stops > starts
+    if not keep.all():
+        _log.debug("window_bounds_batch: %d of %d windows hold no sample", int((~keep).sum()), len(keep))
+        starts, stops = starts[keep], stops[keep]
+        window_offsets = offsets_of(range_reduce(np.add, keep.astype(np.intp),
+                                                 Ranges.of_offsets(window_offsets)))
+    return window_offsets, Ranges(starts, stops)
+
+
+def window_counts_batch(t: np.ndarray, offsets: np.ndarray, window_s: float = WINDOW_S,
+                        step_s: float = STEP_S) -> np.ndarray:
+    """How many windows :func:`window_bounds` gives each action, shape (n,).
+
+    Parameters as for :func:`window_bounds_batch`. A window holds a sample
+    whenever the action's samples are closer together than the window (with a
+    margin for the 1 us tolerance and rounding), so only actions with a larger
+    gap are searched.
+    """
+    window_s, step_s = _check_window(window_s, step_s)
+    count, _ = _window_count(t, offsets, window_s, step_s)
+    gaps = np.zeros(len(count))
+    pairs = Ranges(offsets[:-1], offsets[1:] - 1)
+    some = pairs.lengths > 0
+    if some.any():
+        gaps[some] = range_reduce(np.maximum, t[1:] - t[:-1], pairs.subset(some))
+    gappy = np.flatnonzero(gaps > window_s - 2 * TIME_TOLERANCE_S)
+    if gappy.size:
+        index, sub = ragged.select_index(offsets, gappy)
+        count[gappy] = np.diff(window_bounds_batch(t[index], sub, window_s, step_s)[0])
+    return count
+
+
+def _window_count(t: np.ndarray, offsets: np.ndarray, window_s: float,
+                  step_s: float) -> tuple[np.ndarray, np.ndarray]:
+    """Windows of every action before empty ones are left out (:func:`window_bounds`).
+
+    Returns the counts (n,) and whether each action is longer than one window
+    (else its one window is all its samples), bool (n,).
+    """
+    first, last = offsets[:-1], offsets[1:] - 1
+    duration = t[last] - t[first]
+    long = duration > window_s + TIME_TOLERANCE_S
+    count = np.ones(len(first), dtype=np.intp)
+    count[long] = np.floor((duration[long] - window_s) / step_s + 1e-9).astype(np.intp) + 1
+    return count, long
 
 
 def _bilinear_rotation_form(g: np.ndarray, h: np.ndarray) -> np.ndarray:
@@ -381,6 +468,135 @@ def gravity_tilt_features(
     out[:, 1] = high
     out[:, 2] = high - low
     out *= 1.0 / TILT_SCALE_RAD
+    return out
+
+
+def gravity_tilt_features_batch(
+    samples: ragged.RaggedTrajectories,
+    gravity: Sequence[float] = (0.0, 0.0, -1.0),
+    window_s: float = WINDOW_S,
+    step_s: float = STEP_S,
+    references: tuple[np.ndarray, np.ndarray] | None = None,
+    deadband_rad: float = 0.0,
+    smoothing_samples: np.ndarray | int = 1,
+) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`gravity_tilt_features` of every action of ``samples``.
+
+    Parameters
+    ----------
+    samples : RaggedTrajectories
+        n actions, N samples.
+    gravity, window_s, step_s, deadband_rad
+        As for :func:`gravity_tilt_features`.
+    references : (ndarray, ndarray), optional
+        ``(orientations, offsets)``: rest orientations (R, 4) of all actions end to
+        end, action ``i``'s rows ``offsets[i] .. offsets[i + 1] - 1`` (none: the
+        action's first sample, as ``reference=None``); default none for all.
+    smoothing_samples : int or ndarray of int, shape (n,)
+
+    Returns
+    -------
+    features : ndarray, shape (W, 3)
+        All actions' windows, in order; columns ``TILT_FEATURE_NAMES``.
+    window_offsets : ndarray of int, shape (n + 1,)
+        Action ``i``'s windows are rows ``window_offsets[i] .. window_offsets[i + 1] - 1``.
+
+    Notes
+    -----
+    Actions smoothed over more than one sample are computed together, and only
+    those that tilt beyond the deadband are smoothed at all; the others (and a
+    gravity the per-action function rejects) go through
+    :func:`gravity_tilt_features` one by one. Equal to the per-action features
+    to rounding (the quadratic forms are summed in another order).
+    """
+    n = len(samples)
+    smoothing = np.broadcast_to(np.asarray(smoothing_samples, dtype=np.intp), (n,))
+    g = np.asarray(gravity, dtype=float)
+    g_norm = math.sqrt(float(g @ g)) if g.shape == (3,) else 0.0
+    offsets, t = samples.offsets, samples.t
+    if references is None:
+        references = (np.zeros((0, 4)), np.zeros(n + 1, dtype=np.intp))
+    ref_q, ref_offsets = references
+    window_offsets = offsets_of(window_counts_batch(t, offsets, window_s, step_s))
+    out = np.zeros((window_offsets[-1], 3))
+    batched = smoothing > 1
+    if not (math.isfinite(g_norm) and g_norm > 1e-12):
+        batched = np.zeros(n, dtype=bool)
+    for i in np.flatnonzero(~batched).tolist():
+        a, b = offsets[i], offsets[i + 1]
+        r0, r1 = ref_offsets[i], ref_offsets[i + 1]
+        traj = Trajectory.trusted(t[a:b], samples.position[a:b], samples.orientation[a:b])
+        out[window_offsets[i]:window_offsets[i + 1]] = gravity_tilt_features(
+            traj, gravity, window_s, step_s, ref_q[r0:r1] if r1 > r0 else None,
+            deadband_rad, int(smoothing[i]))
+    if not batched.any():
+        return out, window_offsets
+    g = g / g_norm
+    g_ref = np.empty((n, 3))
+    mine = np.flatnonzero(np.diff(ref_offsets) > 0)
+    if mine.size:
+        rest = ref_q / np.sqrt(np.add.reduce(ref_q * ref_q, axis=1, keepdims=True))
+        sums = range_reduce(np.add, np.ascontiguousarray(inverse_rotate(rest, g).T),
+                            Ranges(ref_offsets[mine], ref_offsets[mine + 1])).T
+        sums /= np.diff(ref_offsets)[mine][:, None]
+        g_ref[mine] = sums / np.sqrt(np.add.reduce(sums * sums, axis=1))[:, None]
+    for i in np.flatnonzero(np.diff(ref_offsets) == 0).tolist():
+        g_ref[i] = _rotation_matrix(samples.orientation[offsets[i]]).T @ g
+    g_body = _body_gravity(samples.orientation_columns, g)
+    lengths = samples.lengths
+    flat = ~batched
+    if 0 < deadband_rad < 0.5 * math.pi:
+        # As gravity_tilt_features: no sample beyond the deadband (with a margin
+        # for rounding) means upright throughout, every feature 0.
+        cos = _dot_columns(g_body, g_ref, lengths)
+        flat |= range_reduce(np.minimum, cos, samples.ranges) >= math.cos(deadband_rad) + UPRIGHT_MARGIN
+    tilted = np.flatnonzero(~flat)
+    if not tilted.size:
+        return out, window_offsets
+    cols, sub = ragged.select_index(offsets, tilted)
+    sub_lengths = np.diff(sub)
+    g_body = ragged.moving_average_columns(g_body[:, cols], sub, smoothing[tilted])
+    cos = _dot_columns(g_body, g_ref[tilted], sub_lengths)
+    g_body *= g_body
+    cos /= np.sqrt(np.add.reduce(g_body, axis=0))  # |g_body|, as np.linalg.norm
+    tilt = np.arccos(cos.clip(-1.0, 1.0, out=cos), out=cos)
+    if deadband_rad > 0:
+        tilt -= deadband_rad
+        np.maximum(tilt, 0.0, out=tilt)
+    _, wins = window_bounds_batch(t[cols], sub, window_s, step_s)
+    which, _ = ragged.select_index(window_offsets, tilted)
+    high = range_reduce(np.maximum, tilt, wins)
+    feats = out[which]
+    feats[:, 0] = range_reduce(np.add, tilt, wins)
+    feats[:, 0] /= wins.lengths
+    feats[:, 1] = high
+    feats[:, 2] = high - range_reduce(np.minimum, tilt, wins)
+    feats *= 1.0 / TILT_SCALE_RAD
+    out[which] = feats
+    return out, window_offsets
+
+
+def _body_gravity(q: np.ndarray, g: np.ndarray) -> np.ndarray:
+    """Gravity in the body frame, ``R(q)^T g``, of quaternion columns (4, N): shape (3, N).
+
+    The three quadratic forms of :func:`_gravity_forms`, one matrix product and
+    four multiply-adds per row.
+    """
+    forms = _gravity_forms(tuple(g.tolist()))  # (4, 12): column 4k + i is row i of form k
+    a = (forms.T @ q).reshape(3, 4, -1)  # a[k, j] = sum_i F_k[i, j] q_i
+    a *= q
+    return np.add.reduce(a, axis=1)
+
+
+def _dot_columns(v: np.ndarray, per_range: np.ndarray, lengths: np.ndarray) -> np.ndarray:
+    """``v[:, r] @ per_range[i]`` for the samples r of range i: shape (M,).
+
+    ``v`` (3, M) holds the ranges' vectors as columns, end to end; ``per_range``
+    is (n, 3).
+    """
+    out = v[0] * np.repeat(per_range[:, 0], lengths)
+    out += v[1] * np.repeat(per_range[:, 1], lengths)
+    out += v[2] * np.repeat(per_range[:, 2], lengths)
     return out
 
 

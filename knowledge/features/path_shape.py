@@ -41,6 +41,7 @@ import numpy as np
 
 from knowledge.errors import ConfigurationError
 from knowledge.features.preprocessing import moving_average
+from knowledge.features.ragged import Ranges, frozen_instance, range_reduce
 from knowledge.trajectories.trajectory import Trajectory
 
 
@@ -191,11 +192,17 @@ def classify_path(trajectory: Trajectory, params: PathParams,
         if w > 1:
             p = moving_average(p, w)
     ratio, extents, whole = reversal_measures(p)
+    return _path_result(trajectory.t, p, params, ratio, extents, whole)
+
+
+def _path_result(t: np.ndarray, p: np.ndarray, params: PathParams, ratio: float,
+                 extents: np.ndarray, whole: np.ndarray) -> PathResult:
+    """:func:`classify_path` given the whole path's :func:`reversal_measures`."""
     if params.method == "reversals":
         arbitrary = bool(ratio >= params.reversal_ratio and extents[2] >= params.min_extent_m)
         return PathResult("arbitrary" if arbitrary else "constrained", whole[None, :],
                           np.array([arbitrary]), ratio, extents)
-    starts, stops = window_starts(trajectory.t, params.window_s, params.step_s)
+    starts, stops = window_starts(t, params.window_s, params.step_s)
     s = principal_magnitudes(p - p.mean(axis=0), starts, stops)
     norm = np.linalg.norm(s, axis=1)
     norm[norm == 0] = 1.0
@@ -251,3 +258,90 @@ def reversal_measures(position: np.ndarray) -> tuple[float, np.ndarray, np.ndarr
     ratio = tv / extents[0] if extents[0] > 0 else 1.0
     spreads = np.sqrt(np.maximum(eig[::-1], 0.0) / n)
     return ratio, extents, spreads
+
+
+#: The entries (row, column) of a symmetric 3x3 matrix on and above the diagonal.
+_UPPER = ((0, 0), (0, 1), (0, 2), (1, 1), (1, 2), (2, 2))
+
+
+def reversal_measures_batch(position: np.ndarray,
+                            offsets: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """:func:`reversal_measures` of every path stored end to end.
+
+    Parameters
+    ----------
+    position : ndarray, shape (3, N)
+        Positions as columns, metres; path ``i`` is samples
+        ``offsets[i] .. offsets[i + 1] - 1``, at least 3.
+    offsets : ndarray of int, shape (n + 1,)
+
+    Returns
+    -------
+    ratio : ndarray, shape (n,)
+    extents, spreads : ndarray, shape (n, 3)
+        Metres. Equal to the per-path values to rounding (each path's sums and
+        3x3 scatter matrix are added in another order).
+    """
+    n = np.diff(offsets)
+    ranges = Ranges.of_offsets(offsets)
+    mean = range_reduce(np.add, position, ranges)
+    mean /= n
+    c = position - np.repeat(mean, n, axis=1)
+    # The six distinct entries of each path's scatter matrix c @ c.T.
+    products = np.empty((6, c.shape[1]))
+    for k, (a, b) in enumerate(_UPPER):
+        np.multiply(c[a], c[b], out=products[k])
+    scatter = range_reduce(np.add, products, ranges)
+    mats = np.empty((len(n), 3, 3))
+    for k, (a, b) in enumerate(_UPPER):
+        mats[:, a, b] = mats[:, b, a] = scatter[k]
+    eig, vecs = np.linalg.eigh(mats)
+    axes = vecs[:, :, ::-1].transpose(0, 2, 1).copy()  # rows: principal axes, largest first
+    proj = np.empty_like(c)
+    bounds = offsets.tolist()
+    for k, (a, b) in enumerate(zip(bounds[:-1], bounds[1:], strict=True)):
+        np.matmul(axes[k], c[:, a:b], out=proj[:, a:b])
+    extents = range_reduce(np.maximum, proj, ranges)
+    extents -= range_reduce(np.minimum, proj, ranges)
+    extents = extents.T.copy()
+    first = proj[0]
+    d = first[1:] - first[:-1]
+    tv = range_reduce(np.add, np.abs(d, out=d), Ranges(offsets[:-1], offsets[1:] - 1))
+    ratio = np.ones(len(n))
+    moving = extents[:, 0] > 0
+    ratio[moving] = tv[moving] / extents[moving, 0]
+    spreads = np.sqrt(np.maximum(eig[:, ::-1], 0.0) / n[:, None])
+    return ratio, extents, spreads
+
+
+def classify_path_batch(t: np.ndarray, position: np.ndarray, offsets: np.ndarray,
+                        params: PathParams) -> list[PathResult]:
+    """:func:`classify_path` of every action.
+
+    Parameters
+    ----------
+    t : ndarray, shape (N,)
+        The actions' sample times end to end, seconds.
+    position : ndarray, shape (3, N)
+        Their positions as columns, already smoothed as ``params`` says, metres;
+        at least 3 per action.
+    offsets : ndarray of int, shape (n + 1,)
+    params : PathParams
+
+    Returns
+    -------
+    list of PathResult, length n
+        The ``reversals`` method is batched; the windowed PCA of the ``pca``
+        method runs action by action on the per-action code.
+    """
+    ratio, extents, spreads = reversal_measures_batch(position, offsets)
+    if params.method == "reversals":
+        arbitrary = (ratio >= params.reversal_ratio) & (extents[:, 2] >= params.min_extent_m)
+        return [frozen_instance(PathResult, path="arbitrary" if a else "constrained",
+                                components=spreads[k:k + 1], arbitrary_windows=arbitrary[k:k + 1],
+                                reversal_ratio=r, extents=extents[k])
+                for k, (a, r) in enumerate(zip(arbitrary.tolist(), ratio.tolist(), strict=True))]
+    bounds = offsets.tolist()
+    rows = position.T
+    return [_path_result(t[a:b], np.ascontiguousarray(rows[a:b]), params, r, extents[k], spreads[k])
+            for k, (a, b, r) in enumerate(zip(bounds[:-1], bounds[1:], ratio.tolist(), strict=True))]

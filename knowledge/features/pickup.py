@@ -12,6 +12,7 @@ import numpy as np
 
 from knowledge.errors import ConfigurationError
 from knowledge.features.preprocessing import moving_average
+from knowledge.features.ragged import RaggedTrajectories, Ranges, range_reduce
 from knowledge.trajectories.trajectory import Trajectory
 
 
@@ -110,3 +111,68 @@ def pickup_speed(trajectory: Trajectory, params: PickupParams,
     else:
         v = speeds(trajectory, params.smoothing_s)[: n - 1]
     return float(v.max()) if v.size else 0.0
+
+
+def pickup_speed_batch(samples: RaggedTrajectories, params: PickupParams,
+                       smoothed_position: np.ndarray | None = None) -> np.ndarray:
+    """:func:`pickup_speed` of every action, m/s, shape (n,).
+
+    Parameters
+    ----------
+    samples : RaggedTrajectories
+        n actions (preprocessed), N samples.
+    params : PickupParams
+    smoothed_position : ndarray, shape (3, N), optional
+        Positions as columns, smoothed over each action's
+        ``round(params.smoothing_s / period)`` samples; required when
+        ``params.smoothing_s > 0`` (the per-action function's own smoothing of a
+        shortened trajectory is not repeated here).
+
+    Returns
+    -------
+    ndarray, shape (n,)
+        The per-action values (the squared steps summed in another order: a few
+        units of rounding).
+    """
+    if params.smoothing_s > 0 and smoothed_position is None:
+        raise ValueError("pickup_speed_batch: smoothed_position is required when smoothing_s > 0")
+    offsets, t = samples.offsets, samples.t
+    first = offsets[:-1]
+    n = samples.lengths
+    p = samples.position_columns if smoothed_position is None else smoothed_position
+    onset = np.zeros(len(n), dtype=np.intp)
+    if params.onset_m > 0:
+        away = _squared_norm(p - np.repeat(p[:, first], n, axis=1))
+        moved = np.flatnonzero(away >= params.onset_m ** 2)
+        if moved.size:
+            where = moved[np.minimum(moved.searchsorted(first), len(moved) - 1)]
+            found = (where >= first) & (where < offsets[1:]) & (n > 2)
+            onset = np.where(found, np.maximum(0, where - first - 1), 0)
+    begin = first + onset
+    left = n - onset
+    if params.unit == "samples":
+        count = np.full(len(n), int(round(params.window)))
+    else:
+        # searchsorted(t[begin] + window, "right") within the action, counted from
+        # begin: every sample before begin is earlier than t[begin].
+        limit = np.repeat(t[begin] + params.window, n)
+        count = range_reduce(np.add, (t <= limit).astype(np.intp), samples.ranges) - onset
+    count = np.maximum(2, np.minimum(count, left))
+    out = np.zeros(len(n))
+    ok = left >= 2
+    if ok.any():
+        v = _squared_norm(p[:, 1:] - p[:, :-1])
+        np.sqrt(v, out=v)
+        with np.errstate(divide="ignore", invalid="ignore"):  # steps across two actions: never read
+            v /= t[1:] - t[:-1]
+        out[ok] = range_reduce(np.maximum, v, Ranges(begin[ok], begin[ok] + count[ok] - 1))
+    return out
+
+
+def _squared_norm(d: np.ndarray) -> np.ndarray:
+    """Squared length of each column of ``d`` (3, M), shape (M,); ``d`` is overwritten."""
+    d *= d
+    out = d[0]
+    out += d[1]
+    out += d[2]
+    return out

@@ -11,13 +11,18 @@ Three steps, each a parameter of :class:`PreprocessingParams`:
 from __future__ import annotations
 
 import functools
+import logging
 from dataclasses import dataclass
 
 import numpy as np
 
 from knowledge.errors import ConfigurationError
+from knowledge.features import ragged
+from knowledge.features.ragged import RaggedTrajectories, local_index, range_reduce, sample_periods
 from knowledge.trajectories.quaternion import align_signs
 from knowledge.trajectories.trajectory import Trajectory
+
+_log = logging.getLogger(__name__)
 
 
 @dataclass(frozen=True)
@@ -81,24 +86,45 @@ def drop_repeated_samples(trajectory: Trajectory, min_step_m: float = 0.0) -> Tr
     p, q = trajectory.position, trajectory.orientation
     if len(p) < 2:
         return trajectory
-    # Candidates first, on one coordinate each: a repeated sample has an unchanged
-    # orientation and (without a step tolerance) an unchanged position.
-    candidate = q[1:, 3] == q[:-1, 3]
-    if min_step_m <= 0:
-        candidate &= p[1:, 0] == p[:-1, 0]
-    idx = np.flatnonzero(candidate)
-    if not idx.size:
-        return trajectory
-    step = np.linalg.norm(p[idx + 1] - p[idx], axis=1)
-    same_q = (q[idx + 1] - q[idx] == 0).all(axis=1)
-    repeated = (step <= min_step_m) & same_q if min_step_m > 0 else (step == 0) & same_q
-    if not repeated.any():
+    repeated = _repeated(p, q, q[:, 3], p[:, 0], min_step_m)
+    if not repeated.size:
         return trajectory
     keep = np.ones(len(p), dtype=bool)
-    keep[idx[repeated]] = False
+    keep[repeated] = False
     if keep.sum() < 2:
         keep[0] = True
     return Trajectory.trusted(trajectory.t[keep], p[keep], q[keep], trajectory.name)
+
+
+def _repeated(p: np.ndarray, q: np.ndarray, qw: np.ndarray, px: np.ndarray, min_step_m: float,
+              cut: np.ndarray | None = None) -> np.ndarray:
+    """Indices of the samples that repeat the next one, ascending.
+
+    Sample ``i`` repeats ``i + 1`` when its orientation is equal and its
+    position moves at most ``min_step_m`` metres (exactly equal for 0).
+
+    Parameters
+    ----------
+    p, q : ndarray, shapes (T, 3) and (T, 4)
+        Positions and orientations.
+    qw, px : ndarray, shape (T,)
+        ``q[:, 3]`` and ``p[:, 0]`` (contiguous or not): candidates are found on
+        one coordinate each first.
+    min_step_m : float
+    cut : ndarray of int, optional
+        Samples never compared with the next one (the last of an action).
+    """
+    candidate = qw[1:] == qw[:-1]
+    if min_step_m <= 0:
+        candidate &= px[1:] == px[:-1]
+    if cut is not None:
+        candidate[cut] = False
+    idx = np.flatnonzero(candidate)
+    if not idx.size:
+        return idx
+    step = np.linalg.norm(p[idx + 1] - p[idx], axis=1)
+    same_q = (q[idx + 1] - q[idx] == 0).all(axis=1)
+    return idx[(step <= min_step_m) & same_q if min_step_m > 0 else (step == 0) & same_q]
 
 
 def moving_average(values: np.ndarray, window: int) -> np.ndarray:
@@ -200,4 +226,124 @@ def preprocess(trajectory: Trajectory, params: PreprocessingParams) -> Trajector
         k = min(k, max(0, (len(out) - 2) // 2))
         if k:
             out = out.slice(k, len(out) - k)
+    return out
+
+
+# Batched versions: every action of a RaggedTrajectories at once, with the results
+# of the per-trajectory functions above bit for bit (the same comparisons, and the
+# same cumulative sums: see knowledge.features.ragged).
+
+
+def drop_repeated_batch(samples: RaggedTrajectories, min_step_m: float = 0.0) -> RaggedTrajectories:
+    """:func:`drop_repeated_samples` of every action.
+
+    Parameters
+    ----------
+    samples : RaggedTrajectories
+        n actions, N samples.
+    min_step_m : float
+        Metres, as for :func:`drop_repeated_samples`.
+
+    Returns
+    -------
+    RaggedTrajectories
+        n actions; each keeps its last sample, and at least two of two or more.
+    """
+    p, q = samples.position, samples.orientation
+    if len(p) < 2:
+        return samples
+    # The last sample of an action is not compared with the next action's first.
+    repeated = _repeated(p, q, samples.orientation_columns[3], samples.position_columns[0], min_step_m,
+                         cut=samples.offsets[1:-1] - 1)
+    if not repeated.size:
+        return samples
+    keep = np.ones(len(p), dtype=bool)
+    keep[repeated] = False
+    counts = range_reduce(np.add, keep.astype(np.intp), samples.ranges)
+    short = np.flatnonzero(counts < 2)
+    if short.size:
+        keep[samples.offsets[short]] = True
+        counts[short] = np.minimum(samples.lengths[short], 2)
+    _log.debug("drop_repeated_batch: %d of %d samples repeated", int(len(p) - counts.sum()), len(p))
+    return samples.take(np.flatnonzero(keep), counts)
+
+
+def align_signs_batch(q: np.ndarray, offsets: np.ndarray) -> np.ndarray:
+    """:func:`knowledge.trajectories.quaternion.align_signs` of every action.
+
+    Parameters
+    ----------
+    q : ndarray, shape (4, N)
+        The actions' quaternions as columns, end to end.
+    offsets : ndarray of int, shape (n + 1,)
+
+    Returns
+    -------
+    ndarray, shape (4, N)
+    """
+    if q.shape[1] < 2:
+        return np.array(q, dtype=float)
+    flips = np.zeros(q.shape[1], dtype=np.intp)
+    dots = q[0, 1:] * q[0, :-1]
+    for c in (1, 2, 3):
+        dots += q[c, 1:] * q[c, :-1]
+    np.cumsum(dots < 0, out=flips[1:])
+    # Flips since the action's first sample: the pair before it cancels out.
+    flips -= np.repeat(flips[offsets[:-1]], np.diff(offsets))
+    return q * np.where(flips % 2 == 1, -1.0, 1.0)
+
+
+def smooth_batch(samples: RaggedTrajectories, windows: np.ndarray) -> RaggedTrajectories:
+    """:func:`smooth` of every action with its own window (samples, shape (n,))."""
+    lengths = samples.lengths
+    windows = np.where(lengths > 1, windows, 1)
+    todo = windows > 1
+    if not todo.any():
+        return samples
+    offsets = samples.offsets
+    p = ragged.moving_average_columns(samples.position_columns, offsets, windows)
+    q = ragged.moving_average_columns(align_signs_batch(samples.orientation_columns, offsets),
+                                      offsets, windows)
+    q /= np.sqrt(np.add.reduce(q * q, axis=0))  # as np.linalg.norm of each sample
+    if not todo.all():
+        rows = np.repeat(~todo, lengths)
+        q[:, rows] = samples.orientation_columns[:, rows]
+    return RaggedTrajectories.from_columns(samples.t, p, q, offsets)
+
+
+def preprocess_batch(samples: RaggedTrajectories, params: PreprocessingParams) -> RaggedTrajectories:
+    """:func:`preprocess` of every action.
+
+    Parameters
+    ----------
+    samples : RaggedTrajectories
+        The actions' raw samples.
+    params : PreprocessingParams
+
+    Returns
+    -------
+    RaggedTrajectories
+        The same actions, preprocessed.
+    """
+    out = samples
+    if params.drop_repeated:
+        out = drop_repeated_batch(out, params.min_step_m)
+    if params.smoothing_window > 0:
+        lengths = out.lengths
+        if params.smoothing_unit == "samples":
+            windows = np.full(len(out), params.window_samples(1.0))
+        else:
+            periods = sample_periods(out)
+            windows = np.ones(len(out), dtype=np.intp)
+            some = lengths > 1
+            windows[some] = np.maximum(1, np.rint(params.smoothing_window / periods[some]))
+        out = smooth_batch(out, windows)
+    k = params.trim_samples
+    if k > 0:
+        lengths = out.lengths
+        cut = np.minimum(k, np.maximum(0, (lengths - 2) // 2))
+        if cut.any():
+            j = local_index(out.offsets)
+            cut_rows = np.repeat(cut, lengths)
+            out = out.compress((j >= cut_rows) & (j < np.repeat(lengths, lengths) - cut_rows))
     return out

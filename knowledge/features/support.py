@@ -20,6 +20,13 @@ import numpy as np
 
 from knowledge.errors import ConfigurationError
 from knowledge.features.preprocessing import moving_average
+from knowledge.features.ragged import (
+    Ranges,
+    frozen_instance,
+    range_median,
+    range_quantile_nearest,
+    range_reduce,
+)
 from knowledge.records.scene import Surface
 from knowledge.records.segment import Segment
 from knowledge.statistics import median, quantile_nearest
@@ -268,3 +275,128 @@ def support_test(action: np.ndarray, start_point: np.ndarray, rest: np.ndarray,
         tolerance_m=float(tolerance),
         surface=surface.name if surface is not None else None,
     )
+
+
+def find_supports(points: np.ndarray, surfaces: Sequence[Surface], margin_m: float = 0.05,
+                  below_tolerance_m: float = 0.03) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`find_support` of many points at once.
+
+    Parameters
+    ----------
+    points : ndarray, shape (n, 3)
+        Resting positions, metres.
+    surfaces : sequence of Surface
+    margin_m, below_tolerance_m : float
+        As for :func:`find_support`, metres.
+
+    Returns
+    -------
+    index : ndarray of int, shape (n,)
+        Index into ``surfaces`` of each point's support, -1 for none.
+    distance : ndarray, shape (n,)
+        Signed distance to it, metres (``inf`` for none).
+    """
+    points = np.asarray(points, float)
+    index = np.full(len(points), -1, dtype=np.intp)
+    distance = np.full(len(points), np.inf)
+    for i, s in enumerate(surfaces):
+        d = s.signed_distance(points)
+        better = (d >= -below_tolerance_m) & (d < distance) & s.contains_projection(points, margin_m)
+        index[better] = i
+        distance[better] = d[better]
+    return index, distance
+
+
+def _along(values: np.ndarray, lengths: np.ndarray, normals: np.ndarray,
+           which: np.ndarray) -> np.ndarray:
+    """``normals[which[i]] @ values[:, r]`` for the samples r of range i, shape (M,).
+
+    ``values`` (3, M) holds the ranges' vectors as columns, end to end
+    (``lengths[i]`` each); one matrix product per distinct normal.
+    """
+    if len(normals) == 1:
+        return normals[0] @ values
+    owner = np.repeat(which, lengths)
+    out = np.empty(values.shape[1])
+    for u in range(len(normals)):
+        mine = np.flatnonzero(owner == u)
+        out[mine] = normals[u] @ values[:, mine]
+    return out
+
+
+def support_test_batch(action: np.ndarray, offsets: np.ndarray, start_points: np.ndarray,
+                       rest: np.ndarray, rest_offsets: np.ndarray, params: SupportParams, *,
+                       surfaces: Sequence[Surface] = (), up=(0.0, 0.0, 1.0),
+                       smoothed_position: np.ndarray | None = None) -> list[SupportResult]:
+    """:func:`support_test` of every action.
+
+    Parameters
+    ----------
+    action : ndarray, shape (3, N)
+        The actions' positions as columns, end to end, metres.
+    offsets : ndarray of int, shape (n + 1,)
+        Action ``i`` is samples ``offsets[i] .. offsets[i + 1] - 1``, at least 5.
+    start_points : ndarray, shape (n, 3)
+        Each action's resting position before it, metres.
+    rest : ndarray, shape (3, R)
+        Each action's resting positions as columns, end to end (``rest_offsets``,
+        (n + 1,); at least one per action).
+    params : SupportParams
+    surfaces, up
+        As for :func:`classify_support`.
+    smoothed_position : ndarray, shape (3, N), optional
+        ``action`` smoothed over each action's ``round(params.smoothing_s / period)``
+        samples; required when ``params.smoothing_s > 0``.
+
+    Returns
+    -------
+    list of SupportResult, length n
+        The per-action results: medians, quantiles and maxima are selected from
+        the same numbers, which come from products with the surface normal (a
+        unit of rounding apart).
+    """
+    if params.smoothing_s > 0 and smoothed_position is None:
+        raise ValueError("support_test_batch: smoothed_position is required when smoothing_s > 0")
+    n = len(offsets) - 1
+    lengths = np.diff(offsets)
+    which = (find_supports(start_points, surfaces, params.surface_margin_m)[0] if surfaces
+             else np.full(n, -1, dtype=np.intp))
+    # Normal k is surface k's, the last one `up` (no surface); only those in use.
+    normals = np.array([s.normal for s in surfaces] + [np.asarray(up, float)])
+    used, which_normal = np.unique(np.where(which >= 0, which, len(surfaces)), return_inverse=True)
+    normals = normals[used]
+    h = _along(action, lengths, normals, which_normal)
+    h_ref = range_median(_along(rest, np.diff(rest_offsets), normals, which_normal),
+                         Ranges.of_offsets(rest_offsets))
+    sigma = np.zeros(n)
+    if params.noise_factor > 0:
+        noisy = np.flatnonzero(lengths >= 5)
+        if noisy.size:
+            d2 = h[2:] - 2 * h[1:-1]
+            d2 += h[:-2]
+            inner = Ranges(offsets[noisy], offsets[noisy + 1] - 2)
+            centre = np.zeros(n)
+            centre[noisy] = range_median(d2, inner)
+            d2 -= np.repeat(centre, lengths)[:len(d2)]
+            sigma[noisy] = 1.4826 * range_median(np.abs(d2, out=d2), inner) / math.sqrt(6.0)
+    if smoothed_position is not None:
+        h = _along(smoothed_position, lengths, normals, which_normal)
+    dev = h - np.repeat(h_ref, lengths)
+    np.abs(dev, out=dev)
+    tolerance = np.maximum(params.tolerance_m, params.noise_factor * sigma)
+    if (which >= 0).any():
+        # Pushed objects stay on their surface: leaving its extent means lifted.
+        owner = np.repeat(which, lengths)
+        rows = action.T
+        for k in np.unique(which[which >= 0]).tolist():
+            mine = np.flatnonzero(owner == k)
+            off = ~surfaces[k].contains_projection(rows[mine], params.surface_margin_m)
+            dev[mine[off]] = 1e9
+    ranges = Ranges.of_offsets(offsets)
+    largest = range_reduce(np.maximum, dev, ranges)
+    tested = range_quantile_nearest(dev, ranges, params.quantile) if params.quantile < 1 else largest
+    names = [surfaces[k].name if k >= 0 else None for k in which.tolist()]
+    return [frozen_instance(SupportResult, mode="push" if te <= to else "lift", max_deviation_m=la,
+                            tested_deviation_m=te, tolerance_m=to, surface=name)
+            for la, te, to, name in zip(largest.tolist(), tested.tolist(), tolerance.tolist(), names,
+                                        strict=True)]
