@@ -141,7 +141,8 @@ def test_area_covering_two_places_splits():
 
 
 def test_fuse_by_signature():
-    m = OnlineLocationAreas()
+    # A linkage threshold below 9.5 cm keeps the pairs apart until their signatures fuse them.
+    m = OnlineLocationAreas(cluster_distance_m=0.09)
     # 9.5 cm apart: outside each other's membership bound (9 cm) but closer than fuse_distance_m
     feed(m, [[0.0, 0, 0], [0.095, 0, 0], [0.5, 0, 0], [0.595, 0, 0], [0.0, 0.095, 0]])
     ids = [a.id for a in m.areas_]
@@ -162,7 +163,7 @@ def test_fuse_by_signature():
 
 
 def test_no_fuse_of_areas_missing_a_signature():
-    m = OnlineLocationAreas()
+    m = OnlineLocationAreas(cluster_distance_m=0.09)
     feed(m, [[0.0, 0, 0], [0.095, 0, 0]])
     assert len(m.areas_) == 2
     assert m.fuse_by_signature({"LA1": "a"}) == []
@@ -338,3 +339,24 @@ def test_state_written_with_the_old_names_loads_and_continues_identically():
     del missing["areas"][0]["reservoir"]
     with pytest.raises(ConfigurationError, match="recent_points"):
         OnlineLocationAreas.from_dict(missing)
+
+
+def test_areas_closer_than_the_linkage_threshold_merge_like_the_batch_model():
+    """Two places 11 cm apart are one place for the batch model (average linkage < 15 cm).
+
+    Online, the second is founded as an area of its own (outside the first's
+    9 cm membership bound) and must be merged once the linkage says so.
+    """
+    rng = np.random.default_rng(5)
+    a = rng.normal([0.0, 0.0, 0.75], 0.01, size=(6, 3))
+    b = rng.normal([0.11, 0.0, 0.75], 0.01, size=(6, 3))
+    far = rng.normal([0.6, 0.0, 0.75], 0.01, size=(6, 3))
+    points = np.vstack([a, b, far])
+    online = OnlineLocationAreas().fit(points)
+    batch = LocationAreaModel().fit(points)
+    assert len(online.areas_) == len(batch.areas_) == 2
+    labels_online = [online.assign(p) for p in points]
+    labels_batch = batch.predict(points).tolist()
+    # The same partition (ids differ: the online one retired the id of the merged area).
+    pairs = {(o, b) for o, b in zip(labels_online, labels_batch, strict=True)}
+    assert len(pairs) == 2 and None not in labels_online and -1 not in labels_batch

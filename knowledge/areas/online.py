@@ -21,8 +21,10 @@ One step (:meth:`OnlineLocationAreas.add_point`):
    takes the point. A point in no area founds a new area (radius 0, zero
    covariance).
 2. **Merge.** When the touched area's centre now lies inside another area's
-   ellipsoid, or closer to another centre than ``cluster_distance_m / 2``, the
-   two are fused into the one created first (exact moment union); repeated
+   ellipsoid, or the two areas are closer than ``cluster_distance_m`` by the
+   batch model's average linkage (estimated from the moments: the root mean
+   square distance between their points, ``sqrt(|c_a - c_b|^2 + tr S_a + tr S_b)``),
+   the two are fused into the one created first (exact moment union); repeated
    while it applies. Two areas that appeared for one place (an early point
    outside the young area's ellipsoid) grow together and merge this way.
 3. **Split.** Every ``split_check_every`` points added to an area (once it has
@@ -435,13 +437,17 @@ class OnlineLocationAreas(BaseEstimator):
 
     # ----------------------------------------------------------------- merge
     def _merge_touched(self, s: _AreaState, step: int, events: list[AreaEvent]) -> _AreaState:
-        half = 0.5 * float(self.cluster_distance_m)
+        cd = float(self.cluster_distance_m)
         while len(self._areas) > 1:
             states = self._areas
             me = states.index(s)
             q = self._distances(s.area.center[None, :])[0]
             dist = center_distances([t.area for t in states], to=s.area.center)
-            hit = (q <= 1.0) | (dist < half)
+            # The batch model's average linkage, from the moments: the root mean square
+            # distance between the points of two areas is sqrt(|c_a - c_b|^2 + tr S_a + tr S_b).
+            spread = np.array([float(np.trace(t.area.covariance)) for t in states])
+            linkage = np.sqrt(dist * dist + spread + spread[me])
+            hit = (q <= 1.0) | (linkage < cd)
             hit[me] = False
             if not hit.any():
                 break

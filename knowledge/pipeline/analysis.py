@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import logging
 from collections.abc import Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import networkx as nx
 import numpy as np
@@ -116,12 +116,27 @@ class Analysis:
         The scene's knowledge after the last action.
     scene : Scene
         The scene the actions were learned in (its surfaces go into :attr:`graph`).
+    stored : list of ActionRecord
+        The same records as the knowledge holds them now: with the areas a later
+        split moved them to (what a Working Memory's action rows hold).
     """
 
     records: list[ActionRecord]
     features: list[ActionFeatures]
     knowledge: SceneKnowledge
     scene: Scene = field(default_factory=Scene)
+    stored: list[ActionRecord] = field(default_factory=list)
+
+    def records_now(self) -> list[ActionRecord]:
+        """The records with the areas they are counted in now (after later fusions and splits).
+
+        :attr:`records` keep the areas decided when each action was learned (what
+        ``replay`` printed for it); here each is the area that holds it in the
+        final map.
+        """
+        k = self.knowledge
+        return [replace(r, start_area=k.current_area(s.start_area), end_area=k.current_area(s.end_area))
+                for r, s in zip(self.records, self.stored, strict=True)]
 
     @property
     def containers(self) -> dict[str, ObjectContainer]:
@@ -232,7 +247,8 @@ def learn_features(features: Sequence[Sequence[ActionFeatures]], preset: Preset,
     order = sorted(range(len(flat)), key=lambda n: learning_order(records[n], *where[n]))
     learner = SceneLearner(scene, preset, priors=priors)
     learned = learner.learn_all([records[n] for n in order])
-    return Analysis(learned, [flat[n] for n in order], learner.knowledge, scene)
+    return Analysis(learned, [flat[n] for n in order], learner.knowledge, scene,
+                    learner.history.records())
 
 
 def analyze_segments(segments: Sequence[Segment], preset: Preset, rotation_model: RotationClassifier,
