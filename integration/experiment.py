@@ -13,7 +13,7 @@ import numpy as np
 
 from integration.demonstrations import Demonstration, Protocol, tracking_protocol, vision_protocol
 from knowledge.pipeline.evaluation import EvaluationResult, LabelledAction, leave_one_out
-from knowledge.pipeline.extraction import extract_features
+from knowledge.pipeline.extraction import extract_features_batch
 from knowledge.pipeline.presets import Preset
 from knowledge.records.scene import ObjectSpec, Scene
 from knowledge.records.segment import Segment
@@ -52,22 +52,21 @@ def labelled_actions(protocol: Protocol, preset: Preset,
                      progress: Callable[[int], None] | None = None) -> list[LabelledAction]:
     """Extract every demonstration of a protocol with ``preset`` and attach its truth."""
     scene = protocol_scene(protocol)
-    out = []
-    for d in protocol.demonstrations:
-        f = extract_features(demonstration_segment(d), preset, scene)
-        out.append(LabelledAction(f, rotation=d.rotation, pushed=d.mode == "push",
-                                  arbitrary=d.path == "arbitrary",
-                                  start_place=d.start_place, end_place=d.end_place))
-        if progress:
-            progress(1)
-    return out
+    demos = protocol.demonstrations
+    features = extract_features_batch([demonstration_segment(d) for d in demos], preset, scene)
+    if progress:
+        progress(len(demos))
+    return [LabelledAction(f, rotation=d.rotation, pushed=d.mode == "push",
+                           arbitrary=d.path == "arbitrary",
+                           start_place=d.start_place, end_place=d.end_place)
+            for d, f in zip(demos, features, strict=True)]
 
 
 def evaluate_protocol(protocol: Protocol, preset: Preset,
                       progress: Callable[[int], None] | None = None) -> EvaluationResult:
     """Run the leave-one-out evaluation on a generated protocol with ``preset``.
 
-    ``progress`` is called once per extracted demonstration and once per fold.
+    ``progress`` is called with the number of demonstrations extracted, then once per fold.
     """
     examples = labelled_actions(protocol, preset, progress)
     return leave_one_out(examples, preset, protocol.name, progress=progress)

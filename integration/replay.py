@@ -33,7 +33,7 @@ from atlas import Atlas
 from integration.readers import read_recording
 from knowledge.errors import RecordingError
 from knowledge.pipeline.analysis import Analysis, classify_actions, learn_features
-from knowledge.pipeline.extraction import ActionFeatures, extract_features
+from knowledge.pipeline.extraction import ActionFeatures, extract_features_batch
 from knowledge.pipeline.learning import learning_order
 from knowledge.pipeline.presets import Preset
 from knowledge.records.scene import Scene
@@ -162,7 +162,7 @@ def measure_recordings(paths: Sequence[str], scene: Scene, preset: Preset,
                                         min(times) if times else None,
                                         max(times) if times else None))
         segments = segment_recording(rec, scene, preset.segmentation)
-        feats = [extract_features(s, preset, scene) for s in segments]
+        feats = extract_features_batch(segments, preset, scene)
         feats.sort(key=lambda f: (f.segment.t_start, f.object))
         features.append(feats)
     return planned, features, complete

@@ -315,7 +315,7 @@ def _is_number(text: str) -> bool:
 def train_rotation(args: argparse.Namespace) -> int:
     """``knowledge train-rotation``: fit and save a rotation model."""
     from knowledge.pipeline.analysis import rotation_sequences, train_rotation_classifier
-    from knowledge.pipeline.extraction import extract_features
+    from knowledge.pipeline.extraction import extract_features_batch
     from knowledge.pipeline.presets import get_preset
 
     preset = get_preset(args.preset)
@@ -331,7 +331,7 @@ def train_rotation(args: argparse.Namespace) -> int:
         scene = load_scene(args.scene) if args.scene else Scene(name="training")
         labels = _read_labels(args.labels)
         segments = segments_of(read_recordings(args.recordings, strict=False), scene, preset)
-        feats, ys = [], []
+        labelled, ys = [], []
         for s in segments:
             best, overlap = None, 0.0
             for obj, t0, t1, rot in labels:
@@ -340,8 +340,9 @@ def train_rotation(args: argparse.Namespace) -> int:
                     if ov > overlap:
                         best, overlap = rot, ov
             if best is not None:
-                feats.append(extract_features(s, preset, scene))
+                labelled.append(s)
                 ys.append(best)
+        feats = extract_features_batch(labelled, preset, scene)
         logger.info("%d of %s labelled", len(ys), plural(len(segments), "action"))
         if not ys:
             raise RecordingError(

@@ -23,7 +23,7 @@ from knowledge.areas.online import OnlineLocationAreas
 from knowledge.features.orientation import PerObjectAngleScale
 from knowledge.maps.object_container import ObjectContainer
 from knowledge.maps.scene_knowledge import SceneKnowledge
-from knowledge.pipeline.extraction import ActionFeatures, extract_features
+from knowledge.pipeline.extraction import ActionFeatures, extract_features_batch
 from knowledge.pipeline.learning import PriorLookup, SceneLearner, learning_order
 from knowledge.pipeline.presets import Preset
 from knowledge.records.action import ActionRecord
@@ -269,7 +269,7 @@ def analyze_segments(segments: Sequence[Segment], preset: Preset, rotation_model
     -------
     Analysis
     """
-    features = [extract_features(s, preset, scene) for s in segments]
+    features = extract_features_batch(segments, preset, scene)
     features.sort(key=lambda f: (f.segment.t_start, f.object))
     logger.debug("extracted %d actions", len(features))
     return learn_features([features], preset, rotation_model, scene, priors=priors)
