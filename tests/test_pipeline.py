@@ -19,6 +19,7 @@ import numpy as np
 import pytest
 
 from integration.demonstrations import (
+    KITCHEN_RIG,
     GroundTruthAction,
     continuous_log,
     continuous_log_scene,
@@ -37,7 +38,9 @@ from knowledge.segmentation import segment_recording
 SEEDS = (0, 1)
 N_OBJECTS = 4
 DURATION_S = 180.0
-METHODS = ("grasped", "hands", "motion")
+METHODS = ("grasped", "hands", "motion", "hands-rig")
+#: ``hands-rig``: segmented by hands on a real rig's log (hand markers 12-30 cm off,
+#: hand-overs, tool rests, dropouts: integration.demonstrations.rig.KITCHEN_RIG).
 #: Share of the true actions whose property / Location Area must come out right.
 MAJORITY = 0.9
 
@@ -52,12 +55,13 @@ class Log:
 
     @property
     def records(self) -> list[ActionRecord]:
-        return self.analysis.records
+        """With the areas of the final map (a later fusion renames an area learned early)."""
+        return self.analysis.records_now()
 
 
-def _holds(seed: int, truth) -> list[tuple[str, float, float]]:
+def _holds(seed: int, truth, rig=None) -> list[tuple[str, float, float]]:
     """Held-in-place episodes: runs of the grasp flag that are no true action."""
-    rec, _ = continuous_log(seed, N_OBJECTS, DURATION_S, with_grasp_flag=True)
+    rec, _ = continuous_log(seed, N_OBJECTS, DURATION_S, with_grasp_flag=True, rig=rig)
     out = []
     for name, body in rec.bodies.items():
         flag = np.concatenate([[0], body.grasped.astype(int), [0]])
@@ -79,17 +83,19 @@ def model():
 def logs(request, model) -> list[Log]:
     """The logs of every seed, segmented by one method."""
     method = request.param
+    rig = KITCHEN_RIG if method == "hands-rig" else None
+    method = "hands" if rig is not None else method
     preset = get_preset("default")
     out = []
     for seed in SEEDS:
         rec, truth = continuous_log(seed, N_OBJECTS, DURATION_S,
                                     with_grasp_flag=method == "grasped",
-                                    with_hands=method == "hands")
+                                    with_hands=method == "hands", rig=rig)
         scene = continuous_log_scene(N_OBJECTS, with_hands=method == "hands")
         segments = segment_recording(rec, scene, preset.segmentation)
         assert {s.method for s in segments} == {method}
         analysis = analyze_segments(segments, preset, model, scene)
-        out.append(Log(seed, truth, _holds(seed, truth), analysis))
+        out.append(Log(seed, truth, _holds(seed, truth, rig), analysis))
     return out
 
 
@@ -117,7 +123,8 @@ def _pairs(logs: list[Log]):
 
 
 def _method(request) -> str:
-    return request.node.callspec.params["logs"]
+    method = request.node.callspec.params["logs"]
+    return "hands" if method == "hands-rig" else method
 
 
 # --------------------------------------------------------------------------- segmentation
@@ -140,6 +147,7 @@ def test_every_true_action_is_found(logs, request):
     "grasped",
     "hands",
     "motion",
+    "hands-rig",
 ], indirect=True)
 def test_every_true_action_is_found_once_and_whole(logs):
     for log in logs:

@@ -159,8 +159,14 @@ def test_hands_holding_and_jiggling_in_place_is_no_action():
     hand_p = _hand_carrying(th, grasp=2.5, t0=20.0, release=6.5) + wobble_h
     hand = as_trajectory(th, hand_p, "HandLeft")
     assert segment_by_hands(obj, [hand]) == []
-    # The hold itself is found: only the excursion test rejects it.
-    found = segment_by_hands(obj, [hand], SegmentationParams(min_excursion_m=0.005))
+    assert segment_by_hands(obj, [hand], SegmentationParams(hold_test="radius")) == []
+    # The hold itself is found: only the excursion test (and, for the rigid
+    # test, the evidence of 10 cm of motion) rejects it.
+    found = segment_by_hands(obj, [hand], SegmentationParams(min_excursion_m=0.005,
+                                                             hold_evidence_m=0.01))
+    assert [s.hand for s in found] == ["HandLeft"]
+    found = segment_by_hands(obj, [hand], SegmentationParams(hold_test="radius",
+                                                             min_excursion_m=0.005))
     assert [s.hand for s in found] == ["HandLeft"]
 
 
@@ -178,9 +184,175 @@ def test_hands_do_not_segment_an_object_moved_without_a_hand():
                                np.full(th.size, P0[2])))
     sweep = as_trajectory(th, sweep_p, "HandRight")
     assert segment_by_hands(obj, [idle, sweep]) == []
-    # Without the moving-with test the sweep would be taken for a hold.
-    careless = SegmentationParams(hand_comove_ratio=100.0)
+    assert segment_by_hands(obj, [idle, sweep], SegmentationParams(hold_test="radius")) == []
+    # Without the moving-with tests the sweep would be taken for a hold.
+    careless = SegmentationParams(hold_offset_floor_m=1.0, hold_evidence_ratio=100.0)
     assert [s.hand for s in segment_by_hands(obj, [idle, sweep], careless)] == ["HandRight"]
+    careless = SegmentationParams(hold_test="radius", hand_comove_ratio=100.0)
+    assert [s.hand for s in segment_by_hands(obj, [idle, sweep], careless)] == ["HandRight"]
+
+
+# ---------------------------------------------------------------------------
+# 2b. The rigid hold test: hand markers 12-30 cm from the object's marker
+# ---------------------------------------------------------------------------
+
+RATE = 50.0
+
+
+def _rotations(t, tilts):
+    """Quaternions (T, 4) of an object tilted about x by ``(t0, duration, angle rad)`` bumps."""
+    angle = np.zeros(t.size)
+    for t0, dur, a in tilts:
+        tau = np.clip((t - t0) / dur, 0.0, 1.0)
+        angle += a * np.sin(np.pi * tau) ** 2
+    return np.column_stack((np.sin(angle / 2), 0 * t, 0 * t, np.cos(angle / 2)))
+
+
+def _rotate(q, v):
+    """World vectors (T, 3) of object-frame vectors ``v`` (3,) or (T, 3) under quaternions ``q``."""
+    u, w = q[:, :3], q[:, 3:4]
+    tt = 2.0 * np.cross(u, v)
+    return v + w * tt + np.cross(u, tt)
+
+
+def _object(t, p, q, name="whisk", noise=0.0005, seed=0):
+    rng = np.random.default_rng(seed)
+    return TrackedBody(name, Trajectory(t, p + rng.normal(0.0, noise, p.shape), q, name=name))
+
+
+def _gripping_hand(t, p, q, offset, grips, idle, name, noise=0.0005, seed=1):
+    """A hand at ``offset`` (object frame) from the object's marker during ``grips`` ((on, off) s).
+
+    Between grips it rests at ``idle``; it reaches and withdraws over 0.8 s.
+    """
+    held_at = p + _rotate(q, np.asarray(offset, float))
+    pos = np.tile(np.asarray(idle, float), (t.size, 1))
+    for on, off in grips:
+        f_in = min_jerk((t - (on - 0.8)) / 0.8)
+        f_out = 1.0 - min_jerk((t - off) / 0.8)
+        f = np.minimum(f_in, f_out)[:, None]
+        pos = (1 - f) * pos + f * held_at
+    rng = np.random.default_rng(seed)
+    return as_trajectory(t, pos + rng.normal(0.0, noise, pos.shape), name)
+
+
+def test_rigid_finds_a_hold_whose_markers_are_22_cm_apart_and_the_radius_test_does_not():
+    t = np.arange(0.0, 12.0, 1 / RATE)
+    p = transports(t, [(3.0, 3.0, [0.4, 0.2, 0.0])])
+    p[:, 2] += 0.12 * np.sin(np.pi * np.clip((t - 3.0) / 3.0, 0, 1))  # lifted on the way
+    q = _rotations(t, [(3.5, 2.0, 1.2)])  # poured: tilted 69 degrees about the grip
+    offset = [0.05, -0.12, -0.18]  # the wrist band, 22 cm from the marker on the far end
+    hand = _gripping_hand(t, p, q, offset, [(2.5, 6.6)], [0.3, -0.6, 0.9], "HandRight")
+    obj = _object(t, p, q)
+    segs = segment_by_hands(obj, [hand])
+    assert [(s.method, s.hand) for s in segs] == [("hands", "HandRight")]
+    assert abs(segs[0].t_start - 2.5) < 0.5 and abs(segs[0].t_end - 6.6) < 0.5
+    assert segment_by_hands(obj, [hand], SegmentationParams(hold_test="radius")) == []
+
+
+def test_rigid_keeps_holding_while_the_tool_rests_in_a_bowl():
+    t = np.arange(0.0, 14.0, 1 / RATE)
+    # carried 3 .. 5 s into the bowl, rests there (still held) 5 .. 7.5 s, carried on 7.5 .. 9.5 s
+    p = transports(t, [(3.0, 2.0, [0.3, 0.0, 0.05]), (7.5, 2.0, [0.2, 0.3, -0.05])])
+    q = _rotations(t, [])
+    hand = _gripping_hand(t, p, q, [0.0, -0.1, 0.15], [(2.6, 9.9)], [0.3, -0.6, 0.9], "HandLeft")
+    obj = _object(t, p, q)
+    segs = segment_by_hands(obj, [hand])
+    assert len(segs) == 1
+    assert abs(segs[0].t_start - 2.6) < 0.5 and abs(segs[0].t_end - 9.9) < 0.5
+    # the object's own motion, or a hand let go during the rest, makes two actions of it
+    assert len(segment_by_motion(obj)) == 2
+    let_go = _gripping_hand(t, p, q, [0.0, -0.1, 0.15], [(2.6, 5.5), (6.8, 9.9)],
+                            [0.3, -0.6, 0.9], "HandLeft")
+    assert len(segment_by_hands(obj, [let_go])) == 2
+
+
+def test_rigid_a_hand_passing_or_hovering_at_a_resting_object_is_no_action():
+    t = np.arange(0.0, 10.0, 1 / RATE)
+    p = transports(t, [])
+    q = _rotations(t, [])
+    obj = _object(t, p, q)
+    # passes 4 cm from the marker at 0.6 m/s, then hovers 5 cm above it for 2 s
+    sweep = P0 + np.array([0.0, 0.04, 0.0]) + np.outer(t - 3.0, [0.6, 0.0, 0.0])
+    hover = _gripping_hand(t, p, q, [0.0, 0.0, 0.05], [(6.0, 8.0)], [0.3, -0.6, 0.9], "HandLeft")
+    assert segment_by_hands(obj, [as_trajectory(t, sweep, "HandRight"), hover]) == []
+
+
+def test_rigid_a_hand_still_beside_a_carried_object_is_not_its_holder():
+    t = np.arange(0.0, 10.0, 1 / RATE)
+    p = transports(t, [(3.0, 2.5, [0.45, 0.1, 0.0])])
+    q = _rotations(t, [])
+    carrier = _gripping_hand(t, p, q, [0.0, -0.2, 0.1], [(2.6, 5.9)], [0.3, -0.6, 0.9], "HandRight")
+    still = as_trajectory(t, np.tile(P0 + [0.1, 0.2, 0.05], (t.size, 1)), "HandLeft")  # 23 cm off
+    segs = segment_by_hands(_object(t, p, q), [still, carrier])
+    assert [s.hand for s in segs] == ["HandRight"]
+    assert segment_by_hands(_object(t, p, q), [still]) == []
+
+
+def test_rigid_a_hand_over_in_mid_air_is_one_action_a_relay_with_a_rest_two():
+    t = np.arange(0.0, 16.0, 1 / RATE)
+    idle_r, idle_l = [0.3, -0.6, 0.9], [-0.3, -0.6, 0.9]
+    # mid-air: carried 3 .. 5 s, slows down (hand-over 5 .. 5.6 s), carried on 5.4 .. 7.4 s
+    p = transports(t, [(3.0, 2.2, [0.3, 0.0, 0.15]), (5.4, 2.0, [-0.5, 0.2, -0.15])])
+    q = _rotations(t, [])
+    right = _gripping_hand(t, p, q, [0.0, -0.15, 0.1], [(2.6, 5.5)], idle_r, "HandRight", seed=1)
+    left = _gripping_hand(t, p, q, [0.05, 0.2, 0.1], [(5.2, 7.8)], idle_l, "HandLeft", seed=2)
+    segs = segment_by_hands(_object(t, p, q), [right, left])
+    assert len(segs) == 1
+    assert abs(segs[0].t_start - 2.6) < 0.5 and abs(segs[0].t_end - 7.8) < 0.5
+    # relay: put down at 5.2 s, resting 1.5 s, picked up by the other hand
+    p = transports(t, [(3.0, 2.2, [0.3, 0.0, 0.0]), (7.6, 2.0, [-0.5, 0.2, 0.0])])
+    right = _gripping_hand(t, p, q, [0.0, -0.15, 0.1], [(2.6, 5.4)], idle_r, "HandRight", seed=1)
+    left = _gripping_hand(t, p, q, [0.05, 0.2, 0.1], [(6.9, 9.9)], idle_l, "HandLeft", seed=2)
+    segs = segment_by_hands(_object(t, p, q), [right, left])
+    assert [s.hand for s in segs] == ["HandRight", "HandLeft"]
+    assert segs[0].t_end < 6.0 < 6.5 < segs[1].t_start
+
+
+def test_rigid_a_second_hand_steadying_changes_nothing():
+    t = np.arange(0.0, 12.0, 1 / RATE)
+    p = transports(t, [(3.0, 4.0, [0.5, 0.2, 0.0])])
+    q = _rotations(t, [])
+    main = _gripping_hand(t, p, q, [0.0, -0.18, 0.1], [(2.6, 7.4)], [0.3, -0.6, 0.9], "HandRight")
+    steady = _gripping_hand(t, p, q, [0.1, 0.2, -0.05], [(4.0, 5.5)], [-0.3, -0.6, 0.9], "HandLeft")
+    segs = segment_by_hands(_object(t, p, q), [steady, main])
+    assert [s.hand for s in segs] == ["HandRight"]
+    assert abs(segs[0].t_start - 2.6) < 0.5 and abs(segs[0].t_end - 7.4) < 0.5
+
+
+@pytest.mark.parametrize("lost_s, n_actions", [(0.5, 1), (1.2, 2)])
+def test_rigid_bridges_hand_dropouts_up_to_half_a_second(lost_s, n_actions):
+    t = np.arange(0.0, 12.0, 1 / RATE)
+    p = transports(t, [(3.0, 3.5, [0.6, 0.1, 0.0])])
+    q = _rotations(t, [])
+    hand = _gripping_hand(t, p, q, [0.0, -0.2, 0.12], [(2.6, 6.9)], [0.3, -0.6, 0.9], "HandRight")
+    keep = ~((hand.t > 4.2) & (hand.t < 4.2 + lost_s))  # lost while carrying at ~0.25 m/s
+    hand = as_trajectory(hand.t[keep], hand.position[keep], "HandRight")
+    segs = segment_by_hands(_object(t, p, q), [hand])
+    assert len(segs) == n_actions
+    assert abs(segs[0].t_start - 2.6) < 0.5 and abs(segs[-1].t_end - 6.9) < 0.5
+
+
+def test_rigid_carries_an_object_across_its_own_tracking_gap():
+    t_full = np.arange(0.0, 12.0, 1 / RATE)
+    p_full = transports(t_full, [(3.0, 3.5, [0.6, 0.1, 0.0])])
+    q_full = _rotations(t_full, [])
+    hand = _gripping_hand(t_full, p_full, q_full, [0.0, -0.2, 0.12], [(2.6, 6.9)],
+                          [0.3, -0.6, 0.9], "HandRight")
+    keep = ~((t_full > 4.0) & (t_full < 4.7))  # the object's marker hidden for 0.7 s
+    obj = _object(t_full[keep], p_full[keep], q_full[keep])
+    assert len(segment_by_hands(obj, [hand])) == 1
+    assert len(segment_by_hands(obj, [hand], SegmentationParams(hold_test="radius",
+                                                                hand_radius_m=0.3))) == 2
+
+
+def test_hold_parameters_are_checked():
+    with pytest.raises(ConfigurationError, match="hold_test"):
+        SegmentationParams(hold_test="nearby")
+    with pytest.raises(ConfigurationError, match="hold_offset_ratio"):
+        SegmentationParams(hold_offset_ratio=1.0)
+    with pytest.raises(ConfigurationError, match="hold_window_s"):
+        SegmentationParams(hold_window_s=0.0)
 
 
 # ---------------------------------------------------------------------------

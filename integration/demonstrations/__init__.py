@@ -19,7 +19,15 @@ Protocols (paper, Section III)
   1.0 x 0.7 m table; places 0.12 m in from its corners, 1.2-1.6 m from the camera.
 * :func:`continuous_log` - one person, two hands, ``n_objects`` objects moved
   between five places on a table and a shelf board, with held-in-place
-  episodes that are not actions; optional grasp flags and tracked hands.
+  episodes that are not actions; optional grasp flags and tracked hands; a
+  marker tracker (50 Hz) or, ``sensor="vision"``, a stereo camera (30 Hz).
+  A :class:`RigProperties` (``rig=``; :data:`KITCHEN_RIG`) gives it a real
+  rig's and kitchen's properties: hand markers 12-30 cm from the object's
+  marker, hand-overs, relays, a second hand steadying, tools resting while
+  held, hands passing by and bracing resting objects, hand dropouts up to
+  0.5 s, duplicate CSV rows (:mod:`~integration.demonstrations.rig`).
+  :mod:`~integration.demonstrations.scoring` scores found actions against
+  its ground truth.
 
 Human effects (per action, drawn from the seeded generator)
 -----------------------------------------------------------
@@ -86,14 +94,17 @@ Sensor effects
   quaternions come canonical (``qw >= 0``), so their sign can flip between samples.
 
 Not modelled: collisions (paths may clip the box edge; objects in the
-continuous log never meet), marker swaps, motion blur, a second person.
+continuous log never meet; a tool "resting in a bowl" pauses in mid-air),
+marker swaps, motion blur, a second person.
 """
 
 from integration.demonstrations.continuous import (
     CONTINUOUS_PLACES,
     HANDS,
     GroundTruthAction,
+    HandEvent,
     continuous_log,
+    continuous_log_events,
     continuous_log_scene,
 )
 from integration.demonstrations.protocols import (
@@ -106,17 +117,23 @@ from integration.demonstrations.protocols import (
     vision_camera,
     vision_protocol,
 )
+from integration.demonstrations.rig import CASES_RIG, KITCHEN_RIG, RigProperties
 
 __all__ = [
+    "CASES_RIG",
     "CONTINUOUS_PLACES",
     "HANDS",
+    "KITCHEN_RIG",
     "TABLE_I",
     "TABLE_IV",
     "Demonstration",
     "GroundTruthAction",
+    "HandEvent",
     "Protocol",
+    "RigProperties",
     "SequenceSpec",
     "continuous_log",
+    "continuous_log_events",
     "continuous_log_scene",
     "tracking_protocol",
     "vision_camera",

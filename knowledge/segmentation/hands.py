@@ -1,7 +1,62 @@
-"""Segmentation by tracked hands (method ``"hands"``): held while a hand is close and moves with it."""
+"""Segmentation by tracked hands (method ``"hands"``): held while a hand and the object move as one.
+
+A grip is decided from what a grip physically is -- the hand and the object
+move together, rigidly -- not from how close their markers are: on real rigs
+the hand's marker cluster sits on the back of the hand or a wrist band and the
+object's marker on its top or a tool's far end, 12-30 cm apart while held.
+
+The rigid test (``hold_test="rigid"``, the default)
+---------------------------------------------------
+Per tracked hand, at the object's sample times (the hand linearly
+interpolated to them):
+
+1. the hand in the object's frame, ``o = R_obj^T (p_hand - p_obj)`` (the
+   object's reported orientation), and the object's position, both smoothed
+   over ``smooth_window_s``;
+2. over a window of ``hold_window_s`` centred on each sample, the change of
+   ``o`` and the object's displacement ``Δp`` between the window's ends: the
+   hand is *rigid* with the object when ``|Δo| <= hold_offset_ratio * |Δp| +
+   hold_offset_floor_m`` and their distance is at most
+   ``max_hold_distance_m`` (a sanity bound, not the decision). A hand passing
+   or resting near a moving object fails: its offset changes by about ``|Δp|``.
+   A hand resting at a resting object passes (both still): so
+3. a hold is a run of rigid samples (gaps shorter than ``max_flag_gap_s``
+   bridged) with *evidence* of a grip: within the run the object moved at
+   least ``hold_evidence_m`` (from the run's first or last sample to the
+   sample farthest from it) while the hand's offset changed by at most
+   ``hold_evidence_ratio`` times that (:func:`_moved_with`); a hand merely near
+   the object changes its offset by about the object's displacement. A hand resting at, passing by or steadying a resting object is no
+   hold; a tool resting in a bowl while still held stays held through the
+   pause (the hand keeps its offset), and so does an object turned about the
+   gripping hand (its marker swings; the offset in its frame does not);
+4. hand dropouts: across a gap of its samples the hand is interpolated
+   linearly, which is off by up to ``hand_accel_mps2 * gap**2 / 8``; the
+   tolerance of 2. grows by that where a window's end is near a gap, so a hold
+   goes on across a dropout when the offset after it matches the offset before.
+   Gaps longer than ``max_hand_dropout_s`` end the hand's holds.
+
+The object is held where any hand holds it (a hand-over in mid-air is one
+action; a second hand steadying it changes nothing); then, as for every
+method, held runs are bridged over ``max_flag_gap_s``, split at the object's
+own gaps, trimmed to ``max_idle_hold_s`` before the object first moves and
+after it last moves, and tested as actions
+(:func:`~knowledge.segmentation.runs.is_action`). A gap of the object's own
+samples longer than ``max_dropout_s`` ends an action unless one hand holds the
+object on both sides of it at matching offsets (the hand's track shows it was
+carried through). An object put down and picked up again by the other hand
+after a rest is two actions.
+
+The radius test (``hold_test="radius"``)
+----------------------------------------
+The earlier test: the hand within ``hand_radius_m`` of the object's marker
+and moving with it (``|v_hand - v_object| <= hand_comove_ratio * |v_object| +
+hand_comove_floor_mps``) or keeping its distance. It misses holds whose
+markers are more than ``hand_radius_m`` apart.
+"""
 
 from __future__ import annotations
 
+import logging
 from collections.abc import Sequence
 
 import numpy as np
@@ -14,11 +69,13 @@ from knowledge.segmentation.smoothing import Smoothed, speeds
 from knowledge.trajectories.recording import TrackedBody
 from knowledge.trajectories.trajectory import Trajectory
 
+logger = logging.getLogger(__name__)
+
 __all__ = ["segment_by_hands"]
 
 
-def _interp_positions(t: np.ndarray, hand: Trajectory,
-                      max_dropout_s: float) -> tuple[np.ndarray, np.ndarray]:
+def _interp_positions(t: np.ndarray, hand: Trajectory, max_gap_s: float,
+                      with_gaps: bool = False) -> tuple[np.ndarray, ...]:
     """Hand positions linearly interpolated to times ``t`` and where that is valid.
 
     Parameters
@@ -26,26 +83,45 @@ def _interp_positions(t: np.ndarray, hand: Trajectory,
     t : ndarray, shape (T,)
         The object's sample times, seconds.
     hand : Trajectory
-    max_dropout_s : float
+    max_gap_s : float
         Longest gap of the hand's samples interpolated over, seconds.
+    with_gaps : bool
+        Also return the gaps.
 
     Returns
     -------
     position : ndarray, shape (T, 3), metres
     valid : ndarray of bool, shape (T,)
         Inside the hand's time span and not inside one of its gaps longer than
-        ``max_dropout_s``.
+        ``max_gap_s``.
+    gap : ndarray, shape (T,)
+        Only ``with_gaps``: the time between the hand's samples around each of
+        ``t``, seconds.
     """
     th = hand.t
     ph = hand.position
+    if not with_gaps:  # the radius test's
+        out = np.empty((t.shape[0], 3))
+        for k in range(3):
+            out[:, k] = np.interp(t, th, ph[:, k])
+        valid = (t >= th[0]) & (t <= th[-1])
+        if th.shape[0] > 1:
+            i = np.clip(np.searchsorted(th, t, side="left"), 1, th.shape[0] - 1)
+            valid &= (th[i] - th[i - 1]) <= max_gap_s
+        return out, valid
+    valid = (t >= th[0]) & (t <= th[-1])
     out = np.empty((t.shape[0], 3))
     for k in range(3):
         out[:, k] = np.interp(t, th, ph[:, k])
-    valid = (t >= th[0]) & (t <= th[-1])
-    if th.shape[0] > 1:
-        i = np.clip(np.searchsorted(th, t, side="left"), 1, th.shape[0] - 1)
-        valid &= (th[i] - th[i - 1]) <= max_dropout_s
-    return out, valid
+    if th.shape[0] < 2:
+        return out, valid, np.zeros(t.shape[0])
+    # the hand's samples around each time: np.interp of their indices (much
+    # faster than np.searchsorted on sorted times)
+    i = np.interp(t, th, np.arange(th.shape[0], dtype=float)).astype(np.intp)
+    np.clip(i, 0, th.shape[0] - 2, out=i)
+    gap = th.take(i + 1) - th.take(i)
+    valid &= gap <= max_gap_s
+    return out, valid, gap
 
 
 def _hand_name(hand: Trajectory | TrackedBody) -> tuple[str, Trajectory]:
@@ -69,21 +145,13 @@ def segment_by_hands(body: TrackedBody, hands: Sequence[Trajectory],
                      params: SegmentationParams | None = None) -> list[Segment]:
     """Actions as the times a tracked hand holds the object.
 
-    A hand holds the object at a sample when (i) the hand, linearly interpolated
-    to the object's sample times, is within ``hand_radius_m`` of it and (ii) it
-    moves with it: ``|v_hand - v_object| <= tol`` with ``tol = hand_comove_ratio *
-    |v_object| + hand_comove_floor_mps`` (smoothed velocities, m/s), or keeps its
-    distance to it, ``|d/dt |p_hand - p_object|| <= tol`` (an object turned about
-    the gripping hand swings its tracked point while the hand stays). A hand passing a resting
-    object fails (ii); a hand resting at a resting object passes, so each hold is
-    trimmed to at most ``max_idle_hold_s`` before the object first moves (smoothed
-    speed above ``speed_off_mps``) and after it last moves; a hold in which the
-    object never moves is no action.
+    See the module docstring for the two hold tests (``params.hold_test``).
 
     Parameters
     ----------
     body : TrackedBody
-        The object; its ``grasped`` flag is ignored.
+        The object (positions metres, orientations xyzw, world frame); its
+        ``grasped`` flag is ignored.
     hands : sequence of Trajectory
         Tracked hands, each sampled at its own times (world frame, metres); a
         hand's ``name`` is recorded in :attr:`Segment.hand`. ``TrackedBody``
@@ -103,20 +171,125 @@ def segment_by_hands(body: TrackedBody, hands: Sequence[Trajectory],
     """
     p = resolve_params(params)
     traj = body.trajectory
+    named = [_hand_name(h) for h in hands]
+    if len(traj) < 2 or not named:
+        return []
+    if p.hold_test == "radius":
+        found = _held_by_radius(traj, [h for _, h in named], p)
+    else:
+        found = _held_rigidly(traj, [h for _, h in named], p)
+    if found is None:
+        return []
+    held, po, so, tr, breaks = found[:5]
+    t, index = traj.t, None
+    if p.hold_test == "rigid":
+        offsets, t, index = found[5:]
+        if breaks.size:
+            breaks = breaks[~_carried_across(breaks, held, offsets, po, p)]
+    return _segments(body.name, traj, held, po, so, t, tr, breaks, [n for n, _ in named], p,
+                     index)
+
+
+def _segments(name: str, traj: Trajectory, held: np.ndarray, po: np.ndarray, so: np.ndarray,
+              t: np.ndarray, tr: np.ndarray, breaks: np.ndarray, hand_names: list[str],
+              p: SegmentationParams, index: np.ndarray | None = None) -> list[Segment]:
+    """Actions from the per-hand held masks (both tests).
+
+    The arrays are over the object's samples, or over the subset ``index`` of them.
+
+    Parameters
+    ----------
+    name : str
+        The object.
+    traj : Trajectory
+        Its trajectory, T samples.
+    held : ndarray of bool, shape (H, N)
+        Where each hand holds it.
+    po : ndarray, shape (N, 3)
+        Smoothed object positions, metres.
+    so : ndarray, shape (N,)
+        Smoothed object speeds, m/s.
+    t : ndarray, shape (N,)
+        Sample times, seconds.
+    tr : ndarray, shape (N,)
+        Sample times from the first, seconds.
+    breaks : ndarray of int
+        The object's gaps longer than ``max_dropout_s`` (indices into the N).
+    hand_names : list of str
+        H names.
+    p : SegmentationParams
+    index : ndarray of int, shape (N,), optional
+        Which of the object's T samples the arrays are of (all when None).
+    """
+    starts, stops = true_runs(held.any(axis=0))
+    if starts.size == 0:
+        return []
+    starts, stops = bridge_runs(starts, stops, t, p.max_flag_gap_s)
+    starts, stops = split_runs(starts, stops, breaks)
+    moving = so > p.speed_off_mps
+    segments = []
+    for s, e in zip(starts.tolist(), stops.tolist(), strict=True):
+        mv = np.flatnonzero(moving[s:e])
+        if mv.size == 0:
+            continue
+        first, last = s + int(mv[0]), s + int(mv[-1])
+        s2 = max(s, int(np.searchsorted(tr, tr[first] - p.max_idle_hold_s, side="left")))
+        e2 = min(e, int(np.searchsorted(tr, tr[last] + p.max_idle_hold_s, side="right")))
+        if not is_action(name, po, tr, s2, e2, p):
+            continue
+        k = int(np.argmax(held[:, s2:e2].sum(axis=1)))
+        if index is not None:
+            s2, e2 = int(index[s2]), int(index[e2 - 1]) + 1
+        segments.append(Segment(name, traj, s2, e2, "hands", hand_names[k]))
+    return segments
+
+
+def _carried_across(breaks: np.ndarray, held: np.ndarray, offsets: np.ndarray, po: np.ndarray,
+                    p: SegmentationParams) -> np.ndarray:
+    """Which of the object's own tracking gaps a hand carried it across.
+
+    Parameters
+    ----------
+    breaks : ndarray of int, shape (B,)
+        Gaps of the object's samples longer than ``max_dropout_s``: a break
+        ``k`` lies between samples ``k - 1`` and ``k``.
+    held : ndarray of bool, shape (H, T)
+    offsets : ndarray, shape (H, T, 3)
+        Smoothed hand offsets in the object's frame, metres.
+    po : ndarray, shape (T, 3)
+        Smoothed object positions, metres.
+    p : SegmentationParams
+
+    Returns
+    -------
+    ndarray of bool, shape (B,)
+        True where one hand holds the object on both sides of the gap at
+        offsets that match (the offset test of the module docstring).
+    """
+    before, after = breaks - 1, breaks
+    both = held[:, before] & held[:, after]
+    d_off = offsets[:, after] - offsets[:, before]
+    d_obj = po[after] - po[before]
+    tol = p.hold_offset_ratio * np.sqrt(np.einsum("bk,bk->b", d_obj, d_obj)) + p.hold_offset_floor_m
+    return (both & (np.einsum("hbk,hbk->hb", d_off, d_off) <= (tol * tol)[None])).any(axis=0)
+
+
+def _held_by_radius(traj: Trajectory, hands: list[Trajectory], p: SegmentationParams):
+    """The radius test's held masks; ``(held (H, T), po, so, tr, breaks)`` or None.
+
+    See the module docstring; the other returned values as in :func:`_segments`.
+    """
     t = traj.t
     n = t.shape[0]
-    named = [_hand_name(h) for h in hands]
-    if n < 2 or not named:
-        return []
-    n_hands = len(named)
+    n_hands = len(hands)
     # One smoothing pass over the object and all interpolated hands (same times).
     x = np.empty((n, 3 * (1 + n_hands)))
     x[:, :3] = traj.position
     valid = np.empty((n_hands, n), dtype=bool)
-    for k, (_, h) in enumerate(named):
+    for k, h in enumerate(hands):
         x[:, 3 * (k + 1):3 * (k + 2)], valid[k] = _interp_positions(t, h, p.max_dropout_s)
     if not valid.any():
-        return []
+        return None
     sm = Smoothed(t, x, p.smooth_window_s, p.max_dropout_s)
     ps = sm.position
     po, vo = ps[:, :3], sm.velocity[:, :3]
@@ -134,24 +307,220 @@ def segment_by_hands(body: TrackedBody, hands: Sequence[Trajectory],
     dist2 = np.einsum("htk,htk->ht", dp, dp)
     radial = np.einsum("htk,htk->ht", dp, dv)
     rigid = radial * radial <= (tol * tol)[None] * dist2
-    held = valid & near & (comove | rigid)
-    starts, stops = true_runs(held.any(axis=0))
+    return valid & near & (comove | rigid), po, so, sm.t, sm.breaks
+
+
+def _window_ends(tv: np.ndarray, half_s: float) -> tuple[np.ndarray, np.ndarray]:
+    """Per sample, the last sample at least ``half_s`` before it and the first at least ``half_s`` after.
+
+    Parameters
+    ----------
+    tv : ndarray, shape (T,)
+        Strictly increasing times, seconds.
+    half_s : float
+        Seconds.
+
+    Returns
+    -------
+    a, b : ndarray of int, shape (T,)
+        Clipped to ``0 .. T - 1``. (The fractional positions of np.interp:
+        several times faster than np.searchsorted here.)
+    """
+    n = tv.shape[0]
+    pos = np.arange(n, dtype=float)
+    a = np.floor(np.interp(tv - half_s, tv, pos)).astype(np.intp)
+    b = np.ceil(np.interp(tv + half_s, tv, pos)).astype(np.intp)
+    return a, b
+
+
+def _widen(mask: np.ndarray, tr: np.ndarray, margin_s: float) -> np.ndarray:
+    """``mask`` (T,) grown by ``margin_s`` seconds on both sides of each run (times ``tr``, s)."""
+    starts, stops = true_runs(mask)
+    lo = np.searchsorted(tr, tr[starts] - margin_s, side="left")
+    hi = np.searchsorted(tr, tr[stops - 1] + margin_s, side="right")
+    diff = np.zeros(tr.shape[0] + 1, dtype=np.intp)
+    np.add.at(diff, lo, 1)
+    np.add.at(diff, hi, -1)
+    return np.cumsum(diff[:-1]) > 0
+
+
+def _gap_errors(gap_s: np.ndarray, tr: np.ndarray, window_s: float, accel_mps2: float,
+                min_gap_s: float) -> np.ndarray:
+    """How far a hand's interpolated, smoothed position may be off around its gaps, metres.
+
+    Linear interpolation over a gap of ``g`` seconds of a hand accelerating at
+    up to ``accel_mps2`` is off by at most ``accel_mps2 * g**2 / 8``; the
+    smoothing spreads that over half a window on either side.
+
+    Parameters
+    ----------
+    gap_s : ndarray, shape (T,)
+        Length of the hand's sample gap each object sample falls in, seconds.
+    tr : ndarray, shape (T,)
+        Object sample times, seconds.
+    window_s : float
+        Smoothing window, seconds.
+    accel_mps2 : float
+        The hand's largest acceleration, m/s^2.
+    min_gap_s : float
+        Gaps up to this count as none.
+
+    Returns
+    -------
+    ndarray, shape (T,)
+        The bound per sample, metres (0 away from gaps).
+    """
+    err = np.zeros(tr.shape[0])
+    starts, stops = true_runs(gap_s > min_gap_s)
     if starts.size == 0:
-        return []
-    starts, stops = bridge_runs(starts, stops, t, p.max_flag_gap_s)
-    starts, stops = split_runs(starts, stops, sm.breaks)
-    moving = so > p.speed_off_mps
+        return err
+    lo = np.searchsorted(tr, tr[starts] - 0.5 * window_s, side="left")
+    hi = np.searchsorted(tr, tr[stops - 1] + 0.5 * window_s, side="right")
+    bound = 0.125 * accel_mps2 * gap_s[starts] ** 2
+    for a, b, e in zip(lo.tolist(), hi.tolist(), bound.tolist(), strict=True):
+        np.maximum(err[a:b], e, out=err[a:b])
+    return err
+
+
+def _moved_with(po: np.ndarray, offsets: np.ndarray, p: SegmentationParams) -> bool:
+    """Whether a rigid run holds evidence of a grip: the object moved and the hand's offset did not.
+
+    From the run's first sample to the sample farthest from it (and from the
+    last sample to the sample farthest from that), the object must have moved
+    at least ``hold_evidence_m`` and the hand's offset in its frame changed by
+    at most ``hold_evidence_ratio`` times that. A hand merely near the object
+    changes its offset by about the object's displacement.
+
+    Parameters
+    ----------
+    po : ndarray, shape (R, 3)
+        Smoothed object positions over the run, metres.
+    offsets : ndarray, shape (R, 3)
+        Smoothed hand offsets in the object's frame over the run, metres.
+    p : SegmentationParams
+    """
+    for ref in (0, po.shape[0] - 1):
+        d = po - po[ref]
+        d2 = np.einsum("tk,tk->t", d, d)
+        j = int(np.argmax(d2))
+        if d2[j] < p.hold_evidence_m ** 2:
+            return False  # the farthest sample from either end is not far enough
+        do = offsets[j] - offsets[ref]
+        if float(do @ do) <= p.hold_evidence_ratio ** 2 * float(d2[j]):
+            return True
+    return False
+
+
+def _to_object_frame(q: np.ndarray, v: np.ndarray, out: np.ndarray) -> None:
+    """World vectors expressed in a body's frame, ``R(q)^T v``, for several vectors per sample.
+
+    Parameters
+    ----------
+    q : ndarray, shape (T, 4)
+        The body's unit quaternions, xyzw (either sign).
+    v : ndarray, shape (H, T, 3)
+        World-frame vectors, metres.
+    out : ndarray, shape (T, H, 3)
+        Receives the body-frame vectors (may be a view of a larger array).
+    """
+    x, y, z, w = q[:, 0], q[:, 1], q[:, 2], q[:, 3]
+    xx, yy, zz = x * x, y * y, z * z
+    xy, xz, yz = x * y, x * z, y * z
+    wx, wy, wz = w * x, w * y, w * z
+    # rows of R^T, i.e. the columns of R
+    r = ((1 - 2 * (yy + zz), 2 * (xy + wz), 2 * (xz - wy)),
+         (2 * (xy - wz), 1 - 2 * (xx + zz), 2 * (yz + wx)),
+         (2 * (xz + wy), 2 * (yz - wx), 1 - 2 * (xx + yy)))
+    for k in range(v.shape[0]):
+        vx, vy, vz = v[k, :, 0], v[k, :, 1], v[k, :, 2]
+        for i in range(3):
+            out[:, k, i] = r[i][0] * vx + r[i][1] * vy + r[i][2] * vz
+
+
+def _held_rigidly(traj: Trajectory, hands: list[Trajectory], p: SegmentationParams):
+    """The rigid test's held masks; ``(held, po, so, tr, breaks, offsets, t, index)`` or None.
+
+    See the module docstring; the returned values as in :func:`_segments`,
+    over the object's samples where some hand comes within
+    ``max_hold_distance_m`` (+ 5 cm) of it, widened by the windows' reach
+    (``index``, shape (N,); None: all T), and ``offsets`` (H, N, 3) the
+    smoothed hand positions in the object's frame, metres. None when no hand
+    comes near.
+    """
+    t = traj.t
+    n = t.shape[0]
+    n_hands = len(hands)
+    # Object position and the hands in the object's frame, smoothed in one pass.
+    x = np.empty((n, 3 * (1 + n_hands)))
+    po_raw = traj.position
+    x[:, :3] = po_raw
+    valid = np.empty((n_hands, n), dtype=bool)
+    gaps = np.empty((n_hands, n))
+    rel = np.empty((n_hands, n, 3))
+    for k, h in enumerate(hands):
+        ph, valid[k], gaps[k] = _interp_positions(t, h, p.max_hand_dropout_s, with_gaps=True)
+        np.subtract(ph, po_raw, out=rel[k])
+    # Only where some hand comes near the object (with a margin the windows
+    # and the smoothing need) can it be held: the rest is left out.
+    limit = (p.max_hold_distance_m + 0.05) ** 2
+    near = valid & (np.einsum("htk,htk->ht", rel, rel) <= limit)
+    if not near.any():
+        return None
+    index = None
+    q = traj.orientation
+    if not near.all():
+        tr = t - t[0]
+        margin = p.hold_window_s + p.smooth_window_s + p.max_dropout_s
+        keep = _widen(near.any(axis=0), tr, margin)
+        if keep.mean() < 0.6:  # else gathering the subset costs more than it saves
+            index = np.flatnonzero(keep)
+            t, q, x, valid, gaps = t[index], q[index], x[index], valid[:, index], gaps[:, index]
+            rel = rel[:, index]
+            n = index.shape[0]
+    _to_object_frame(q, rel, x[:, 3:].reshape(n, n_hands, 3))
+    sm = Smoothed(t, x, p.smooth_window_s, p.max_dropout_s, velocity_columns=3)
+    ps = sm.position
+    po = ps[:, :3]
+    so = speeds(sm.velocity)
+    offsets = ps[:, 3:].reshape(n, n_hands, 3)  # (T, H, 3), object frame
     tr = sm.t
-    segments = []
-    for s, e in zip(starts.tolist(), stops.tolist(), strict=True):
-        mv = np.flatnonzero(moving[s:e])
-        if mv.size == 0:
-            continue
-        first, last = s + int(mv[0]), s + int(mv[-1])
-        s2 = max(s, int(np.searchsorted(tr, tr[first] - p.max_idle_hold_s, side="left")))
-        e2 = min(e, int(np.searchsorted(tr, tr[last] + p.max_idle_hold_s, side="right")))
-        if not is_action(body.name, po, tr, s2, e2, p):
-            continue
-        k = int(np.argmax(held[:, s2:e2].sum(axis=1)))
-        segments.append(Segment(body.name, traj, s2, e2, "hands", named[k][0]))
-    return segments
+    # The window's ends around each sample: the last sample at least half a
+    # window before it and the first at least half a window after it (so a
+    # window spans the object's own short gaps), within its piece.
+    half = 0.5 * p.hold_window_s
+    tv = sm.virtual_t
+    a, b = _window_ends(tv, half)
+    if sm.breaks.size:
+        edges = np.concatenate(([0], sm.breaks, [n]))
+        lengths = np.diff(edges)
+        np.maximum(a, np.repeat(edges[:-1], lengths), out=a)
+        np.minimum(b, np.repeat(edges[1:] - 1, lengths), out=b)
+    else:
+        np.maximum(a, 0, out=a)
+        np.minimum(b, n - 1, out=b)
+    diff = ps.take(b, axis=0)
+    diff -= ps.take(a, axis=0)
+    dpo = diff[:, :3]
+    doff = diff[:, 3:].reshape(n, n_hands, 3)
+    tol = np.broadcast_to(p.hold_offset_ratio * np.sqrt(np.einsum("tk,tk->t", dpo, dpo))
+                          + p.hold_offset_floor_m, (n_hands, n))
+    if (gaps > 3.0 * traj.sample_period).any():
+        err = np.stack([_gap_errors(g, tr, p.smooth_window_s, p.hand_accel_mps2,
+                                    3.0 * traj.sample_period) for g in gaps])
+        tol = tol + err[:, a] + err[:, b]
+    rigid = np.einsum("thk,thk->ht", doff, doff) <= tol * tol
+    near = np.einsum("thk,thk->ht", offsets, offsets) <= p.max_hold_distance_m ** 2
+    cand = valid & near & rigid
+    held = np.zeros((n_hands, n), dtype=bool)
+    # moving samples so far, per sample: a run in which the object never moves holds no evidence
+    n_moving = np.concatenate(([0], np.cumsum(so > p.speed_off_mps)))
+    for k in range(n_hands):
+        starts, stops = true_runs(cand[k])
+        # a noise spike shorter than max_flag_gap_s does not cut a hold from its evidence
+        starts, stops = bridge_runs(starts, stops, t, p.max_flag_gap_s)
+        for s, e in zip(starts.tolist(), stops.tolist(), strict=True):
+            if n_moving[e] > n_moving[s] and _moved_with(po[s:e], offsets[s:e, k], p):
+                # a rigid sample vouches for its whole window: the hold spans
+                # from the first sample's window start to the last one's end
+                held[k, a[s]:b[e - 1] + 1] = True
+    return held, po, so, tr, sm.breaks, offsets.transpose(1, 0, 2), t, index

@@ -8,7 +8,10 @@ import numpy as np
 
 from knowledge.errors import ConfigurationError
 
-__all__ = ["SegmentationParams", "resolve_params"]
+__all__ = ["HOLD_TESTS", "SegmentationParams", "resolve_params"]
+
+#: The hold tests of :func:`~knowledge.segmentation.hands.segment_by_hands`.
+HOLD_TESTS = ("rigid", "radius")
 
 
 @dataclass(frozen=True)
@@ -53,16 +56,56 @@ class SegmentationParams:
     max_dropout_s : float
         Time gaps between consecutive samples up to this are bridged (the real dt
         is used); longer gaps split the trajectory. Seconds. Default 0.5 s.
+    hold_test : {"rigid", "radius"}
+        How :func:`~knowledge.segmentation.hands.segment_by_hands` decides that
+        a hand holds the object: ``"rigid"`` (default), the hand and the object
+        move together rigidly (the ``hold_*`` parameters below); ``"radius"``,
+        the earlier test, the hand within ``hand_radius_m`` of the object's
+        marker and moving with it (the ``hand_*`` parameters).
+    hold_window_s : float
+        ``rigid``: the window over which the hand's offset in the object's frame
+        must stay constant while the object moves, seconds. Default 0.5 s.
+    hold_offset_ratio : float
+        ``rigid``: the offset may change by ``hold_offset_ratio * |Δp| +
+        hold_offset_floor_m`` over the window, ``|Δp|`` the object's
+        displacement over it (a hand not holding it changes its offset by about
+        ``|Δp|``; wrist flexion and orientation noise change it by a fraction).
+        Dimensionless. Default 0.3.
+    hold_offset_floor_m : float
+        ``rigid``: absolute slack of that test, metres (tracker noise of both
+        bodies, orientation noise times the 0.1-0.3 m lever of the marker
+        offset, a wrist-band marker moving with the wrist). Default 0.03 m.
+    hold_evidence_m : float
+        ``rigid``: a hold needs evidence -- within it the object moved at least
+        this far while the hand's offset in its frame changed by at most
+        ``hold_evidence_ratio`` times that. Metres. Default 0.1 m.
+    hold_evidence_ratio : float
+        ``rigid``: see ``hold_evidence_m`` (a hand merely near the object
+        changes its offset by about the object's displacement, a ratio of 1;
+        half of 0.1 m leaves room for 5 cm of noise and wrist flexion).
+        Dimensionless. Default 0.5.
+    max_hold_distance_m : float
+        ``rigid``: sanity bound on the (smoothed) distance of the hand's marker
+        from the object's marker while holding, metres. Not the decision. Default 0.4 m.
+    max_hand_dropout_s : float
+        ``rigid``: gaps of a hand's samples up to this are interpolated over
+        (0.5 s of lost frames is a 0.52 s gap at 50 Hz); a hold ends at a longer
+        one. Seconds. Default 0.6 s.
+    hand_accel_mps2 : float
+        ``rigid``: the largest acceleration of a hand, m/s^2: a hand
+        interpolated over a gap of ``g`` seconds of its samples is off by up to
+        ``hand_accel_mps2 * g**2 / 8``, and the offset test's tolerance grows by
+        that near the gap. Default 3 m/s^2.
     hand_radius_m : float
-        A hand holds the object only while the (smoothed) hand-object distance is
-        below this, metres. Default 0.15 m.
+        ``radius``: a hand holds the object only while the (smoothed) hand-object
+        distance is below this, metres. Default 0.15 m.
     hand_comove_ratio : float
-        A hand moves with the object while ``|v_hand - v_object| <=
+        ``radius``: a hand moves with the object while ``|v_hand - v_object| <=
         hand_comove_ratio * |v_object| + hand_comove_floor_mps``. Dimensionless.
         Default 0.6.
     hand_comove_floor_mps : float
-        Absolute slack of that test, m/s (covers tracker noise and a hand resting
-        at a resting object). Default 0.05 m/s.
+        ``radius``: absolute slack of that test, m/s (covers tracker noise and a
+        hand resting at a resting object). Default 0.05 m/s.
     max_idle_hold_s : float
         A hold is trimmed to at most this long before the object first moves and
         after it last moves (a hand resting at an object long before picking it
@@ -72,8 +115,14 @@ class SegmentationParams:
     ------
     ConfigurationError
         On construction, for a value that is not a finite number >= 0, a
-        ``smooth_window_s`` or ``max_dropout_s`` of 0, or ``speed_off_mps >
-        speed_on_mps``.
+        ``smooth_window_s``, ``max_dropout_s`` or ``hold_window_s`` of 0,
+        ``speed_off_mps > speed_on_mps``, an unknown ``hold_test``, or a
+        ``hold_offset_ratio`` of 1 or more.
+
+    Notes
+    -----
+    The ``hold_*`` values were chosen on generated kitchen-rig logs of seeds
+    100-104 (see ``tests/test_rigs.py``); seeds 200-209 were held out.
     """
 
     min_excursion_m: float = 0.05
@@ -87,13 +136,28 @@ class SegmentationParams:
     rest_window_s: float = 0.5
     min_rest_s: float = 0.8
     max_dropout_s: float = 0.5
+    hold_test: str = "rigid"
+    hold_window_s: float = 0.5
+    hold_offset_ratio: float = 0.3
+    hold_offset_floor_m: float = 0.05
+    hold_evidence_m: float = 0.1
+    hold_evidence_ratio: float = 0.5
+    max_hold_distance_m: float = 0.4
+    max_hand_dropout_s: float = 0.8
+    hand_accel_mps2: float = 3.0
     hand_radius_m: float = 0.15
     hand_comove_ratio: float = 0.6
     hand_comove_floor_mps: float = 0.05
     max_idle_hold_s: float = 0.5
 
     def __post_init__(self):
+        if self.hold_test not in HOLD_TESTS:
+            raise ConfigurationError(
+                f"segmentation parameter hold_test: expected one of {HOLD_TESTS}, got {self.hold_test!r}"
+            )
         for f in fields(self):
+            if f.name == "hold_test":
+                continue
             value = getattr(self, f.name)
             if isinstance(value, bool) or not isinstance(value, (int, float)):
                 raise ConfigurationError(
@@ -103,11 +167,16 @@ class SegmentationParams:
                 raise ConfigurationError(
                     f"segmentation parameter {f.name}: expected a finite number >= 0, got {value!r}"
                 )
-        for name in ("smooth_window_s", "max_dropout_s"):
+        for name in ("smooth_window_s", "max_dropout_s", "hold_window_s"):
             if getattr(self, name) <= 0:
                 raise ConfigurationError(
                     f"segmentation parameter {name}: expected a number > 0, got {getattr(self, name)!r}"
                 )
+        if self.hold_offset_ratio >= 1:
+            raise ConfigurationError(
+                f"segmentation parameter hold_offset_ratio: expected a number < 1, got "
+                f"{self.hold_offset_ratio!r}"
+            )
         if self.speed_off_mps > self.speed_on_mps:
             raise ConfigurationError(
                 f"segmentation: expected speed_off_mps <= speed_on_mps (hysteresis), got "

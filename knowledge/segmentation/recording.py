@@ -7,8 +7,9 @@ tried in this order by :func:`segment_body`:
 
 1. ``"grasped"`` -- the log's grasp flag
    (:func:`~knowledge.segmentation.grasp_flag.segment_by_grasp_flag`);
-2. ``"hands"`` -- tracked hands: the object is held while a hand is close to it
-   and moves with it (:func:`~knowledge.segmentation.hands.segment_by_hands`);
+2. ``"hands"`` -- tracked hands: the object is held while a hand and the object
+   move together rigidly, whatever the distance of their markers
+   (:func:`~knowledge.segmentation.hands.segment_by_hands`);
 3. ``"motion"`` -- the object's own motion, rest -> motion -> rest
    (:func:`~knowledge.segmentation.motion.segment_by_motion`).
 """

@@ -99,17 +99,22 @@ class Smoothed:
         Moving-average width and velocity lag, seconds.
     max_dropout_s : float
         Longer time gaps split the trajectory into independent pieces, seconds.
+    velocity_columns : int, optional
+        Differentiate only the first this many columns of ``x`` (all by default).
 
     Attributes
     ----------
     t : ndarray, shape (T,)
         Sample times minus the first, seconds.
+    virtual_t : ndarray, shape (T,)
+        ``t`` with every piece boundary widened beyond a window: searching it
+        for times within a window of a sample never crosses a boundary, seconds.
     breaks : ndarray of int, shape (B,)
         Indices ``k`` with ``t[k] - t[k-1] > max_dropout_s``: piece boundaries.
     position : ndarray, shape (T, D)
         Centred moving average over ``window_s`` of ``x`` (windows never cross a
         piece boundary).
-    velocity : ndarray, shape (T, D)
+    velocity : ndarray, shape (T, D) (D = ``velocity_columns`` when given)
         ``(position[b] - position[a]) / (ts[b] - ts[a])`` with ``a``, ``b`` the
         first / last sample within half a window of each sample and ``ts`` the
         equally smoothed times (the real dt, robust to missing samples), m/s.
@@ -117,12 +122,14 @@ class Smoothed:
         one-sided and noisy, the first / last full-window velocity is repeated.
     """
 
-    __slots__ = ("t", "breaks", "position", "velocity")
+    __slots__ = ("t", "virtual_t", "breaks", "position", "velocity")
 
-    def __init__(self, t: np.ndarray, x: np.ndarray, window_s: float, max_dropout_s: float):
+    def __init__(self, t: np.ndarray, x: np.ndarray, window_s: float, max_dropout_s: float,
+                 velocity_columns: int | None = None):
         n = t.shape[0]
         tr, tv, self.breaks = _virtual_clock(t, window_s, max_dropout_s)
         self.t = tr
+        self.virtual_t = tv
         half = 0.5 * window_s
         lo = tv.searchsorted(tv - half, side="left")
         hi = tv.searchsorted(tv + half, side="right")
@@ -137,8 +144,9 @@ class Smoothed:
         mean /= (hi - lo)[:, None]
         self.position = mean[:, 1:]
         # Velocity from the smoothed [t, x] half a window before and after.
-        dm = mean.take(hi - 1, axis=0)
-        dm -= mean.take(lo, axis=0)
+        cols = mean if velocity_columns is None else mean[:, :1 + velocity_columns]
+        dm = cols.take(hi - 1, axis=0)
+        dm -= cols.take(lo, axis=0)
         den = dm[:, 0]
         den[den <= 0.0] = np.inf
         v = dm[:, 1:]
