@@ -29,3 +29,20 @@ def test_readme_opens_with_the_two_setup_commands():
     assert "pytest" in first_block[1]
     ci = (README.parent / ".ci" / "run").read_text(encoding="utf-8")
     assert first_block[1] in ci  # CI runs the README's test command
+
+
+def test_every_link_of_the_readme_and_docs_resolves_inside_the_repository():
+    """A clone is complete: relative links point at files of the repository, none outside it."""
+    root = README.parent
+    pages = [README, *sorted((root / "docs").glob("*.md"))]
+    assert len(pages) >= 4
+    checked = 0
+    for page in pages:
+        for target in re.findall(r"\]\(([^)\s]+)\)", page.read_text(encoding="utf-8")):
+            if re.match(r"[a-z]+://", target) or target.startswith("#"):
+                continue
+            path = (page.parent / target.split("#")[0]).resolve()
+            assert path.is_relative_to(root), f"{page.name}: {target} leaves the repository"
+            assert path.exists(), f"{page.name}: {target} does not exist"
+            checked += 1
+    assert checked >= 8
