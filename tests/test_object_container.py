@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 import subprocess
 import sys
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -233,3 +234,27 @@ def test_object_container_and_area_record_import_no_scikit_learn():
             "print(sorted(m for m in ('sklearn', 'scipy') if m in sys.modules))")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=False)
     assert out.returncode == 0 and out.stdout.strip() == "[]", out.stderr or out.stdout
+
+
+def test_messages_show_numbers_plainly():
+    """A numpy value in an action is named as a person writes it, not as np.float64(...)."""
+    import re
+
+    from knowledge.formatting import plain
+    from knowledge.maps.scene_knowledge import SceneKnowledge
+    from knowledge.pipeline.presets import get_preset
+
+    assert plain(np.float64(6.32)) == "6.32" and plain(np.int64(3)) == "3"
+    assert plain(np.array([0.5, np.nan])) == "[0.5, nan]" and plain("cup") == "'cup'"
+    bad = ActionRecord(object="cup", class_name=None, t_start=np.float64(6.32), t_end=7.0,
+                       mode="lift", path="constrained", rotation=False,
+                       max_acceleration=np.float64(-1.5), pickup_speed=0.1,
+                       start_position=(0.0, 0.0, 0.0), end_position=(1.0, 0.0, 0.0))
+    with pytest.raises(ConfigurationError) as err:
+        ObjectContainer("cup").add(bad)
+    assert "at t=6.32 s" in str(err.value) and "got -1.5" in str(err.value)
+    bad_point = replace(bad, max_acceleration=1.0, end_position=(np.float64(1.0), np.nan, 0.0))
+    with pytest.raises(ConfigurationError) as err:
+        SceneKnowledge("s", get_preset("default")).learn(bad_point)
+    assert not re.search(r"np\.\w+\(", str(err.value)), str(err.value)
+    assert "got [1.0, nan, 0.0]" in str(err.value)

@@ -46,6 +46,7 @@ import numpy as np
 
 from knowledge.areas.geometry import LocationArea
 from knowledge.errors import ConfigurationError, UnknownNameError
+from knowledge.formatting import plain
 from knowledge.maps.object_container import ObjectContainer
 from knowledge.records.action import MODES, PATHS, ActionRecord
 
@@ -76,7 +77,7 @@ def action_kind(action: ActionRecord) -> str:
 
 
 def _where(action: ActionRecord) -> str:
-    return f"action on {action.object!r} at t={action.t_start!r} s"
+    return action.describe()
 
 
 def check_action(action: ActionRecord) -> None:
@@ -91,13 +92,13 @@ def check_action(action: ActionRecord) -> None:
         )
     if not isinstance(action.rotation, (bool, np.bool_)):
         raise ConfigurationError(
-            f"{_where(action)}: field 'rotation' expected true or false, got {action.rotation!r}"
+            f"{_where(action)}: field 'rotation' expected true or false, got {plain(action.rotation)}"
         )
     v = action.pickup_speed
     if isinstance(v, bool) or not isinstance(v, (int, float, np.number)) \
             or not math.isfinite(float(v)) or float(v) < 0:
         raise ConfigurationError(
-            f"{_where(action)}: field 'pickup_speed' expected a finite number >= 0 m/s, got {v!r}"
+            f"{_where(action)}: field 'pickup_speed' expected a finite number >= 0 m/s, got {plain(v)}"
         )
 
 

@@ -54,6 +54,7 @@ import numpy as np
 
 from knowledge.acceleration_classes.sketch import LogHistogram
 from knowledge.errors import ConfigurationError
+from knowledge.formatting import plain
 from knowledge.maps.handling_prior import HandlingPrior
 from knowledge.records.action import ActionRecord
 
@@ -67,7 +68,7 @@ EXACT_ACCELERATIONS = 128
 
 
 def _where(action: ActionRecord) -> str:
-    return f"action on {action.object!r} at t={action.t_start!r} s"
+    return action.describe()
 
 
 class ObjectContainer:
@@ -170,18 +171,18 @@ class ObjectContainer:
                 or not math.isfinite(float(acc)) or float(acc) < 0:
             raise ConfigurationError(
                 f"{_where(action)}: field 'max_acceleration' expected a finite number >= 0 m/s^2, "
-                f"got {acc!r}"
+                f"got {plain(acc)}"
             )
         if not isinstance(action.rotation, (bool, np.bool_)):
             raise ConfigurationError(
-                f"{_where(action)}: field 'rotation' expected true or false, got {action.rotation!r}"
+                f"{_where(action)}: field 'rotation' expected true or false, got {plain(action.rotation)}"
             )
         cls = action.acceleration_class
         if cls is not None and (isinstance(cls, bool) or not isinstance(cls, (int, np.integer))
                                 or cls < 1):
             raise ConfigurationError(
                 f"{_where(action)}: field 'acceleration_class' expected an integer >= 1 or null, "
-                f"got {cls!r}"
+                f"got {plain(cls)}"
             )
         rotated = bool(action.rotation)
         self.n_actions += 1

@@ -47,6 +47,7 @@ import numpy as np
 from knowledge.acceleration_classes.streaming import StreamingAccelerationClasses
 from knowledge.areas.online import AreaEvent, OnlineLocationAreas
 from knowledge.errors import ConfigurationError, UnknownNameError
+from knowledge.formatting import plain
 from knowledge.maps.functionality_map import (
     add_area,
     area_signatures,
@@ -244,8 +245,8 @@ class SceneKnowledge:
                             ("end_position", action.end_position)):
             p = np.asarray(point, dtype=float)
             if p.shape != (3,) or not np.isfinite(p).all():
-                raise ConfigurationError(f"action on {action.object!r} at t={action.t_start!r} s: "
-                                         f"field {name!r} expected 3 finite numbers (m), got {point!r}")
+                raise ConfigurationError(f"{action.describe()}: field {name!r} expected 3 finite "
+                                         f"numbers (m), got {plain(point)}")
         if action.object not in self.containers:
             update.objects_changed |= self.register_object(action.object,
                                                            class_name=action.class_name).objects_changed

@@ -5,6 +5,8 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from typing import Any
 
+from knowledge.formatting import plain
+
 MODES = ("lift", "push")
 PATHS = ("constrained", "arbitrary")
 
@@ -58,6 +60,10 @@ class ActionRecord:
     grasp: str | None = None
     surprises: list[dict[str, Any]] = field(default_factory=list)
     revision: int | None = None
+
+    def describe(self) -> str:
+        """``action on 'cup-7' at t=12.34 s``: how messages name the action."""
+        return f"action on {self.object!r} at t={plain(self.t_start)} s"
 
     def to_json_dict(self) -> dict[str, Any]:
         """The contract's JSON fields (``interfaces.md``, "One action") plus positions."""
