@@ -443,12 +443,12 @@ class Atlas(Mapping[str, ObjectClass]):
         Returns
         -------
         HandlingPrior or None
-            ``None`` (with a warning) for a class the Atlas does not know, and
-            for an abstract class without states.
+            ``None`` for a class the Atlas does not know (logged at INFO: the
+            commands check scene files first), and for an abstract class without states.
         """
         if class_name is None or class_name not in self:
-            if class_name is not None:
-                logger.warning("class %r is not in the Atlas: no priors", class_name)
+            if class_name is not None:  # the commands warn (analyze) or refuse (replay) already
+                logger.info("class %r is not in the Atlas: no priors", class_name)
             return None
         cls = self[class_name]
         if not cls.state_names:
