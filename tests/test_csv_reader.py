@@ -63,7 +63,7 @@ def test_each_bad_row_kind_is_reported_with_its_line_and_the_rest_is_read(tmp_pa
         "0.5,cup,0,0,0,0,0,0,2",                              # 9 far from unit
         "0.6,cup,1,0,0,0,0,0,1",                              # 10 ok
         "0.55,cup,0,0,0,0,0,0,1",                             # 11 time goes backwards
-        "0.6,cup,0,0,0,0,0,0,1",                              # 12 time repeats
+        "0.6,cup,0,0,0,0,0,0,1",                              # 12 time repeats: dropped, no issue
         "0.7,cup,abc,0,0,0,0,0,1",                            # 13 not a number
         "0.8,cup,0,0,0,0,0,1",                                # 14 too few fields
         "0.9,,0,0,0,0,0,0,1",                                 # 15 empty name
@@ -73,13 +73,13 @@ def test_each_bad_row_kind_is_reported_with_its_line_and_the_rest_is_read(tmp_pa
         "0.6,plate,0,1,0,0,0,0,1",                            # 19 ok
     ]
     rec = read_csv_log(write(tmp_path, "\n".join(lines) + "\n"))
-    assert issue_lines(rec) == [5, 6, 7, 8, 9, 11, 12, 13, 14, 15]
+    assert issue_lines(rec) == [5, 6, 7, 8, 9, 11, 13, 14, 15]
     reasons = {issue.line: issue.reason for issue in rec.issues}
     assert "empty" in reasons[5] and "'x'" in reasons[5]
     assert "non-finite" in reasons[6] and "non-finite" in reasons[7] and "'z'" in reasons[7]
     assert "zero quaternion" in reasons[8]
     assert "norm 2" in reasons[9]
-    assert "increase" in reasons[11] and "increase" in reasons[12]
+    assert "increase" in reasons[11]
     assert "'abc'" in reasons[13]
     assert "fields" in reasons[14]
     assert "object" in reasons[15]
@@ -247,18 +247,17 @@ def test_messages_format_numbers_plainly(tmp_path):
         HEADER,
         "0.6,cup,0,0,0,0,0,0,1",
         "0.55,cup,0,0,0,0,0,0,1",   # line 3: backwards
-        "0.6,cup,0,0,0,0,0,0,1",    # line 4: repeats
+        "0.6,cup,0,0,0,0,0,0,1",    # line 4: repeats (dropped without an issue)
         "0.7,cup,inf,0,0,0,0,0,1",  # line 5: non-finite
         "0.8,cup,0,0,0,0,0,0,3",    # line 6: norm 3
         "0.9,cup,0,0,0,0,0,0,1",
     ]) + "\n")
     rec = read_csv_log(path)
     reasons = {issue.line: issue.reason for issue in rec.issues}
-    assert sorted(reasons) == [3, 4, 5, 6]
+    assert sorted(reasons) == [3, 5, 6]
     assert all("np." not in r and "float64" not in r for r in reasons.values())
     assert "t=0.55 " in reasons[3] and "t=0.6)" in reasons[3] and "line 2" in reasons[3]
     assert "decrease" in reasons[3]
-    assert "repeats" in reasons[4] and "t=0.6 " in reasons[4] and "line 2" in reasons[4]
     assert "non-finite value inf in column 'x'" in reasons[5]
     assert "norm 3;" in reasons[6]
 
@@ -284,12 +283,28 @@ def test_times_running_backwards_say_so_with_line_and_object(tmp_path):
     assert "times of object 'cup' decrease" in rec.issues[0].reason
     assert "line 3" in rec.issues[0].reason
     assert all("decrease" in issue.reason for issue in rec.issues[1:])
-    # a body whose later times only repeat its first one
+    # a body whose later rows only repeat its first one (the same body twice in a frame)
     path = write(tmp_path, "\n".join([HEADER, "1.0,cup,0,0,0,0,0,0,1", "1.0,cup,0,0,0,0,0,0,1",
                                       "0,lid,0,0,0,0,0,0,1", "1,lid,0,0,0,0,0,0,1"]) + "\n")
     rec = read_csv_log(path)
-    assert issue_lines(rec) == [2, 3]
-    assert "repeat this sample's t=1.0 (first at line 3)" in rec.issues[0].reason
+    assert issue_lines(rec) == [2]
+    assert "has only this one valid sample" in rec.issues[0].reason
+
+
+def test_a_body_repeated_within_a_frame_is_read_once_with_one_warning(tmp_path, caplog):
+    rows = [HEADER]
+    for i in range(6):
+        rows += [f"{i / 50!r},cup,{i},0,0,0,0,0,1", f"{i / 50!r},lid,0,{i},0,0,0,0,1"]
+        if i % 2:  # a NatNet bridge repeats the frame's bodies, a pose a little off
+            rows += [f"{i / 50!r},cup,{i + 1e-4},0,0,0,0,0,1", f"{i / 50!r},lid,0,{i},0,0,0,0,1"]
+    path = write(tmp_path, "\n".join(rows) + "\n")
+    with caplog.at_level("WARNING", logger="integration.readers.csv_log"):
+        rec = read_csv_log(path, strict=True)
+    assert rec.issues == []
+    np.testing.assert_array_equal(rec.bodies["cup"].trajectory.position[:, 0], range(6))  # the first
+    np.testing.assert_array_equal(rec.bodies["lid"].trajectory.t, [i / 50 for i in range(6)])
+    warnings = [r.getMessage() for r in caplog.records if r.levelname == "WARNING"]
+    assert len(warnings) == 1 and "dropped 6 rows repeating an object's time stamp" in warnings[0]
 
 
 @pytest.mark.parametrize("n_bad, count", [(1, "1 bad row "), (2, "2 bad rows ")])
@@ -600,6 +615,8 @@ def _reference(text: str, strict_fields: bool = True):
         norm = float(np.linalg.norm(v[4:]))
         if not np.isfinite(v).all() or abs(norm - 1) > 1e-2:
             issues.append(line_no)
+        elif kept[name] and v[0] == kept[name][-1][1][0]:
+            continue  # the same body twice in one frame: dropped, no issue
         elif kept[name] and v[0] <= max(k[1][0] for k in kept[name]):
             issues.append(line_no)
         else:

@@ -206,19 +206,14 @@ def test_duplicate_csv_rows_read_back_as_the_recording(tmp_path):
         assert np.array_equal(back.bodies[name].trajectory.position, body.trajectory.position)
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "integration/readers/csv_log.py (being rewritten) reports every repeated (object, t) row as "
-    "a time that does not increase; a NatNet bridge's duplicate should be dropped with at most "
-    "one summary"))
 def test_duplicate_csv_rows_are_not_reported_as_time_going_backwards(tmp_path):
     from integration.readers.csv_log import read_csv_log
 
     rec, _ = continuous_log(100, 2, 20.0, with_grasp_flag=False, with_hands=True)
     path = tmp_path / "natnet.csv"
     write_csv_with_duplicates(path, rec, seed=100)
-    back = read_csv_log(path)
-    assert len(back.issues) <= 1
-    assert not any("increase" in issue.reason for issue in back.issues)
+    back = read_csv_log(path, strict=True)
+    assert back.issues == []
 
 
 # --------------------------------------------------------------------------- the goal
@@ -285,23 +280,22 @@ def _analysed(seeds: tuple[int, ...], rig: str, sensor: str):
 
 @pytest.mark.slow
 @pytest.mark.parametrize("sensor", list(SENSORS))
-def test_properties_of_a_real_rigs_actions(sensor):
+def test_properties_and_location_areas_of_a_real_rigs_actions(sensor):
     s = _analysed(HELD_OUT_SEEDS, "kitchen", sensor)
     assert s.found_rate >= 0.97 and s.spurious_rate <= 0.05, s.summary()
     for prop in ("mode", "rotation"):
         assert s.property_rate(prop) >= 0.97, s.summary()
+    assert s.area_rate >= 0.99 and s.areas_distinct, s.summary()
     # below the goal, but not because of segmentation: see the next test
-    assert s.property_rate("path") >= 0.9 and s.area_rate >= 0.9, s.summary()
+    assert s.property_rate("path") >= 0.9, s.summary()
 
 
 @pytest.mark.slow
 @pytest.mark.xfail(strict=True, reason=(
-    "not segmentation: with the log's own grasp flag (perfect segments) the same logs give "
-    "path ~0.96 (arbitrary movements between two places called constrained: the path test, "
-    "issue 8 section 2) and Location Areas ~0.92 (online clustering splits a place's per-object "
-    "slots into two areas)"))
+    "not segmentation: the path test (issue 8 section 2) calls arbitrary movements between two "
+    "places constrained; with the log's own grasp flag (perfect segments) the same kind of logs "
+    "give path 0.93-0.96 too"))
 @pytest.mark.parametrize("sensor", list(SENSORS))
-def test_goal_path_and_location_areas_of_a_real_rigs_actions(sensor):
+def test_goal_path_of_a_real_rigs_actions(sensor):
     s = _analysed(HELD_OUT_SEEDS, "kitchen", sensor)
     assert s.property_rate("path") >= 0.97, s.summary()
-    assert s.area_rate >= 0.99, s.summary()

@@ -293,7 +293,10 @@ def read_csv_log(path: str | PathLike[str], *, strict: bool = False) -> Recordin
     other than 0/1 (``true``/``false`` and ``0.0``/``1.0`` are accepted), a zero
     quaternion or one whose norm is more than
     :data:`knowledge.trajectories.trajectory.QUATERNION_NORM_TOLERANCE` from 1,
-    or a time not strictly after the previous valid sample of the same object.
+    or a time before the previous valid sample of the same object. A row
+    repeating the time of the object's previous valid sample (the same body
+    twice in one frame: NatNet bridges repeat bodies) is dropped without an
+    issue, keeping the first, with one summary warning for the file.
     A body left with a single valid sample is dropped (a trajectory needs two).
     Blank lines and ``#`` comment lines are skipped silently. Fields and names
     are stripped of surrounding white space; quoted fields follow :mod:`csv`.
@@ -742,9 +745,12 @@ def _check_rows(table: _Table, layout: _Layout,
     order = order[np.argsort(body[order], kind="stable")]
     groups = np.split(order, np.flatnonzero(np.diff(body[order])) + 1) if len(order) else []
     bodies: dict[str, TrackedBody] = {}
+    repeated = 0
     for group in sorted(groups, key=lambda g: int(g[0])):
         name = unique[body[group[0]]]
-        rows, backwards = _in_time_order(group[keep[group]], values[:, 0], lines, name, issues)
+        rows, backwards, repeats = _in_time_order(group[keep[group]], values[:, 0], lines, name,
+                                                  issues)
+        repeated += repeats
         if len(rows) == 0:
             continue
         if len(rows) == 1:
@@ -758,6 +764,10 @@ def _check_rows(table: _Table, layout: _Layout,
         bodies[name] = TrackedBody(name, trajectory,
                                    None if grasped is None else grasped[rows],
                                    None if types is None else types[rows])
+    if repeated:
+        logger.warning("%s: dropped %s repeating an object's time stamp (the same body twice in "
+                       "one frame, as NatNet bridges write); kept the first of each", source,
+                       _plural(repeated, "row"))
     return bodies, issues
 
 
@@ -819,19 +829,16 @@ class _Backwards:
     previous_line: int
     previous_t: float
 
-    @property
-    def repeats(self) -> bool:
-        """The time equals the previous one (rather than being before it)."""
-        return self.t == self.previous_t
-
 
 def _in_time_order(rows: np.ndarray, t: np.ndarray, lines: np.ndarray, name: str,
-                   issues: list[tuple[int, str]]) -> tuple[np.ndarray, _Backwards | None]:
+                   issues: list[tuple[int, str]]) -> tuple[np.ndarray, _Backwards | None, int]:
     """Drop the rows of one body whose time is not after its previous valid sample.
 
     A row is rejected when its ``t`` is at most the largest ``t`` of the body's
     earlier rows (rejected rows never raise that maximum, so it is the time of
-    the last kept sample).
+    the last kept sample). A row whose ``t`` equals that time is the same body
+    written twice in one frame (NatNet bridges repeat bodies): it is dropped
+    without an issue (the first is kept) and only counted.
 
     Parameters
     ----------
@@ -851,30 +858,31 @@ def _in_time_order(rows: np.ndarray, t: np.ndarray, lines: np.ndarray, name: str
     rows : ndarray of int, shape (R',)
         The rows kept.
     first : _Backwards or None
-        The first row rejected, if any.
+        The first row rejected for a decreasing time, if any.
+    repeated : int
+        Rows dropped for repeating the last kept time.
     """
     if len(rows) < 2:
-        return rows, None
+        return rows, None, 0
     tg = t[rows]
     before = np.maximum.accumulate(tg)[:-1]
     bad = np.flatnonzero(tg[1:] <= before) + 1
     if not len(bad):
-        return rows, None
+        return rows, None, 0
+    repeated = tg[bad] == before[bad - 1]
     rises = np.concatenate([[True], tg[1:] > before])
     last_rise = np.maximum.accumulate(np.where(rises, np.arange(len(tg)), 0))
     first = None
-    for i in bad.tolist():
+    for i in bad[~repeated].tolist():
         row, prev = rows[i], rows[last_rise[i - 1]]
         step = _Backwards(int(lines[row]), float(t[row]), int(lines[prev]), float(t[prev]))
         first = first or step
-        how = (f"it repeats the time of the previous valid sample (line {step.previous_line})"
-               if step.repeats else
-               f"the times decrease (the previous valid sample, line {step.previous_line}, "
+        how = (f"the times decrease (the previous valid sample, line {step.previous_line}, "
                f"has t={_number(step.previous_t)})")
         issues.append((step.line, f"time t={_number(step.t)} of object {name!r} does not "
                                   f"increase: {how}; expected strictly increasing times per "
                                   "object"))
-    return np.delete(rows, bad), first
+    return np.delete(rows, bad), first, int(repeated.sum())
 
 
 def _single_sample_message(name: str, backwards: _Backwards | None) -> str:
@@ -882,13 +890,9 @@ def _single_sample_message(name: str, backwards: _Backwards | None) -> str:
     if backwards is None:
         return (f"object {name!r} has only this one valid sample; a trajectory needs at least 2, "
                 "so the object is dropped")
-    if backwards.repeats:
-        what = (f"the later times of object {name!r} repeat this sample's t="
-                f"{_number(backwards.t)} (first at line {backwards.line})")
-    else:
-        what = (f"the times of object {name!r} decrease after this sample (first at line "
-                f"{backwards.line}: t={_number(backwards.t)} after t="
-                f"{_number(backwards.previous_t)})")
+    what = (f"the times of object {name!r} decrease after this sample (first at line "
+            f"{backwards.line}: t={_number(backwards.t)} after t="
+            f"{_number(backwards.previous_t)})")
     return (f"{what}, which leaves it the object's only valid sample; a trajectory needs at "
             "least 2, so the object is dropped")
 

@@ -65,7 +65,7 @@ from knowledge.errors import ConfigurationError
 from knowledge.records.segment import Segment
 from knowledge.segmentation.params import SegmentationParams, resolve_params
 from knowledge.segmentation.runs import bridge_runs, is_action, split_runs, true_runs
-from knowledge.segmentation.smoothing import Smoothed, speeds
+from knowledge.segmentation.smoothing import Smoothed, speeds, window_bounds
 from knowledge.trajectories.recording import TrackedBody
 from knowledge.trajectories.trajectory import Trajectory
 
@@ -180,22 +180,14 @@ def segment_by_hands(body: TrackedBody, hands: Sequence[Trajectory],
         found = _held_rigidly(traj, [h for _, h in named], p)
     if found is None:
         return []
-    held, po, so, tr, breaks = found[:5]
-    t, index = traj.t, None
-    if p.hold_test == "rigid":
-        offsets, t, index = found[5:]
-        if breaks.size:
-            breaks = breaks[~_carried_across(breaks, held, offsets, po, p)]
-    return _segments(body.name, traj, held, po, so, t, tr, breaks, [n for n, _ in named], p,
-                     index)
+    held, po, so, tr, breaks = found
+    return _segments(body.name, traj, held, po, so, tr, breaks, [n for n, _ in named], p)
 
 
 def _segments(name: str, traj: Trajectory, held: np.ndarray, po: np.ndarray, so: np.ndarray,
-              t: np.ndarray, tr: np.ndarray, breaks: np.ndarray, hand_names: list[str],
-              p: SegmentationParams, index: np.ndarray | None = None) -> list[Segment]:
+              tr: np.ndarray, breaks: np.ndarray, hand_names: list[str],
+              p: SegmentationParams) -> list[Segment]:
     """Actions from the per-hand held masks (both tests).
-
-    The arrays are over the object's samples, or over the subset ``index`` of them.
 
     Parameters
     ----------
@@ -203,28 +195,24 @@ def _segments(name: str, traj: Trajectory, held: np.ndarray, po: np.ndarray, so:
         The object.
     traj : Trajectory
         Its trajectory, T samples.
-    held : ndarray of bool, shape (H, N)
+    held : ndarray of bool, shape (H, T)
         Where each hand holds it.
-    po : ndarray, shape (N, 3)
+    po : ndarray, shape (T, 3)
         Smoothed object positions, metres.
-    so : ndarray, shape (N,)
+    so : ndarray, shape (T,)
         Smoothed object speeds, m/s.
-    t : ndarray, shape (N,)
-        Sample times, seconds.
-    tr : ndarray, shape (N,)
+    tr : ndarray, shape (T,)
         Sample times from the first, seconds.
     breaks : ndarray of int
-        The object's gaps longer than ``max_dropout_s`` (indices into the N).
+        The object's gaps the actions must not cross.
     hand_names : list of str
         H names.
     p : SegmentationParams
-    index : ndarray of int, shape (N,), optional
-        Which of the object's T samples the arrays are of (all when None).
     """
     starts, stops = true_runs(held.any(axis=0))
     if starts.size == 0:
         return []
-    starts, stops = bridge_runs(starts, stops, t, p.max_flag_gap_s)
+    starts, stops = bridge_runs(starts, stops, traj.t, p.max_flag_gap_s)
     starts, stops = split_runs(starts, stops, breaks)
     moving = so > p.speed_off_mps
     segments = []
@@ -238,26 +226,24 @@ def _segments(name: str, traj: Trajectory, held: np.ndarray, po: np.ndarray, so:
         if not is_action(name, po, tr, s2, e2, p):
             continue
         k = int(np.argmax(held[:, s2:e2].sum(axis=1)))
-        if index is not None:
-            s2, e2 = int(index[s2]), int(index[e2 - 1]) + 1
         segments.append(Segment(name, traj, s2, e2, "hands", hand_names[k]))
     return segments
 
 
-def _carried_across(breaks: np.ndarray, held: np.ndarray, offsets: np.ndarray, po: np.ndarray,
-                    p: SegmentationParams) -> np.ndarray:
+def _carried_across(before: np.ndarray, after: np.ndarray, held: np.ndarray, offsets: np.ndarray,
+                    po: np.ndarray, p: SegmentationParams) -> np.ndarray:
     """Which of the object's own tracking gaps a hand carried it across.
 
     Parameters
     ----------
-    breaks : ndarray of int, shape (B,)
-        Gaps of the object's samples longer than ``max_dropout_s``: a break
-        ``k`` lies between samples ``k - 1`` and ``k``.
-    held : ndarray of bool, shape (H, T)
-    offsets : ndarray, shape (H, T, 3)
-        Smoothed hand offsets in the object's frame, metres.
-    po : ndarray, shape (T, 3)
-        Smoothed object positions, metres.
+    before, after : ndarray of int, shape (B,)
+        Per gap, the evaluation samples just before and just after it.
+    held : ndarray of bool, shape (H, N)
+        Holds at the evaluation samples.
+    offsets : ndarray, shape (N, H, 3)
+        Smoothed hand offsets in the object's frame there, metres.
+    po : ndarray, shape (N, 3)
+        Smoothed object positions there, metres.
     p : SegmentationParams
 
     Returns
@@ -266,12 +252,11 @@ def _carried_across(breaks: np.ndarray, held: np.ndarray, offsets: np.ndarray, p
         True where one hand holds the object on both sides of the gap at
         offsets that match (the offset test of the module docstring).
     """
-    before, after = breaks - 1, breaks
     both = held[:, before] & held[:, after]
-    d_off = offsets[:, after] - offsets[:, before]
+    d_off = offsets[after] - offsets[before]
     d_obj = po[after] - po[before]
     tol = p.hold_offset_ratio * np.sqrt(np.einsum("bk,bk->b", d_obj, d_obj)) + p.hold_offset_floor_m
-    return (both & (np.einsum("hbk,hbk->hb", d_off, d_off) <= (tol * tol)[None])).any(axis=0)
+    return (both & (np.einsum("bhk,bhk->hb", d_off, d_off) <= (tol * tol)[None])).any(axis=0)
 
 
 def _held_by_radius(traj: Trajectory, hands: list[Trajectory], p: SegmentationParams):
@@ -438,89 +423,87 @@ def _to_object_frame(q: np.ndarray, v: np.ndarray, out: np.ndarray) -> None:
 
 
 def _held_rigidly(traj: Trajectory, hands: list[Trajectory], p: SegmentationParams):
-    """The rigid test's held masks; ``(held, po, so, tr, breaks, offsets, t, index)`` or None.
+    """The rigid test's held masks; ``(held (H, T), po, so, tr, breaks)`` or None.
 
-    See the module docstring; the returned values as in :func:`_segments`,
-    over the object's samples where some hand comes within
-    ``max_hold_distance_m`` (+ 5 cm) of it, widened by the windows' reach
-    (``index``, shape (N,); None: all T), and ``offsets`` (H, N, 3) the
-    smoothed hand positions in the object's frame, metres. None when no hand
-    comes near.
+    See the module docstring; the returned values as in :func:`_segments`
+    (``breaks``: the object's gaps no hand carried it across). None when no
+    hand comes within ``max_hold_distance_m`` (+ 5 cm) of the object.
+
+    The averages use every sample; the tests are evaluated every
+    ``hold_step_s`` (each sample takes the answer of its nearest evaluation).
     """
     t = traj.t
     n = t.shape[0]
     n_hands = len(hands)
-    # Object position and the hands in the object's frame, smoothed in one pass.
-    x = np.empty((n, 3 * (1 + n_hands)))
     po_raw = traj.position
-    x[:, :3] = po_raw
     valid = np.empty((n_hands, n), dtype=bool)
     gaps = np.empty((n_hands, n))
     rel = np.empty((n_hands, n, 3))
     for k, h in enumerate(hands):
         ph, valid[k], gaps[k] = _interp_positions(t, h, p.max_hand_dropout_s, with_gaps=True)
         np.subtract(ph, po_raw, out=rel[k])
-    # Only where some hand comes near the object (with a margin the windows
-    # and the smoothing need) can it be held: the rest is left out.
+    step = max(1, int(round(p.hold_step_s / max(traj.sample_period, 1e-9))))
+    d = np.arange(0, n, step)
+    nd = d.shape[0]
+    rel_d = rel[:, d]
     limit = (p.max_hold_distance_m + 0.05) ** 2
-    near = valid & (np.einsum("htk,htk->ht", rel, rel) <= limit)
-    if not near.any():
+    if not (valid[:, d] & (np.einsum("htk,htk->ht", rel_d, rel_d) <= limit)).any():
         return None
-    index = None
-    q = traj.orientation
-    if not near.all():
-        tr = t - t[0]
-        margin = p.hold_window_s + p.smooth_window_s + p.max_dropout_s
-        keep = _widen(near.any(axis=0), tr, margin)
-        if keep.mean() < 0.6:  # else gathering the subset costs more than it saves
-            index = np.flatnonzero(keep)
-            t, q, x, valid, gaps = t[index], q[index], x[index], valid[:, index], gaps[:, index]
-            rel = rel[:, index]
-            n = index.shape[0]
-    _to_object_frame(q, rel, x[:, 3:].reshape(n, n_hands, 3))
-    sm = Smoothed(t, x, p.smooth_window_s, p.max_dropout_s, velocity_columns=3)
-    ps = sm.position
-    po = ps[:, :3]
-    so = speeds(sm.velocity)
-    offsets = ps[:, 3:].reshape(n, n_hands, 3)  # (T, H, 3), object frame
-    tr = sm.t
-    # The window's ends around each sample: the last sample at least half a
-    # window before it and the first at least half a window after it (so a
-    # window spans the object's own short gaps), within its piece.
-    half = 0.5 * p.hold_window_s
-    tv = sm.virtual_t
-    a, b = _window_ends(tv, half)
-    if sm.breaks.size:
-        edges = np.concatenate(([0], sm.breaks, [n]))
-        lengths = np.diff(edges)
-        np.maximum(a, np.repeat(edges[:-1], lengths), out=a)
-        np.minimum(b, np.repeat(edges[1:] - 1, lengths), out=b)
-    else:
-        np.maximum(a, 0, out=a)
-        np.minimum(b, n - 1, out=b)
-    diff = ps.take(b, axis=0)
-    diff -= ps.take(a, axis=0)
-    dpo = diff[:, :3]
-    doff = diff[:, 3:].reshape(n, n_hands, 3)
+    sm = Smoothed(t, po_raw, p.smooth_window_s, p.max_dropout_s, fast_bounds=True)
+    po, so, tr, tv = sm.position, speeds(sm.velocity), sm.t, sm.virtual_t
+    # The hands in the object's frame, averaged over the smoothing windows
+    # (never across the object's gaps) at the evaluation samples ``d``.
+    rel_obj = np.empty((n + 1, n_hands, 3))
+    rel_obj[0] = 0.0
+    _to_object_frame(traj.orientation, rel, rel_obj[1:])
+    csum = rel_obj.reshape(n + 1, 3 * n_hands)
+    np.cumsum(csum, axis=0, out=csum)
+    half_s = 0.5 * p.smooth_window_s
+    tv_d = tv[d]
+    lo, hi = window_bounds(tv, tv_d, half_s)
+    offsets = csum.take(hi, axis=0)
+    offsets -= csum.take(lo, axis=0)
+    offsets /= (hi - lo)[:, None]
+    offsets = offsets.reshape(nd, n_hands, 3)  # (N, H, 3), object frame, metres
+    po_d = po.take(d, axis=0)
+    # The window's ends around each evaluation sample: the last one at least
+    # half a window before it and the first at least half a window after it
+    # (so a window spans the object's own short gaps), within its piece.
+    a, b = _window_ends(tv_d, 0.5 * p.hold_window_s)
+    breaks = sm.breaks
+    if breaks.size:
+        piece = np.searchsorted(breaks, d, side="right")
+        np.maximum(a, np.searchsorted(piece, piece, side="left"), out=a)
+        np.minimum(b, np.searchsorted(piece, piece, side="right") - 1, out=b)
+    dpo = po_d.take(b, axis=0)
+    dpo -= po_d.take(a, axis=0)
+    doff = offsets.take(b, axis=0)
+    doff -= offsets.take(a, axis=0)
     tol = np.broadcast_to(p.hold_offset_ratio * np.sqrt(np.einsum("tk,tk->t", dpo, dpo))
-                          + p.hold_offset_floor_m, (n_hands, n))
+                          + p.hold_offset_floor_m, (n_hands, nd))
     if (gaps > 3.0 * traj.sample_period).any():
         err = np.stack([_gap_errors(g, tr, p.smooth_window_s, p.hand_accel_mps2,
-                                    3.0 * traj.sample_period) for g in gaps])
+                                    3.0 * traj.sample_period)[d] for g in gaps])
         tol = tol + err[:, a] + err[:, b]
     rigid = np.einsum("thk,thk->ht", doff, doff) <= tol * tol
     near = np.einsum("thk,thk->ht", offsets, offsets) <= p.max_hold_distance_m ** 2
-    cand = valid & near & rigid
-    held = np.zeros((n_hands, n), dtype=bool)
-    # moving samples so far, per sample: a run in which the object never moves holds no evidence
-    n_moving = np.concatenate(([0], np.cumsum(so > p.speed_off_mps)))
+    cand = valid[:, d] & near & rigid
+    held_d = np.zeros((n_hands, nd), dtype=bool)
+    # moving samples so far: a run in which the object never moves holds no evidence
+    n_moving = np.concatenate(([0], np.cumsum(so[d] > p.speed_off_mps)))
+    t_d = t[d]
     for k in range(n_hands):
         starts, stops = true_runs(cand[k])
         # a noise spike shorter than max_flag_gap_s does not cut a hold from its evidence
-        starts, stops = bridge_runs(starts, stops, t, p.max_flag_gap_s)
+        starts, stops = bridge_runs(starts, stops, t_d, p.max_flag_gap_s)
         for s, e in zip(starts.tolist(), stops.tolist(), strict=True):
-            if n_moving[e] > n_moving[s] and _moved_with(po[s:e], offsets[s:e, k], p):
+            if n_moving[e] > n_moving[s] and _moved_with(po_d[s:e], offsets[s:e, k], p):
                 # a rigid sample vouches for its whole window: the hold spans
                 # from the first sample's window start to the last one's end
-                held[k, a[s]:b[e - 1] + 1] = True
-    return held, po, so, tr, sm.breaks, offsets.transpose(1, 0, 2), t, index
+                held_d[k, a[s]:b[e - 1] + 1] = True
+    if breaks.size:  # gaps of the object a hand carried it across do not end an action
+        before = np.minimum((breaks - 1) // step, nd - 1)
+        after = np.minimum(-(-breaks // step), nd - 1)
+        breaks = breaks[~_carried_across(before, after, held_d, offsets, po_d, p)]
+    nearest = np.minimum((np.arange(n) + step // 2) // step, nd - 1)
+    return held_d[:, nearest], po, so, tr, breaks

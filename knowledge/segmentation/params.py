@@ -84,6 +84,10 @@ class SegmentationParams:
         changes its offset by about the object's displacement, a ratio of 1;
         half of 0.1 m leaves room for 5 cm of noise and wrist flexion).
         Dimensionless. Default 0.5.
+    hold_step_s : float
+        ``rigid``: the tests are evaluated every this many seconds (each sample
+        takes the answer of the nearest evaluation; the averages use every
+        sample). Default 0.1 s.
     max_hold_distance_m : float
         ``rigid``: sanity bound on the (smoothed) distance of the hand's marker
         from the object's marker while holding, metres. Not the decision. Default 0.4 m.
@@ -142,6 +146,7 @@ class SegmentationParams:
     hold_offset_floor_m: float = 0.05
     hold_evidence_m: float = 0.1
     hold_evidence_ratio: float = 0.5
+    hold_step_s: float = 0.1
     max_hold_distance_m: float = 0.4
     max_hand_dropout_s: float = 0.8
     hand_accel_mps2: float = 3.0

@@ -13,7 +13,34 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["Smoothed", "run_excursions", "speeds"]
+__all__ = ["Smoothed", "run_excursions", "speeds", "window_bounds"]
+
+
+def window_bounds(tv: np.ndarray, centres: np.ndarray, half_s: float) -> tuple[np.ndarray, np.ndarray]:
+    """The samples within ``half_s`` of each centre: ``lo`` (first) .. ``hi`` (one past the last).
+
+    Parameters
+    ----------
+    tv : ndarray, shape (T,)
+        Strictly increasing times, seconds.
+    centres : ndarray, shape (N,)
+        Increasing times, seconds.
+    half_s : float
+        Seconds.
+
+    Returns
+    -------
+    lo, hi : ndarray of int, shape (N,)
+        As ``tv.searchsorted(centres - half_s, "left")`` and
+        ``tv.searchsorted(centres + half_s, "right")``, from np.interp's fractional
+        positions (several times faster on sorted times; a time within a rounding
+        error of a window's edge may fall either side).
+    """
+    pos = np.arange(tv.shape[0], dtype=float)
+    lo = np.ceil(np.interp(centres - half_s, tv, pos)).astype(np.intp)
+    hi = np.floor(np.interp(centres + half_s, tv, pos)).astype(np.intp)
+    hi += 1
+    return lo, hi
 
 
 def _virtual_clock(t: np.ndarray, window_s: float,
@@ -101,6 +128,9 @@ class Smoothed:
         Longer time gaps split the trajectory into independent pieces, seconds.
     velocity_columns : int, optional
         Differentiate only the first this many columns of ``x`` (all by default).
+    fast_bounds : bool
+        Find the windows with :func:`window_bounds` (the same windows but for
+        times a rounding error away from a window's edge; several times faster).
 
     Attributes
     ----------
@@ -125,14 +155,17 @@ class Smoothed:
     __slots__ = ("t", "virtual_t", "breaks", "position", "velocity")
 
     def __init__(self, t: np.ndarray, x: np.ndarray, window_s: float, max_dropout_s: float,
-                 velocity_columns: int | None = None):
+                 velocity_columns: int | None = None, fast_bounds: bool = False):
         n = t.shape[0]
         tr, tv, self.breaks = _virtual_clock(t, window_s, max_dropout_s)
         self.t = tr
         self.virtual_t = tv
         half = 0.5 * window_s
-        lo = tv.searchsorted(tv - half, side="left")
-        hi = tv.searchsorted(tv + half, side="right")
+        if fast_bounds:
+            lo, hi = window_bounds(tv, tv, half)
+        else:
+            lo = tv.searchsorted(tv - half, side="left")
+            hi = tv.searchsorted(tv + half, side="right")
         # Window means from one cumulative sum over [t, x] (times relative to the
         # first sample keep the sums precise for absolute clock stamps).
         csum = np.zeros((n + 1, 1 + x.shape[1]))
@@ -151,12 +184,16 @@ class Smoothed:
         den[den <= 0.0] = np.inf
         v = dm[:, 1:]
         v /= den[:, None]
-        edges = [0, *self.breaks.tolist(), n]
-        for i0, i1 in zip(edges[:-1], edges[1:], strict=True):
-            f = int(tv.searchsorted(tv[i0] + window_s, side="left"))
-            g = int(tv.searchsorted(tv[i1 - 1] - window_s, side="right")) - 1
-            if f > g:  # piece shorter than two windows: one velocity for all of it
-                f = g = (i0 + i1 - 1) // 2
+        # Per piece, the first / last sample a full window from its ends (one
+        # search for all pieces).
+        edges = np.concatenate(([0], self.breaks, [n]))
+        first = tv.searchsorted(tv[edges[:-1]] + window_s, side="left")
+        last = tv.searchsorted(tv[edges[1:] - 1] - window_s, side="right") - 1
+        short = first > last  # piece shorter than two windows: one velocity for all of it
+        if short.any():
+            first[short] = last[short] = (edges[:-1][short] + edges[1:][short] - 1) // 2
+        for i0, i1, f, g in zip(edges[:-1].tolist(), edges[1:].tolist(), first.tolist(),
+                                last.tolist(), strict=True):
             v[i0:f] = v[f]
             v[g + 1:i1] = v[g]
         self.velocity = v
