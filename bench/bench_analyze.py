@@ -41,8 +41,10 @@ def _wall(cmd: list[str]) -> float:
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--objects", type=int, default=8)
-    ap.add_argument("--duration", type=float, default=1750.0, help="seconds of log")
+    # One person handles one object at a time: actions grow with the duration (~0.18 a
+    # second), rows with objects x duration (50 Hz each). 6 objects, 2330 s: ~700k rows, ~420 actions.
+    ap.add_argument("--objects", type=int, default=6)
+    ap.add_argument("--duration", type=float, default=2330.0, help="seconds of log")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--repeat", type=int, default=5)
     args = ap.parse_args(argv)

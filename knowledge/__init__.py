@@ -2,7 +2,10 @@
 
 The domain core: trajectories, extraction of handling properties, classifiers,
 Location Areas, Object Container and Functionality Map. Depends on numpy,
-scikit-learn, hmmlearn and networkx only.
+scikit-learn, hmmlearn and networkx only; scikit-learn and hmmlearn are imported
+where a model is trained (``RotationClassifier.fit``, ``LocationAreaModel.fit``)
+or a :class:`NotFittedError` is raised, not by loading a model, classifying or
+learning online (``tests/test_import_cost.py``).
 """
 
 from knowledge.errors import (

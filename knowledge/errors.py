@@ -9,7 +9,9 @@ takes about a second, and this module is imported by every command (``knowledge
 --help`` too), so that class is made on first use of the name (PEP 562 module
 ``__getattr__``): ``from knowledge.errors import NotFittedError`` imports
 scikit-learn, ``from knowledge.errors import KnowledgeError`` does not. It is
-made once; every use gets the same class.
+made once; every use gets the same class. The package's estimators raise it
+through :func:`not_fitted`, which makes it only when one is raised: a module
+that can raise it does not import scikit-learn.
 """
 
 from __future__ import annotations
@@ -89,6 +91,21 @@ if TYPE_CHECKING:
 
     class NotFittedError(KnowledgeError, _SklearnNotFittedError, ValueError, AttributeError):
         """A learned component was used before ``fit`` (made on first use, see the module docstring)."""
+
+
+def not_fitted(message: str) -> KnowledgeError:
+    """A :class:`NotFittedError` with ``message``, to raise (imports scikit-learn then only).
+
+    Parameters
+    ----------
+    message : str
+        What was used before ``fit``, and what to call first.
+
+    Returns
+    -------
+    NotFittedError
+    """
+    return __getattr__("NotFittedError")(message)
 
 
 def __getattr__(name: str) -> type[KnowledgeError]:

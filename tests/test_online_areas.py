@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import warnings
 
 import numpy as np
 import pytest
@@ -12,6 +13,7 @@ from sklearn.utils.validation import check_is_fitted
 
 from knowledge.areas.batch import LocationAreaModel
 from knowledge.areas.online import AreaEvent, OnlineLocationAreas
+from knowledge.areas.two_means import two_means
 from knowledge.errors import ConfigurationError, TrajectoryError, UnknownNameError
 
 PLACES = np.array([[0.0, 0.0, 0.8], [0.5, 0.0, 0.8], [0.0, 0.5, 0.8]])
@@ -360,3 +362,90 @@ def test_areas_closer_than_the_linkage_threshold_merge_like_the_batch_model():
     # The same partition (ids differ: the online one retired the id of the merged area).
     pairs = {(o, b) for o, b in zip(labels_online, labels_batch, strict=True)}
     assert len(pairs) == 2 and None not in labels_online and -1 not in labels_batch
+
+
+# ------------------------------------------------------------------- 2-means
+def _kmeans_labels(points: np.ndarray, seed: int, n_init: int = 1) -> np.ndarray:
+    """scikit-learn's 2-means partition, the first point in part 0."""
+    from sklearn.cluster import KMeans
+    from threadpoolctl import threadpool_limits
+
+    with threadpool_limits(1), warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        labels = KMeans(n_clusters=2, n_init=n_init, random_state=seed).fit(points).labels_
+    return labels if labels[0] == 0 else 1 - labels
+
+
+def _inertia(points: np.ndarray, labels: np.ndarray) -> float:
+    return float(sum(((points[labels == k] - points[labels == k].mean(axis=0)) ** 2).sum()
+                     for k in (0, 1)))
+
+
+def _point_sets(n_sets: int, seed: int):
+    """Windows of 4..64 points: blobs, slabs, two places of random separation and share."""
+    rng = np.random.default_rng(seed)
+    for i in range(n_sets):
+        n = int(rng.integers(4, 65))
+        kind = i % 4
+        if kind == 0:
+            x = rng.normal(size=(n, 3))
+        elif kind == 1:
+            x = rng.uniform(size=(n, 3)) * [1.0, 0.3, 0.1]
+        elif kind == 2:
+            x = rng.normal(size=(n, 3))
+            x[: max(1, int(n * rng.uniform(0.1, 0.5)))] += [rng.uniform(0.0, 4.0), 0.0, 0.0]
+        else:  # an area's window: 1 cm noise, a share of its points at a second place nearby
+            x = rng.normal([0.3, 0.2, 0.8], 0.01, size=(n, 3))
+            x[rng.random(n) < rng.uniform(0.1, 0.6)] += rng.normal(0.0, 0.1, 3)
+        yield x
+
+
+def test_two_means_finds_scikit_learns_partition_where_its_restarts_agree():
+    """Held against ``KMeans(n_clusters=2)``: its partition wherever 5 random restarts agree on one.
+
+    Where they agree, two_means gives the same partition, or (a restart-proof
+    local optimum of scikit-learn's) one of strictly smaller inertia; on every
+    set its inertia is within 2 % of the best of the restarts.
+    """
+    agreed = same = 0
+    for x in _point_sets(300, seed=11):
+        ours = two_means(x)
+        assert ours.shape == (len(x),) and set(ours.tolist()) == {0, 1} and ours[0] == 0
+        runs = [_kmeans_labels(x, s) for s in range(5)]
+        best = min(_inertia(x, r) for r in runs)
+        assert _inertia(x, ours) <= 1.02 * best + 1e-15
+        if all((r == runs[0]).all() for r in runs[1:]):
+            agreed += 1
+            if (ours == runs[0]).all():
+                same += 1
+            else:
+                assert _inertia(x, ours) < _inertia(x, runs[0]) * (1 - 1e-12)
+    assert agreed >= 90  # a third of the sets or so: the test is not vacuous
+    assert same >= 0.95 * agreed
+
+
+def test_two_means_is_deterministic_and_handles_small_and_degenerate_sets():
+    x = split_sequence(2)[:64]
+    labels = two_means(x)
+    np.testing.assert_array_equal(two_means(x.copy()), labels)
+    np.testing.assert_array_equal(two_means(x + [5.0, -3.0, 1.0]), labels)  # no dependence on the origin
+    np.testing.assert_array_equal(two_means(np.array([[0.0, 0, 0], [1.0, 0, 0]])), [0, 1])
+    np.testing.assert_array_equal(two_means(np.ones((5, 3))), np.zeros(5))  # all equal: one part
+    np.testing.assert_array_equal(two_means([[0.0, 0, 0]] * 3 + [[1.0, 1, 1]] * 2), [0, 0, 0, 1, 1])
+    with pytest.raises(ValueError, match="at least 2 points"):
+        two_means(np.zeros((1, 3)))
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2, 3])
+def test_online_splits_are_those_with_scikit_learns_kmeans(seed, monkeypatch):
+    """The whole learning, with scikit-learn's KMeans(n_init=3) deciding the splits as before."""
+    import knowledge.areas.online as online
+
+    pts = np.vstack([split_sequence(seed), three_places(150, seed=seed) + [1.0, 0, 0]])
+    ours = OnlineLocationAreas(seed=seed)
+    events = feed(ours, pts)
+    monkeypatch.setattr(online, "two_means", lambda res: _kmeans_labels(res, seed, n_init=3))
+    theirs = OnlineLocationAreas(seed=seed)
+    assert feed(theirs, pts) == events
+    assert theirs.to_dict() == ours.to_dict()
+    assert any(e.kind == "split" for e in events)

@@ -10,22 +10,12 @@ Two estimators of one model, as scikit-learn's ``KMeans`` / ``MiniBatchKMeans``:
   (``partial_fit``); what the Working Memory and every command that learns uses
   (see :mod:`knowledge.pipeline.learning`).
 
-The estimators import scikit-learn; the sketch does not. So that the Object
-Container (which keeps a sketch) stays free of it, the estimators are imported
-from here on first use of their names (PEP 562).
+All three are plain numpy: the estimators follow scikit-learn's contract
+through :class:`knowledge.estimator.Estimator` without importing it.
 """
 
+from knowledge.acceleration_classes.batch import AccelerationClasses
 from knowledge.acceleration_classes.sketch import LogHistogram
+from knowledge.acceleration_classes.streaming import StreamingAccelerationClasses
 
 __all__ = ["AccelerationClasses", "LogHistogram", "StreamingAccelerationClasses"]
-
-_LAZY = {"AccelerationClasses": "knowledge.acceleration_classes.batch",
-         "StreamingAccelerationClasses": "knowledge.acceleration_classes.streaming"}
-
-
-def __getattr__(name: str):
-    if name in _LAZY:
-        import importlib
-
-        return getattr(importlib.import_module(_LAZY[name]), name)
-    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

@@ -6,18 +6,18 @@ from collections.abc import Mapping
 from typing import Any
 
 import numpy as np
-from sklearn.base import BaseEstimator
 
-from knowledge.errors import ConfigurationError, NotFittedError
+from knowledge.errors import ConfigurationError, not_fitted
+from knowledge.estimator import Estimator
 
 
-class AccelerationClasses(BaseEstimator):
+class AccelerationClasses(Estimator):
     """Acceleration classes with equal-count boundaries (the paper's Table III).
 
-    A scikit-learn estimator: the constructor stores ``n_classes`` untouched
-    (it is checked by :meth:`fit`), so ``get_params``, ``set_params`` and
-    ``sklearn.base.clone`` work; ``boundaries_`` exists only after :meth:`fit`
-    (or :meth:`from_dict`).
+    A scikit-learn estimator (:class:`knowledge.estimator.Estimator`): the
+    constructor stores ``n_classes`` untouched (it is checked by :meth:`fit`),
+    so ``get_params``, ``set_params`` and ``sklearn.base.clone`` work;
+    ``boundaries_`` exists only after :meth:`fit` (or :meth:`from_dict`).
 
     Parameters
     ----------
@@ -79,7 +79,7 @@ class AccelerationClasses(BaseEstimator):
             Before :meth:`fit`.
         """
         if not hasattr(self, "boundaries_"):
-            raise NotFittedError("AccelerationClasses.predict called before fit")
+            raise not_fitted("AccelerationClasses.predict called before fit")
         a = np.asarray(max_accelerations, dtype=float).reshape(-1)
         return np.searchsorted(self.boundaries_, a, side="left").astype(int) + 1
 
@@ -92,7 +92,7 @@ class AccelerationClasses(BaseEstimator):
             Before :meth:`fit`.
         """
         if not hasattr(self, "boundaries_"):
-            raise NotFittedError("AccelerationClasses.to_dict called before fit")
+            raise not_fitted("AccelerationClasses.to_dict called before fit")
         return {"n_classes": self.n_classes, "boundaries": self.boundaries_.tolist()}
 
     @classmethod

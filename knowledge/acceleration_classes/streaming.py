@@ -16,22 +16,22 @@ from collections.abc import Mapping
 from typing import Any
 
 import numpy as np
-from sklearn.base import BaseEstimator
 
 from knowledge.acceleration_classes.sketch import LogHistogram, nonnegative_value
-from knowledge.errors import ConfigurationError, NotFittedError
+from knowledge.errors import ConfigurationError, not_fitted
+from knowledge.estimator import Estimator
 
 __all__ = ["LogHistogram", "StreamingAccelerationClasses"]
 
 logger = logging.getLogger(__name__)
 
 
-class StreamingAccelerationClasses(BaseEstimator):
+class StreamingAccelerationClasses(Estimator):
     """Equal-count acceleration classes (Table III) learned one value at a time.
 
-    A scikit-learn estimator: the constructor stores the hyper-parameters
-    untouched (``get_params``, ``set_params`` and ``sklearn.base.clone``
-    work); :meth:`fit` learns values from scratch, :meth:`partial_fit` and
+    A scikit-learn estimator (:class:`knowledge.estimator.Estimator`): the
+    constructor stores the hyper-parameters untouched (``get_params``,
+    ``set_params`` and ``sklearn.base.clone`` work); :meth:`fit` learns values from scratch, :meth:`partial_fit` and
     :meth:`merge` continue. The learned state, ``sketch_``, exists only after
     one of them (or :meth:`from_dict`); reading (``boundaries_``,
     :meth:`to_dict`) never creates it.
@@ -169,7 +169,7 @@ class StreamingAccelerationClasses(BaseEstimator):
             Before any :meth:`partial_fit`.
         """
         if self.n_seen == 0:
-            raise NotFittedError("StreamingAccelerationClasses.predict called before partial_fit")
+            raise not_fitted("StreamingAccelerationClasses.predict called before partial_fit")
         b = self.boundaries_
         a = np.asarray(x, dtype=float)
         cls = np.searchsorted(b, a.reshape(-1), side="left").astype(int) + 1

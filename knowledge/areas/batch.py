@@ -40,8 +40,6 @@ from collections.abc import Hashable, Iterable, Mapping, Sequence
 from dataclasses import replace
 
 import numpy as np
-from sklearn.base import BaseEstimator, ClusterMixin
-from sklearn.cluster import AgglomerativeClustering
 
 from knowledge.areas.geometry import (
     AREA_PREFIX,
@@ -56,7 +54,8 @@ from knowledge.areas.geometry import (
     normalized_distances,
     point_moments,
 )
-from knowledge.errors import ConfigurationError, NotFittedError, UnknownNameError
+from knowledge.errors import ConfigurationError, UnknownNameError, not_fitted
+from knowledge.estimator import ClusterMixin, Estimator
 from knowledge.records.action import MODES, PATHS, ActionRecord
 
 logger = logging.getLogger(__name__)
@@ -65,7 +64,7 @@ __all__ = ["AREA_PREFIX", "LocationArea", "LocationAreaModel", "action_points", 
            "assign_areas", "connection_signature", "learn_location_areas"]
 
 
-class LocationAreaModel(ClusterMixin, BaseEstimator):
+class LocationAreaModel(ClusterMixin, Estimator):
     """Clusters start and end positions into Location Areas and assigns new positions.
 
     Parameters
@@ -133,7 +132,7 @@ class LocationAreaModel(ClusterMixin, BaseEstimator):
 
     def _check_fitted(self) -> None:
         if not hasattr(self, "areas_"):
-            raise NotFittedError(
+            raise not_fitted(
                 "LocationAreaModel is not fitted: call fit(points) or from_areas(areas) first"
             )
 
@@ -166,6 +165,8 @@ class LocationAreaModel(ClusterMixin, BaseEstimator):
         elif n == 1:
             raw = np.zeros(1, dtype=int)
         else:
+            from sklearn.cluster import AgglomerativeClustering  # ~1 s to import: where it runs
+
             raw = AgglomerativeClustering(
                 n_clusters=None,
                 distance_threshold=float(self.cluster_distance_m),

@@ -43,23 +43,21 @@ The area record, the membership test and the moment union of fused areas are
 those of the batch model (:mod:`knowledge.areas.geometry`).
 
 Randomness (subsampling the windows of fused areas) is derived
-from ``(seed, point number)`` by a counter-based generator, and 2-means uses
-``random_state=seed``: the same point sequence gives the same areas and ids,
-also when the state is saved with :meth:`OnlineLocationAreas.to_dict` and
-restored with :meth:`OnlineLocationAreas.from_dict` in the middle of it.
+from ``(seed, point number)`` by a counter-based generator, and 2-means
+(:func:`knowledge.areas.two_means.two_means`, numpy) has no random start: the
+same point sequence gives the same areas and ids, also when the state is saved
+with :meth:`OnlineLocationAreas.to_dict` and restored with
+:meth:`OnlineLocationAreas.from_dict` in the middle of it.
 """
 
 from __future__ import annotations
 
 import logging
-import warnings
 from collections.abc import Hashable, Mapping
 from dataclasses import dataclass, fields, replace
 from typing import Any
 
 import numpy as np
-from sklearn.base import BaseEstimator
-from sklearn.cluster import KMeans
 
 from knowledge.areas.batch import LocationAreaModel
 from knowledge.areas.geometry import (
@@ -78,7 +76,9 @@ from knowledge.areas.geometry import (
     normalized_distances,
     point_moments,
 )
+from knowledge.areas.two_means import two_means
 from knowledge.errors import ConfigurationError, UnknownNameError
+from knowledge.estimator import Estimator
 
 logger = logging.getLogger(__name__)
 
@@ -141,10 +141,11 @@ class _AreaState:
         self.since_check = int(since_check)
 
 
-class OnlineLocationAreas(BaseEstimator):
+class OnlineLocationAreas(Estimator):
     """Location Areas learned one start / end position at a time.
 
-    A scikit-learn estimator: the constructor stores the hyper-parameters
+    A scikit-learn estimator (:class:`knowledge.estimator.Estimator`, no
+    scikit-learn import): the constructor stores the hyper-parameters
     untouched, :meth:`fit` learns a sequence of points from scratch and
     :meth:`partial_fit` (or :meth:`add_point`, which also reports the
     changes) continues learning. The learned state (``next_index_``,
@@ -173,7 +174,7 @@ class OnlineLocationAreas(BaseEstimator):
     min_split_fraction : float
         Smallest share of the window the smaller part of a split must hold, in (0, 0.5].
     seed : int
-        Seeds the subsampling of fused windows and 2-means, >= 0.
+        Seeds the subsampling of fused windows, >= 0 (2-means is deterministic).
 
     Attributes
     ----------
@@ -519,10 +520,7 @@ class OnlineLocationAreas(BaseEstimator):
         d = res - res.mean(axis=0)
         if float((d * d).sum()) / r <= f * (1.0 - f) * cd * cd:
             return
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore")
-            km = KMeans(n_clusters=2, n_init=3, random_state=int(self.seed)).fit(res)
-        labels = km.labels_
+        labels = two_means(res)
         sizes = np.bincount(labels, minlength=2)
         if sizes.min() < max(1, int(np.ceil(f * r - 1e-9))):
             return

@@ -26,9 +26,9 @@ import math
 from collections.abc import Sequence
 
 import numpy as np
-from sklearn.base import BaseEstimator
 
-from knowledge.errors import ConfigurationError, NotFittedError, TrajectoryError
+from knowledge.errors import ConfigurationError, TrajectoryError, not_fitted
+from knowledge.estimator import Estimator
 from knowledge.features import ragged
 from knowledge.features.preprocessing import moving_average
 from knowledge.features.ragged import Ranges, local_index, offsets_of, owners, range_reduce
@@ -626,7 +626,7 @@ def _check_feature_sequences(feature_sequences, objects, where: str) -> tuple[li
     return arrays, names, int(d)
 
 
-class PerObjectAngleScale(BaseEstimator):
+class PerObjectAngleScale(Estimator):
     """The paper's normalisation: divide each object's angles by its maximum.
 
     ``fit`` learns, per object, the largest angle feature over all its
@@ -671,7 +671,7 @@ class PerObjectAngleScale(BaseEstimator):
 
     def _check_fitted(self) -> None:
         if not hasattr(self, "scales_"):
-            raise NotFittedError("PerObjectAngleScale is not fitted; call fit() first")
+            raise not_fitted("PerObjectAngleScale is not fitted; call fit() first")
 
     def scale_for(self, obj: str) -> float:
         """Divisor used for ``obj`` (its learned maximum, or the overall one)."""

@@ -11,8 +11,10 @@ larger log-likelihood (Eq. 1)::
 
     lambda* = argmax [log P(o | lambda_noR), log P(o | lambda_r)]
 
-Training uses scikit-learn (KMeans) and hmmlearn (CategoricalHMM); inference is
-plain numpy (brute-force k-NN and a scaled forward algorithm on both models at
+Training uses scikit-learn (KMeans) and hmmlearn (CategoricalHMM), imported in
+:meth:`RotationClassifier.fit`; the estimator contract comes from
+:class:`knowledge.estimator.Estimator`, so loading a model and classifying
+import neither. Inference is plain numpy (brute-force k-NN and a scaled forward algorithm on both models at
 once), because the per-call overhead of those libraries alone exceeds the
 budget of a single classification. A batch is classified at once: the k-NN
 first searches the distinct training windows and keeps the answers it can
@@ -34,9 +36,9 @@ from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
-from sklearn.base import BaseEstimator, ClassifierMixin
 
-from knowledge.errors import ConfigurationError, NotFittedError, TrajectoryError
+from knowledge.errors import ConfigurationError, TrajectoryError, not_fitted
+from knowledge.estimator import ClassifierMixin, Estimator
 
 _log = logging.getLogger(__name__)
 
@@ -145,7 +147,7 @@ def _smooth(p: np.ndarray, floor: float) -> np.ndarray:
     return p / p.sum(axis=-1, keepdims=True)
 
 
-class RotationClassifier(ClassifierMixin, BaseEstimator):
+class RotationClassifier(ClassifierMixin, Estimator):
     """Two discrete HMMs deciding whether an action contains a rotation (tilt).
 
     Parameters
@@ -232,7 +234,7 @@ class RotationClassifier(ClassifierMixin, BaseEstimator):
 
     def _check_fitted(self) -> None:
         if not hasattr(self, "models_"):
-            raise NotFittedError("RotationClassifier is not fitted; call fit() or load a model first")
+            raise not_fitted("RotationClassifier is not fitted; call fit() or load a model first")
 
     # --------------------------------------------------------------- training
     def fit(self, sequences: Sequence[np.ndarray], y) -> RotationClassifier:
