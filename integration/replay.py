@@ -28,6 +28,7 @@ import logging
 from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from atlas import Atlas
 from integration.readers import read_recording
@@ -39,7 +40,9 @@ from knowledge.pipeline.presets import Preset
 from knowledge.records.scene import Scene
 from knowledge.rotation.classifier import RotationClassifier
 from knowledge.segmentation import segment_recording
-from working_memory.store import LearnedAction, ObservedAction, WorkingMemory
+
+if TYPE_CHECKING:
+    from working_memory.store import LearnedAction, ObservedAction, WorkingMemory
 
 logger = logging.getLogger(__name__)
 
@@ -188,6 +191,8 @@ def plan_recordings(paths: Sequence[str], scene: Scene, preset: Preset,
     RecordingError
         A recording cannot be read (nothing has been written).
     """
+    from working_memory.store import ObservedAction  # the store is imported where it is used
+
     planned, features, complete = measure_recordings(paths, scene, preset, memory, strict=strict)
     records = classify_actions([f for feats in features for f in feats], preset, rotation_model)
     i = 0
@@ -282,6 +287,8 @@ def learn_planned(planned: Sequence[PlannedRecording], complete: Sequence[str], 
         raise ValueError(f"batch_size must be >= 1, got {batch_size}")
     memory.create_scene(scene, preset.name)  # only once every recording has been read
     summary = ReplaySummary(already_in_memory=list(complete))
+    from working_memory.store import ObservedAction
+
     todo: list[tuple[tuple, ObservedAction]] = []
     for position, pr in enumerate(planned):
         status = memory.add_recording(scene.name, pr.digest, source=pr.source, format=pr.format,

@@ -111,9 +111,11 @@ def test_knowledge_analyze_imports_neither_scikit_learn_scipy_nor_hmmlearn(small
         out = io.StringIO()
         with contextlib.redirect_stdout(out):
             rc = main(["analyze", {str(log)!r}, "--scene", {str(scene)!r}, "--json"])
-        print(json.dumps({{"rc": rc, "lines": len(out.getvalue().splitlines()), "heavy": {HEAVY_LOADED}}}))
+        print(json.dumps({{"rc": rc, "lines": len(out.getvalue().splitlines()), "heavy": {HEAVY_LOADED},
+                          "store": "sqlalchemy" in sys.modules}}))
     """)
-    assert got == {"rc": 0, "lines": n_truth, "heavy": []}
+    # analyze stores nothing: the Working Memory's SQLAlchemy is not imported either.
+    assert got == {"rc": 0, "lines": n_truth, "heavy": [], "store": False}
 
 
 def test_training_imports_what_it_runs():
