@@ -259,7 +259,8 @@ def test_batched_support_test_equals_per_action(rng, params):
         assert {r.mode for r in got} == {"push", "lift"}
 
 
-@pytest.mark.parametrize("params", [PathParams(), PathParams(method="reversals", smoothing_s=0.3)])
+@pytest.mark.parametrize("params", [PathParams(), PathParams(method="reversals", smoothing_s=0.3),
+                                    PathParams(method="wander", smoothing_s=0.3)])
 def test_batched_path_classes_equal_per_action(rng, params):
     t = np.arange(400) / RATE
     scribble = 0.1 * np.c_[np.sin(3.0 * t), np.sin(4.1 * t), np.sin(5.3 * t)] + [0.0, 0.0, 0.9]
@@ -273,4 +274,5 @@ def test_batched_path_classes_equal_per_action(rng, params):
         np.testing.assert_allclose(got[k].components, want.components, rtol=1e-9, atol=1e-13)
         np.testing.assert_allclose(got[k].extents, want.extents, rtol=1e-9, atol=1e-13)
         assert got[k].reversal_ratio == pytest.approx(want.reversal_ratio, rel=1e-9)
+        np.testing.assert_allclose(got[k].wander_parts, want.wander_parts, rtol=1e-9, atol=1e-13)
     assert {r.path for r in got} == {"constrained", "arbitrary"}

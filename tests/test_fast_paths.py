@@ -188,6 +188,10 @@ def assert_features_equal(batched, single, rtol=1e-9):
     np.testing.assert_allclose(a.components, b.components, rtol=rtol, atol=1e-12)
     np.testing.assert_allclose(a.extents, b.extents, rtol=rtol, atol=1e-12)
     assert a.reversal_ratio == pytest.approx(b.reversal_ratio, rel=rtol)
+    for field in ("wander_m", "noise_m"):  # NaN for the methods that do not measure them
+        np.testing.assert_allclose(getattr(a, field), getattr(b, field), rtol=rtol, atol=1e-12)
+    np.testing.assert_allclose(a.wander_parts, b.wander_parts, rtol=rtol, atol=1e-12)
+    np.testing.assert_allclose(a.pivot, b.pivot, rtol=rtol, atol=1e-12)
     assert batched.orientation_features.shape == single.orientation_features.shape
     np.testing.assert_allclose(batched.orientation_features, single.orientation_features,
                                rtol=rtol, atol=1e-12)

@@ -189,26 +189,26 @@ def test_properties_agree_with_the_truth(logs, prop):
         assert any(getattr(r, prop) == value and getattr(gt, prop) == value for gt, r in pairs)
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "knowledge/path_shape.py method 'reversals' (default preset): an arbitrary movement that "
-    "wanders in 3-D *while transporting* the object between two different places has a "
-    "total-variation/range ratio along its first axis of only ~1.1-1.7 (< reversal_ratio 1.8), "
-    "so it is called constrained although its third-axis extent is 0.2-0.35 m"))
 def test_arbitrary_movements_between_two_places_are_arbitrary():
+    """Issue 8.2: an arbitrary movement that ends at another place is arbitrary (the ``wander``
+    test), and the constrained movements of the same logs stay constrained."""
     preset = get_preset("default")
-    hits = []
+    hits, false = [], []
     for seed in range(4):
         rec, truth = continuous_log(seed, N_OBJECTS, DURATION_S)
         scene = continuous_log_scene(N_OBJECTS)
         segments = segment_recording(rec, scene, preset.segmentation)
         for gt in truth:
-            if gt.path != "arbitrary" or gt.start_place == gt.end_place:
-                continue
             (seg,) = [s for s in segments if s.object == gt.object
                       and _overlap(s.t_start, s.t_end, gt.t_start, gt.t_end) > 0]
-            hits.append(extract_features(seg, preset, scene).path.path == "arbitrary")
-    assert len(hits) >= 5
-    assert np.mean(hits) >= MAJORITY
+            arbitrary = extract_features(seg, preset, scene).path.path == "arbitrary"
+            if gt.path == "constrained":
+                false.append(arbitrary)
+            elif gt.start_place != gt.end_place:
+                hits.append(arbitrary)
+    assert len(hits) >= 5 and len(false) >= 80
+    assert np.mean(hits) >= 0.95, f"{sum(hits)} of {len(hits)} found"
+    assert np.mean(false) <= 0.03, f"{sum(false)} of {len(false)} constrained called arbitrary"
 
 
 # --------------------------------------------------------------------------- knowledge

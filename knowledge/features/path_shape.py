@@ -31,18 +31,82 @@ principal axes, declares a movement arbitrary when
 Both quantities are in metres or ratios of metres, measured after smoothing,
 so the sensor's noise floor does not enter. The windowed PCA figures are still
 computed and reported for every action.
+
+The ``reversals`` test misses an arbitrary movement that carries the object to
+*another* place: its transport dominates the first axis, which then reverses
+little. The ``wander`` method (the ``default`` preset's) reads the paper's
+definition as a statement about the shape in 3-D, whatever the end point: a
+constrained movement "connects the Location Areas in a direct manner, avoiding
+deviations"; however bowed, lifted, hesitant or trembling, such a transport
+advances along the line from its start to its end, bows to one side once and
+rises and falls once. In the frame of that line (``along`` the horizontal
+start-to-end direction, ``lateral`` horizontal and normal to it, ``vertical``
+the world's z, up against gravity along -z) the path's *wander* is, in metres,
+
+* the largest *retreat* along the line: how far the smoothed path ever goes
+  back after having advanced (``max_t [max_{s<=t} a(s) - a(t)]``; a pause or a
+  hesitation retreats by nothing, an overshoot by its length);
+* the depth of the largest *dip* of the lateral offset, on the side of its
+  larger excursion: how far it falls between two higher points
+  (``max_t [min(max_{s<=t} l(s), max_{s>=t} l(s)) - l(t)]``; a bow of any size
+  has none, a path that crosses the line and comes back, or bows twice, does);
+* the depth of the largest dip of the height: a lift-carry-place rises once and
+  falls once (none), a path that goes up and down several times does not.
+
+Each is twice the largest distance to the nearest path whose coordinates
+progress monotonically / rise and fall once. When the movement comes back to
+where it started (start and end less than ``min_chord_m`` apart) the line is
+the horizontal direction to the farthest point instead, so a movement out and
+back retreats by its whole excursion.
+
+Two things move a tracked point off a smooth transport without the movement
+being arbitrary. Sensor noise: the wander of a noisy path is compared with
+``wander_m + wander_noise_factor * noise``, where ``noise`` is the RMS distance of
+the raw positions from the smoothed ones (sub-mm for a marker tracker, ~1 cm for
+a stereo camera). Deliberate tilts: pouring turns the object about the hand,
+and a marker 12 cm from the hand swings by up to 20 cm. So the wander is
+measured both on the tracked point's path and on the path of the object point
+the object turns about (the hand, for a pushed object its base): the body-frame
+offset ``r`` (at most ``pivot_max_m``) that makes the accelerations of
+``p - R r`` least (a linear least-squares problem on second differences of
+positions and rotation matrices over ``pivot_lag_s``, after a moving average
+over ``pivot_smoothing_s``), and the smoother of the two decides: the movement
+is arbitrary when *no* point of the object moves along a smooth transport. (The
+pivot is looked for only where the tracked point's own path is arbitrary; it
+cannot make a movement arbitrary.) The smoothed paths are read every
+``wander_step_s``.
+
+Thresholds (``default`` preset: ``wander_m`` 0.095 m, ``wander_noise_factor`` 3,
+``pivot_max_m`` 0.25 m, ``pivot_smoothing_s`` 0.2 s, ``pivot_lag_s`` 0.1 s,
+``smoothing_s`` 0.3 s, ``min_chord_m`` 0.05 m, ``wander_step_s`` 0.1 s) were chosen
+on the generated path cases of seeds 100, 101 and 102 only
+(:data:`integration.demonstrations.paths.TUNING_SEEDS`; held out: 200-204), 600
+cases per sensor. On those seeds the largest constrained excess (wander minus 3 x
+noise, of the smoother path) was 0.027 m (tracker) and 0.069 m (stereo camera),
+the smallest arbitrary one 0.140 m and 0.123 m: 0.095 m is about midway on both.
 """
 
 from __future__ import annotations
 
+import logging
 from dataclasses import dataclass, field
 
 import numpy as np
 
 from knowledge.errors import ConfigurationError
 from knowledge.features.preprocessing import moving_average
-from knowledge.features.ragged import Ranges, frozen_instance, range_reduce
+from knowledge.features.ragged import (
+    Ranges,
+    frozen_instance,
+    length_groups,
+    range_reduce,
+)
 from knowledge.trajectories.trajectory import Trajectory
+
+logger = logging.getLogger(__name__)
+
+#: The path test's methods (see the module notes).
+METHODS = ("pca", "reversals", "wander")
 
 
 @dataclass(frozen=True)
@@ -63,14 +127,30 @@ class PathParams:
         Share of windows that must be arbitrary; any window (the paper) when 0.
     smoothing_s : float
         Moving average over positions before the PCA, seconds (0 = none).
-    method : {"pca", "reversals"}
-        ``pca``: the paper's windowed test; ``reversals``: see the module notes.
+    method : {"pca", "reversals", "wander"}
+        ``pca``: the paper's windowed test; ``reversals``, ``wander``: see the module notes.
     reversal_ratio : float
         ``reversals``: total variation over range along the first principal axis
         at or above which the movement goes back and forth.
     min_extent_m : float
         ``reversals``: range along the third principal axis, metres, below which
         the movement is confined to a plane and so constrained.
+    wander_m : float
+        ``wander``: arbitrary when the wander exceeds this, metres, plus
+        ``wander_noise_factor`` times the noise.
+    wander_noise_factor : float
+        ``wander``: allowance per metre of RMS noise (raw about smoothed positions).
+    min_chord_m : float
+        ``wander``: start and end closer than this, metres, make a movement that
+        comes back; its line is then the direction to the farthest point.
+    pivot_max_m : float
+        ``wander``: farthest the point the object turns about may be from the
+        tracked point, metres; 0 measures the tracked point's path only.
+    pivot_smoothing_s, pivot_lag_s : float
+        ``wander``: moving average before, and lag of, the second differences the
+        pivot is estimated from, seconds.
+    wander_step_s : float
+        ``wander``: the smoothed path is read every so many seconds.
     """
 
     window_s: float = 4.8
@@ -83,12 +163,23 @@ class PathParams:
     method: str = "pca"
     reversal_ratio: float = 1.8
     min_extent_m: float = 0.04
+    wander_m: float = 0.095
+    wander_noise_factor: float = 3.0
+    min_chord_m: float = 0.05
+    pivot_max_m: float = 0.25
+    pivot_smoothing_s: float = 0.2
+    pivot_lag_s: float = 0.1
+    wander_step_s: float = 0.1
 
     def __post_init__(self):
         if self.window_s <= 0 or self.step_s <= 0:
             raise ConfigurationError("path window_s and step_s must be > 0")
-        if self.method not in ("pca", "reversals"):
-            raise ConfigurationError(f"path method must be 'pca' or 'reversals', got {self.method!r}")
+        if self.method not in METHODS:
+            raise ConfigurationError(f"path method must be one of {METHODS}, got {self.method!r}")
+        if self.wander_m < 0 or self.wander_noise_factor < 0 or self.pivot_max_m < 0:
+            raise ConfigurationError("path wander_m, wander_noise_factor and pivot_max_m must be >= 0")
+        if self.pivot_smoothing_s < 0 or self.pivot_lag_s <= 0 or self.wander_step_s <= 0:
+            raise ConfigurationError("path pivot_smoothing_s must be >= 0, pivot_lag_s and wander_step_s > 0")
 
 
 @dataclass(frozen=True)
@@ -100,13 +191,23 @@ class PathResult:
     path : {"constrained", "arbitrary"}
     components : ndarray, shape (W, 3)
         Per window the principal-component magnitudes ``s1 >= s2 >= s3``, metres
-        (``reversals``: one row, the whole action).
+        (``reversals``, ``wander``: one row, the whole action).
     arbitrary_windows : ndarray of bool, shape (W,)
-        Windows the test calls arbitrary (``reversals``: the whole action).
+        Windows the test calls arbitrary (``reversals``, ``wander``: the whole action).
     reversal_ratio : float
         Total variation over range along the whole action's first principal axis.
     extents : ndarray, shape (3,)
         Range along the whole action's principal axes, metres.
+    wander_m : float
+        ``wander``: the wander of the path that decides (sum of ``wander_parts``),
+        metres; NaN for the other methods.
+    wander_parts : ndarray, shape (3,)
+        Its retreat along the start-to-end line, lateral dip and vertical dip, metres.
+    noise_m : float
+        RMS distance of that path's raw positions from the smoothed ones, metres.
+    pivot : ndarray, shape (3,)
+        Body-frame offset from the tracked point of the point whose path was
+        measured, metres (zeros: the tracked point's own).
     """
 
     path: str
@@ -114,6 +215,10 @@ class PathResult:
     arbitrary_windows: np.ndarray
     reversal_ratio: float = float("nan")
     extents: np.ndarray = field(default_factory=lambda: np.full(3, np.nan))
+    wander_m: float = float("nan")
+    wander_parts: np.ndarray = field(default_factory=lambda: np.full(3, np.nan))
+    noise_m: float = float("nan")
+    pivot: np.ndarray = field(default_factory=lambda: np.zeros(3))
 
 
 def window_starts(t: np.ndarray, window_s: float, step_s: float) -> tuple[np.ndarray, np.ndarray]:
@@ -183,21 +288,30 @@ def classify_path(trajectory: Trajectory, params: PathParams,
     Returns
     -------
     PathResult
+        The ``wander`` method measures the action with :func:`wander_batch`
+        (one range), so it equals :func:`classify_path_batch` of the action.
     """
     p = trajectory.position
+    w = 1
+    if params.smoothing_s > 0 and len(p) > 2:
+        w = int(round(params.smoothing_s / trajectory.sample_period))
     if smoothed_position is not None:
         p = smoothed_position
-    elif params.smoothing_s > 0 and len(p) > 2:
-        w = int(round(params.smoothing_s / trajectory.sample_period))
-        if w > 1:
-            p = moving_average(p, w)
+    elif w > 1:
+        p = moving_average(p, w)
     ratio, extents, whole = reversal_measures(p)
-    return _path_result(trajectory.t, p, params, ratio, extents, whole)
+    if params.method != "wander":
+        return _path_result(trajectory.t, p, params, ratio, extents, whole)
+    offsets = np.array([0, len(p)], dtype=np.intp)
+    wander = wander_batch(np.ascontiguousarray(trajectory.position.T), np.ascontiguousarray(p.T),
+                          np.ascontiguousarray(trajectory.orientation.T), offsets,
+                          np.array([trajectory.sample_period]), params)
+    return _wander_results(wander, params, whole[None, :], np.array([ratio]), extents[None, :])[0]
 
 
 def _path_result(t: np.ndarray, p: np.ndarray, params: PathParams, ratio: float,
                  extents: np.ndarray, whole: np.ndarray) -> PathResult:
-    """:func:`classify_path` given the whole path's :func:`reversal_measures`."""
+    """:func:`classify_path` given the whole path's :func:`reversal_measures` (not ``wander``)."""
     if params.method == "reversals":
         arbitrary = bool(ratio >= params.reversal_ratio and extents[2] >= params.min_extent_m)
         return PathResult("arbitrary" if arbitrary else "constrained", whole[None, :],
@@ -315,7 +429,9 @@ def reversal_measures_batch(position: np.ndarray,
 
 
 def classify_path_batch(t: np.ndarray, position: np.ndarray, offsets: np.ndarray,
-                        params: PathParams) -> list[PathResult]:
+                        params: PathParams, *, raw_position: np.ndarray | None = None,
+                        orientation: np.ndarray | None = None,
+                        periods: np.ndarray | None = None) -> list[PathResult]:
     """:func:`classify_path` of every action.
 
     Parameters
@@ -327,21 +443,463 @@ def classify_path_batch(t: np.ndarray, position: np.ndarray, offsets: np.ndarray
         at least 3 per action.
     offsets : ndarray of int, shape (n + 1,)
     params : PathParams
+    raw_position : ndarray, shape (3, N), optional
+        ``wander``: the positions before smoothing, metres (default ``position``:
+        no noise allowance, and no pivot unless ``params.smoothing_s`` is 0).
+    orientation : ndarray, shape (4, N), optional
+        ``wander``: the orientations as columns, xyzw; without them only the
+        tracked point's path is measured.
+    periods : ndarray, shape (n,), optional
+        ``wander``: each action's :attr:`Trajectory.sample_period`, seconds
+        (default: the median time step of each action, the same thing).
 
     Returns
     -------
     list of PathResult, length n
-        The ``reversals`` method is batched; the windowed PCA of the ``pca``
-        method runs action by action on the per-action code.
+        The ``reversals`` and ``wander`` methods are batched; the windowed PCA of
+        the ``pca`` method runs action by action on the per-action code.
     """
     ratio, extents, spreads = reversal_measures_batch(position, offsets)
+    if params.method == "wander":
+        if periods is None:
+            periods = _median_steps(t, offsets)
+        wander = wander_batch(position if raw_position is None else raw_position, position,
+                              orientation, offsets, periods, params)
+        return _wander_results(wander, params, spreads, ratio, extents)
     if params.method == "reversals":
         arbitrary = (ratio >= params.reversal_ratio) & (extents[:, 2] >= params.min_extent_m)
         return [frozen_instance(PathResult, path="arbitrary" if a else "constrained",
                                 components=spreads[k:k + 1], arbitrary_windows=arbitrary[k:k + 1],
-                                reversal_ratio=r, extents=extents[k])
+                                reversal_ratio=r, extents=extents[k], wander_m=float("nan"),
+                                wander_parts=np.full(3, np.nan), noise_m=float("nan"), pivot=np.zeros(3))
                 for k, (a, r) in enumerate(zip(arbitrary.tolist(), ratio.tolist(), strict=True))]
     bounds = offsets.tolist()
     rows = position.T
     return [_path_result(t[a:b], np.ascontiguousarray(rows[a:b]), params, r, extents[k], spreads[k])
             for k, (a, b, r) in enumerate(zip(bounds[:-1], bounds[1:], ratio.tolist(), strict=True))]
+
+
+def _median_steps(t: np.ndarray, offsets: np.ndarray) -> np.ndarray:
+    """Median time step of each action (0 for one sample), seconds, shape (n,)."""
+    bounds = offsets.tolist()
+    return np.array([float(np.median(np.diff(t[a:b]))) if b - a > 1 else 0.0
+                     for a, b in zip(bounds[:-1], bounds[1:], strict=True)])
+
+
+def _wander_results(wander: WanderMeasures, params: PathParams, spreads: np.ndarray,
+                    ratio: np.ndarray, extents: np.ndarray) -> list[PathResult]:
+    """The :class:`PathResult` of every action of :func:`wander_batch`'s measures."""
+    arbitrary = wander.excess >= params.wander_m
+    return [frozen_instance(PathResult, path="arbitrary" if a else "constrained",
+                            components=spreads[k:k + 1], arbitrary_windows=arbitrary[k:k + 1],
+                            reversal_ratio=r, extents=extents[k], wander_m=w, wander_parts=wander.parts[k],
+                            noise_m=sd, pivot=wander.pivot[k])
+            for k, (a, r, w, sd) in enumerate(zip(arbitrary.tolist(), ratio.tolist(),
+                                                  wander.wander.tolist(), wander.noise.tolist(), strict=True))]
+
+
+# ---------------------------------------------------------------------------
+# The wander of a path: how far it strays from every smooth transport.
+
+
+@dataclass(frozen=True)
+class WanderMeasures:
+    """:func:`wander_batch` of ``n`` actions.
+
+    Attributes
+    ----------
+    wander : ndarray, shape (n,)
+        Wander of the path that decides (the one with the smaller ``excess``), metres.
+    parts : ndarray, shape (n, 3)
+        Its retreat along the start-to-end line, lateral dip and vertical dip, metres.
+    noise : ndarray, shape (n,)
+        RMS distance of that path's raw positions from its smoothed ones, metres.
+    excess : ndarray, shape (n,)
+        ``wander - wander_noise_factor * noise``, metres; arbitrary at
+        ``wander_m`` or more.
+    pivot : ndarray, shape (n, 3)
+        Body-frame offset of the measured point from the tracked point, metres
+        (zeros where the tracked point's own path decides).
+    """
+
+    wander: np.ndarray
+    parts: np.ndarray
+    noise: np.ndarray
+    excess: np.ndarray
+    pivot: np.ndarray
+
+
+def wander_batch(raw: np.ndarray, smoothed: np.ndarray, orientation: np.ndarray | None,
+                 offsets: np.ndarray, periods: np.ndarray, params: PathParams) -> WanderMeasures:
+    """The wander (see the module notes) of every action stored end to end.
+
+    The smoothed paths are read every ``params.wander_step_s`` (and at their last
+    sample): a path smoothed over 0.3 s turns no faster, so its extremes are
+    missed by a mm at most. The point the object turns about is looked for only
+    where the tracked point's own path is arbitrary (elsewhere it cannot change
+    the decision).
+
+    Parameters
+    ----------
+    raw : ndarray, shape (3, N)
+        Positions as columns, metres.
+    smoothed : ndarray, shape (3, N)
+        The same moving-averaged over ``params.smoothing_s``, metres.
+    orientation : ndarray, shape (4, N), or None
+        Orientations as columns, xyzw; ``None`` measures the tracked point only.
+    offsets : ndarray of int, shape (n + 1,)
+    periods : ndarray, shape (n,)
+        Sample period of each action, seconds.
+    params : PathParams
+
+    Returns
+    -------
+    WanderMeasures
+        Per action. The same per action whatever else is in the batch: every
+        reduction runs over one action's samples (sums in another order than
+        a single action's to rounding).
+    """
+    n = len(offsets) - 1
+    lengths = np.diff(offsets)
+    dt = np.where(periods > 0, periods, 1.0)
+    step = np.maximum(1, np.rint(params.wander_step_s / dt)).astype(np.intp)
+    grid, grid_offsets = _grid(offsets, step)
+    at = smoothed[:, grid]
+    off = raw[:, grid] - at  # raw about smoothed, at the grid
+    wander, parts = _wander(at, grid_offsets, params.min_chord_m)
+    noise = _rms(off, grid_offsets)
+    excess = wander - params.wander_noise_factor * noise
+    pivot = np.zeros((n, 3))
+    need = np.flatnonzero(excess >= params.wander_m)
+    if orientation is not None and params.pivot_max_m > 0 and need.size:
+        # Only the actions in ``need``, end to end: samples ``full`` of the batch.
+        full = _range_index(Ranges(offsets[need], offsets[need + 1]))
+        sub_offsets = np.zeros(need.size + 1, dtype=np.intp)
+        np.cumsum(lengths[need], out=sub_offsets[1:])
+        rot = _rotation_rows(orientation[:, full])  # (9, M)
+        pos = raw[:, full]
+        pos -= np.repeat(raw[:, offsets[need]], lengths[need], axis=1)  # from each action's start
+        csum = _range_cumsums(np.concatenate([pos, rot]), sub_offsets)
+        r = _pivot_offsets(csum, sub_offsets, dt[need], params)
+        moved = np.flatnonzero(r.any(axis=1))
+        if moved.size:
+            which = need[moved]
+            sub_grid = _range_index(Ranges(grid_offsets[which], grid_offsets[which + 1]))
+            counts = np.diff(grid_offsets)[which]
+            # the grid samples of ``which`` in the coordinates of ``full``
+            local = grid[sub_grid] - np.repeat(offsets[which] - sub_offsets[moved], counts)
+            window = np.ones(moved.size, dtype=np.intp)
+            if params.smoothing_s > 0:
+                window = np.maximum(1, np.rint(params.smoothing_s / dt[which])).astype(np.intp)
+            mean_rot = _box_means(csum[3:], local, np.repeat(sub_offsets[moved], counts),
+                                  np.repeat(sub_offsets[moved + 1], counts), np.repeat(window, counts),
+                                  np.repeat(moved, counts))
+            r_cols = np.repeat(r[moved], counts, axis=0).T  # (3, G)
+            # p - R r at the grid, smoothed and raw about smoothed
+            c_at = at[:, sub_grid] - _apply(mean_rot, r_cols)
+            c_off = off[:, sub_grid] - _apply(rot[:, local] - mean_rot, r_cols)
+            g_offsets = np.zeros(moved.size + 1, dtype=np.intp)
+            np.cumsum(counts, out=g_offsets[1:])
+            w1, p1 = _wander(c_at, g_offsets, params.min_chord_m)
+            n1 = _rms(c_off, g_offsets)
+            e1 = w1 - params.wander_noise_factor * n1
+            use = e1 < excess[which]
+            k = which[use]
+            wander[k], parts[k], noise[k], excess[k] = w1[use], p1[use], n1[use], e1[use]
+            pivot[k] = r[moved][use]
+            logger.debug("wander_batch: %d actions, %d looked at about their pivot, %d decided so",
+                         n, need.size, k.size)
+    return WanderMeasures(wander, parts, noise, excess, pivot)
+
+
+def _grid(offsets: np.ndarray, step: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Every ``step[i]``-th sample of range ``i`` from its first, and its last.
+
+    Returns
+    -------
+    index : ndarray of int, shape (G,)
+    grid_offsets : ndarray of int, shape (n + 1,)
+    """
+    lengths = np.diff(offsets)
+    regular = (np.maximum(lengths, 1) - 1) // step + 1
+    counts = regular + ((lengths - 1) % step != 0)
+    counts[lengths == 0] = 0
+    grid_offsets = np.zeros(len(lengths) + 1, dtype=np.intp)
+    np.cumsum(counts, out=grid_offsets[1:])
+    rank = np.arange(grid_offsets[-1]) - np.repeat(grid_offsets[:-1], counts)
+    index = np.repeat(offsets[:-1], counts) + rank * np.repeat(step, counts)
+    index = np.minimum(index, np.repeat(offsets[1:] - 1, counts))
+    return index, grid_offsets
+
+
+def _rms(off: np.ndarray, offsets: np.ndarray) -> np.ndarray:
+    """RMS length of the columns of ``off`` (3, G) over each range, shape (n,)."""
+    sq = off[0] * off[0]
+    sq += off[1] * off[1]
+    sq += off[2] * off[2]
+    counts = np.diff(offsets)
+    out = np.zeros(len(counts))
+    some = np.flatnonzero(counts > 0)
+    if some.size:
+        out[some] = np.sqrt(range_reduce(np.add, sq, Ranges(offsets[some], offsets[some + 1])) / counts[some])
+    return out
+
+
+def _rotation_rows(q: np.ndarray) -> np.ndarray:
+    """Rotation matrices of quaternion columns (4, M), xyzw, as rows ``3 i + j`` of ``R[i, j]``, (9, M)."""
+    x, y, z, w = q
+    out = np.empty((9, q.shape[1]))
+    xx, yy, zz = x * x, y * y, z * z
+    xy, xz, yz = x * y, x * z, y * z
+    wx, wy, wz = w * x, w * y, w * z
+    out[0] = 1.0 - 2.0 * (yy + zz)
+    out[1] = 2.0 * (xy - wz)
+    out[2] = 2.0 * (xz + wy)
+    out[3] = 2.0 * (xy + wz)
+    out[4] = 1.0 - 2.0 * (xx + zz)
+    out[5] = 2.0 * (yz - wx)
+    out[6] = 2.0 * (xz - wy)
+    out[7] = 2.0 * (yz + wx)
+    out[8] = 1.0 - 2.0 * (xx + yy)
+    return out
+
+
+def _apply(rot: np.ndarray, r: np.ndarray) -> np.ndarray:
+    """Per column ``R @ r``: rotation rows (9, G) times vectors (3, G), shape (3, G)."""
+    out = rot[0::3] * r[0]
+    out += rot[1::3] * r[1]
+    out += rot[2::3] * r[2]
+    return out
+
+
+def _range_cumsums(values: np.ndarray, offsets: np.ndarray) -> np.ndarray:
+    """Each range's cumulative sums, led by a 0, end to end, shape (D, N + n).
+
+    Range ``i``'s sums of its first ``0 .. L_i`` samples are columns
+    ``offsets[i] + i .. offsets[i + 1] + i``. Each is accumulated on its own (a
+    row of a padded matrix), in the order of the range alone: the same whatever
+    else is in the batch.
+    """
+    d = values.shape[0]
+    lengths = np.diff(offsets)
+    n = len(lengths)
+    out = np.zeros((d, values.shape[1] + n))
+    for group in length_groups(lengths):
+        m = lengths[group]
+        width = int(m.max()) if m.size else 0
+        if width == 0:
+            continue
+        col = np.arange(width)
+        inside = col[None, :] < m[:, None]
+        src = offsets[group][:, None] + np.minimum(col[None, :], np.maximum(m - 1, 0)[:, None])
+        mat = np.zeros((d, len(group), width + 1))
+        mat[:, :, 1:] = values[:, src]
+        np.cumsum(mat, axis=2, out=mat)
+        dest = (offsets[group] + group)[:, None] + 1 + col[None, :]
+        out[:, dest[inside]] = mat[:, :, 1:][:, inside]
+    return out
+
+
+def _box_means(csum: np.ndarray, index: np.ndarray, start: np.ndarray, stop: np.ndarray,
+               window: np.ndarray, owner: np.ndarray) -> np.ndarray:
+    """Moving averages (as :func:`~knowledge.features.preprocessing.moving_average`) at some samples.
+
+    Parameters
+    ----------
+    csum : ndarray, shape (D, M + n)
+        :func:`_range_cumsums` of the samples.
+    index : ndarray of int, shape (G,)
+        The samples.
+    start, stop : ndarray of int, shape (G,)
+        The range ``[start, stop)`` each sample is in.
+    window : ndarray of int, shape (G,)
+        Window per sample, samples: centred, shrunk at the range's ends.
+    owner : ndarray of int, shape (G,)
+        The number of that range.
+
+    Returns
+    -------
+    ndarray, shape (D, G)
+    """
+    w = np.minimum(window, stop - start)
+    before = (w - 1) // 2
+    lo = np.maximum(start, index - before)
+    hi = np.minimum(stop, index + (w - 1 - before) + 1)
+    return (csum[:, hi + owner] - csum[:, lo + owner]) / (hi - lo)
+
+
+def _pivot_offsets(csum: np.ndarray, offsets: np.ndarray, dt: np.ndarray, params: PathParams) -> np.ndarray:
+    """Body-frame offset ``r`` per action minimising the second differences of ``p - R r``.
+
+    Parameters
+    ----------
+    csum : ndarray, shape (12, M + n)
+        :func:`_range_cumsums` of the positions (rows 0-2, metres, from each
+        action's first) and rotation matrices (rows 3-11, row-major) of the
+        actions end to end.
+    offsets : ndarray of int, shape (n + 1,)
+    dt : ndarray, shape (n,)
+        Sample periods, seconds.
+    params : PathParams
+
+    Returns
+    -------
+    ndarray, shape (n, 3)
+        Metres, at most ``params.pivot_max_m`` long; zeros for actions too short
+        for two lags and a window, or without any rotation. Centres every
+        ``wander_step_s``; windows of ``pivot_smoothing_s``, lags of ``pivot_lag_s``.
+    """
+    n = len(offsets) - 1
+    w = np.ones(n, dtype=np.intp)
+    if params.pivot_smoothing_s > 0:
+        w = np.maximum(1, np.rint(params.pivot_smoothing_s / dt)).astype(np.intp)
+    lag = np.maximum(1, np.rint(params.pivot_lag_s / dt)).astype(np.intp)
+    step = np.maximum(1, np.rint(params.wander_step_s / dt)).astype(np.intp)
+    before = (w - 1) // 2
+    after = w - 1 - before
+    # Centres j with whole windows at j - lag, j, j + lag inside the action.
+    first = offsets[:-1] + lag + before
+    last = offsets[1:] - 1 - lag - after
+    counts = np.where(last >= first, (last - first) // step + 1, 0)
+    pivot = np.zeros((n, 3))
+    some = np.flatnonzero(counts > 0)
+    if not some.size:
+        return pivot
+    cen_offsets = np.zeros(some.size + 1, dtype=np.intp)
+    np.cumsum(counts[some], out=cen_offsets[1:])
+    rank = np.arange(cen_offsets[-1]) - np.repeat(cen_offsets[:-1], counts[some])
+    j = np.repeat(first[some], counts[some]) + rank * np.repeat(step[some], counts[some])
+    k = np.repeat(lag[some], counts[some])
+    owner = np.repeat(some, counts[some])  # columns of range i in csum are shifted by i
+    lo = j - np.repeat(before[some], counts[some]) + owner
+    hi = j + np.repeat(after[some], counts[some]) + 1 + owner
+    # w * (second difference of the moving averages), from six columns of the sums
+    d2 = csum[:, hi + k] - csum[:, lo + k]
+    d2 -= 2.0 * (csum[:, hi] - csum[:, lo])
+    d2 += csum[:, hi - k] - csum[:, lo - k]
+    dp, dr = d2[:3], d2[3:]
+    products = np.empty((9, d2.shape[1]))
+    for m, (a, b) in enumerate(_UPPER):  # sum_i R''[i, a] R''[i, b]
+        np.multiply(dr[a], dr[b], out=products[m])
+        products[m] += dr[3 + a] * dr[3 + b]
+        products[m] += dr[6 + a] * dr[6 + b]
+    for a in range(3):  # sum_i R''[i, a] p''[i]
+        np.multiply(dr[a], dp[0], out=products[6 + a])
+        products[6 + a] += dr[3 + a] * dp[1]
+        products[6 + a] += dr[6 + a] * dp[2]
+    sums = range_reduce(np.add, products, Ranges.of_offsets(cen_offsets))
+    normal = np.empty((some.size, 3, 3))
+    for m, (a, b) in enumerate(_UPPER):
+        normal[:, a, b] = normal[:, b, a] = sums[m]
+    rhs = sums[6:].T
+    scale = np.trace(normal, axis1=1, axis2=2)
+    moving = scale > 0
+    if moving.any():
+        ridge = (1e-9 * scale[moving])[:, None, None] * np.eye(3)
+        pivot[some[moving]] = np.linalg.solve(normal[moving] + ridge, rhs[moving][:, :, None])[:, :, 0]
+    length = np.linalg.norm(pivot, axis=1)
+    far = length > params.pivot_max_m
+    pivot[far] *= (params.pivot_max_m / length[far])[:, None]
+    return pivot
+
+
+def _wander(path: np.ndarray, offsets: np.ndarray, min_chord_m: float) -> tuple[np.ndarray, np.ndarray]:
+    """Retreat, lateral dip and vertical dip of every (smoothed) path, and their sum.
+
+    Parameters
+    ----------
+    path : ndarray, shape (3, N)
+        Metres, z up.
+    offsets : ndarray of int, shape (n + 1,)
+    min_chord_m : float
+        Shorter start-to-end lines are replaced by the direction to the
+        farthest point, metres.
+
+    Returns
+    -------
+    wander : ndarray, shape (n,)
+    parts : ndarray, shape (n, 3)
+        Metres; zeros for paths of fewer than 2 samples.
+    """
+    lengths = np.diff(offsets)
+    first = offsets[:-1]
+    last = np.maximum(offsets[1:] - 1, first)
+    start = path[:, first]  # (3, n)
+    rel = path - np.repeat(start, lengths, axis=1)
+    chord = rel[:2, last].copy()  # (2, n)
+    span = np.hypot(chord[0], chord[1])
+    back = np.flatnonzero(span < min_chord_m)
+    if back.size:  # out and back: the line to the farthest point
+        reach = rel[0] * rel[0] + rel[1] * rel[1]
+        sub = Ranges(offsets[back], offsets[back + 1])
+        idx = _range_index(sub)
+        hit = np.flatnonzero(reach[idx] == np.repeat(range_reduce(np.maximum, reach, sub), sub.lengths))
+        owner, first_hit = np.unique(np.repeat(np.arange(back.size), sub.lengths)[hit], return_index=True)
+        chord[:, back[owner]] = rel[:2, idx[hit[first_hit]]]
+        span = np.hypot(chord[0], chord[1])
+    ok = span > 0
+    u = np.where(ok, chord / np.where(ok, span, 1.0), [[1.0], [0.0]])
+    ux, uy = np.repeat(u, lengths, axis=1)
+    signals = np.empty((3, path.shape[1]))
+    np.multiply(rel[0], ux, out=signals[0])  # along
+    signals[0] += rel[1] * uy
+    np.multiply(rel[1], ux, out=signals[1])  # lateral, to the left of the line
+    signals[1] -= rel[0] * uy
+    signals[2] = rel[2]  # vertical
+    both = np.stack([signals[1], -signals[1]])
+    hi, neg_lo = range_reduce(np.maximum, both, Ranges.of_offsets(offsets))
+    # measured on the side of the larger excursion
+    signals[1] *= np.repeat(np.where(hi >= neg_lo, 1.0, -1.0), lengths)
+    parts = _retreats_and_dips(signals, offsets)
+    return parts.sum(axis=1), parts
+
+
+def _range_index(ranges: Ranges) -> np.ndarray:
+    """The sample indices of ``ranges``, range after range, shape (sum of lengths,)."""
+    lengths = ranges.lengths
+    cum = np.zeros(len(lengths) + 1, dtype=np.intp)
+    np.cumsum(lengths, out=cum[1:])
+    return np.repeat(ranges.starts - cum[:-1], lengths) + np.arange(cum[-1])
+
+
+def _retreats_and_dips(signals: np.ndarray, offsets: np.ndarray) -> np.ndarray:
+    """Retreat of row 0 and dips of rows 1 and 2 of ``signals`` (3, N) per range, shape (n, 3).
+
+    Retreat: ``max_t [max_{s<=t} x(s) - x(t)]``; dip: ``max_t [min(max_{s<=t} x(s),
+    max_{s>=t} x(s)) - x(t)]``; 0 for an empty range. The running maxima of up
+    to :data:`_LIFTED_RANGES` ranges come from one accumulation over their
+    samples end to end: range ``i`` is lifted by ``i`` times a power of two
+    larger than four times every value's magnitude, so no range's maximum
+    reaches into the next (the lifted values are rounded to the spacing of
+    floats at the lift, ~1e-13 m).
+    """
+    lengths = np.diff(offsets)
+    n = len(lengths)
+    out = np.zeros((n, 3))
+    if signals.shape[1] == 0:
+        return out
+    bound = float(np.abs(signals).max())
+    lift = 2.0 ** (np.ceil(np.log2(bound)) + 2) if bound > 0 else 1.0
+    for c0 in range(0, n, _LIFTED_RANGES):
+        c1 = min(n, c0 + _LIFTED_RANGES)
+        some = c0 + np.flatnonzero(lengths[c0:c1] > 0)
+        if not some.size:
+            continue
+        a, b = int(offsets[c0]), int(offsets[c1])
+        x = signals[:, a:b]
+        rank = np.repeat(np.arange(c1 - c0, dtype=float) * lift, lengths[c0:c1])
+        fwd = np.maximum.accumulate(x + rank, axis=1)
+        fwd -= rank
+        down = (c1 - c0 - 1) * lift - rank  # the reversed samples are lifted the other way round
+        bwd = np.maximum.accumulate(x[1:, ::-1] + down[::-1], axis=1)[:, ::-1]
+        bwd -= down
+        np.minimum(fwd[1:], bwd, out=bwd)
+        gaps = np.empty_like(x)
+        np.subtract(fwd[0], x[0], out=gaps[0])
+        np.subtract(bwd, x[1:], out=gaps[1:])
+        out[some] = range_reduce(np.maximum, gaps, Ranges(offsets[some] - a, offsets[some + 1] - a)).T
+    return out
+
+
+#: :func:`_retreats_and_dips` lifts at most this many ranges at a time.
+_LIFTED_RANGES = 256

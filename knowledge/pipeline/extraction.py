@@ -583,7 +583,8 @@ def _measure_batch(segments: list[Segment], pre: RaggedTrajectories, periods: np
     support = _batch_support(pre, preset, scene, rests, smoothed(preset.support.smoothing_s))
     path_position = smoothed(preset.path.smoothing_s)
     paths = classify_path_batch(pre.t, pre.position_columns if path_position is None else path_position,
-                                pre.offsets, preset.path)
+                                pre.offsets, preset.path, raw_position=pre.position_columns,
+                                orientation=pre.orientation_columns, periods=periods)
     orientation = _batch_orientation(pre, periods, preset, scene.gravity, rests)
     bounds = pre.offsets.tolist()
     bases: dict[str, Trajectory] = {}
