@@ -288,8 +288,9 @@ def classify_path(trajectory: Trajectory, params: PathParams,
     Returns
     -------
     PathResult
-        The ``wander`` method measures the action with :func:`wander_batch`
-        (one range), so it equals :func:`classify_path_batch` of the action.
+        The ``wander`` method measures the action as :func:`classify_path_batch`
+        does (to rounding); when the tracked point's own path is arbitrary with
+        :func:`wander_batch` itself.
     """
     p = trajectory.position
     w = 1
@@ -302,11 +303,67 @@ def classify_path(trajectory: Trajectory, params: PathParams,
     ratio, extents, whole = reversal_measures(p)
     if params.method != "wander":
         return _path_result(trajectory.t, p, params, ratio, extents, whole)
-    offsets = np.array([0, len(p)], dtype=np.intp)
-    wander = wander_batch(np.ascontiguousarray(trajectory.position.T), np.ascontiguousarray(p.T),
-                          np.ascontiguousarray(trajectory.orientation.T), offsets,
-                          np.array([trajectory.sample_period]), params)
+    wander = _tracked_point_wander(trajectory.position, p, trajectory.sample_period, params)
+    if wander is None:  # arbitrary on the tracked point's path: the pivot may tell otherwise
+        wander = wander_batch(np.ascontiguousarray(trajectory.position.T), np.ascontiguousarray(p.T),
+                              np.ascontiguousarray(trajectory.orientation.T),
+                              np.array([0, len(p)], dtype=np.intp), np.array([trajectory.sample_period]),
+                              params)
     return _wander_results(wander, params, whole[None, :], np.array([ratio]), extents[None, :])[0]
+
+
+def _tracked_point_wander(raw: np.ndarray, smoothed: np.ndarray, period: float,
+                          params: PathParams) -> WanderMeasures | None:
+    """:func:`wander_batch` of one action whose tracked point's own path is constrained.
+
+    Parameters
+    ----------
+    raw, smoothed : ndarray, shape (T, 3)
+        Positions and their moving average over ``params.smoothing_s``, metres.
+    period : float
+        Sample period, seconds.
+    params : PathParams
+
+    Returns
+    -------
+    WanderMeasures or None
+        The measures of the tracked point's path (those of :func:`wander_batch`
+        to rounding), or ``None`` when that path is arbitrary (then the pivot's
+        path has a say: :func:`wander_batch` decides).
+    """
+    n = len(raw)
+    step = max(1, int(np.rint(params.wander_step_s / (period if period > 0 else 1.0))))
+    grid = np.arange(0, n, step)
+    if grid[-1] != n - 1:
+        grid = np.append(grid, n - 1)
+    at = smoothed[grid].T  # (3, G)
+    off = raw[grid].T - at
+    rel = at - at[:, :1]
+    cx, cy = rel[0, -1], rel[1, -1]
+    span = float(np.hypot(cx, cy))
+    if span < params.min_chord_m:  # out and back: the line to the farthest point
+        far = int(np.argmax(rel[0] * rel[0] + rel[1] * rel[1]))
+        cx, cy = rel[0, far], rel[1, far]
+        span = float(np.hypot(cx, cy))
+    ux, uy = (cx / span, cy / span) if span > 0 else (1.0, 0.0)
+    along = rel[0] * ux + rel[1] * uy
+    lateral = rel[1] * ux - rel[0] * uy
+    if lateral.max() < -lateral.min():
+        lateral = -lateral
+    vertical = rel[2]
+    parts = np.empty(3)
+    parts[0] = (np.maximum.accumulate(along) - along).max()
+    for k, x in ((1, lateral), (2, vertical)):
+        rise = np.maximum.accumulate(x)
+        fall = np.maximum.accumulate(x[::-1])[::-1]
+        parts[k] = (np.minimum(rise, fall) - x).max()
+    wander = float(parts.sum())
+    noise = float(np.sqrt(np.einsum("ij,ij->", off, off) / len(grid)))
+    excess = wander - params.wander_noise_factor * noise
+    if excess >= params.wander_m and params.pivot_max_m > 0:
+        return None
+    return WanderMeasures(np.array([wander]), parts[None, :], np.array([noise]), np.array([excess]),
+                          np.zeros((1, 3)))
 
 
 def _path_result(t: np.ndarray, p: np.ndarray, params: PathParams, ratio: float,
