@@ -283,19 +283,6 @@ def _analysed(seeds: tuple[int, ...], rig: str, sensor: str):
 def test_properties_and_location_areas_of_a_real_rigs_actions(sensor):
     s = _analysed(HELD_OUT_SEEDS, "kitchen", sensor)
     assert s.found_rate >= 0.97 and s.spurious_rate <= 0.05, s.summary()
-    for prop in ("mode", "rotation"):
+    for prop in ("mode", "rotation", "path"):
         assert s.property_rate(prop) >= 0.97, s.summary()
     assert s.area_rate >= 0.99 and s.areas_distinct, s.summary()
-    # below the goal, but not because of segmentation: see the next test
-    assert s.property_rate("path") >= 0.9, s.summary()
-
-
-@pytest.mark.slow
-@pytest.mark.xfail(strict=True, reason=(
-    "not segmentation: the path test (issue 8 section 2) calls arbitrary movements between two "
-    "places constrained; with the log's own grasp flag (perfect segments) the same kind of logs "
-    "give path 0.93-0.96 too"))
-@pytest.mark.parametrize("sensor", list(SENSORS))
-def test_goal_path_of_a_real_rigs_actions(sensor):
-    s = _analysed(HELD_OUT_SEEDS, "kitchen", sensor)
-    assert s.property_rate("path") >= 0.97, s.summary()

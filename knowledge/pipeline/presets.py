@@ -210,7 +210,7 @@ DEFAULT = Preset(
     name="default",
     description=(
         "Improved method: gravity-relative tilt features, noise-aware contact test, "
-        "metric guards on the PCA path test, rest-pose Location Area endpoints."
+        "the wander path test (strays from every smooth transport), rest-pose Location Area endpoints."
     ),
     preprocessing=PreprocessingParams(drop_repeated=True, smoothing_window=0.0),
     acceleration=AccelerationParams(window_s=0.15, smoothing_s=0.3),
