@@ -13,7 +13,6 @@ from __future__ import annotations
 import json
 import random
 
-import numpy as np
 import pytest
 
 from atlas import default_atlas
@@ -26,9 +25,8 @@ from knowledge.pipeline.learning import SceneLearner
 from knowledge.pipeline.presets import get_preset
 from knowledge.records.scene import Scene
 from knowledge.rotation.classifier import RotationClassifier
-from knowledge.trajectories.trajectory import Trajectory
-from tests.test_memory_consistency import drifting_actions
-from working_memory.store import ObservedAction, WorkingMemory
+from tests.test_memory_consistency import drifting_actions, observed
+from working_memory.store import WorkingMemory
 
 
 def _actions(records) -> list[dict]:
@@ -135,12 +133,7 @@ def test_in_process_learner_equals_the_store_through_splits_and_fusions(db_url, 
         memory.create_scene(Scene(name="s"))
         st = memory.add_recording("s", f"{seed:064x}", source="synthetic", format="synthetic",
                                   n_actions=n)
-        items = []
-        for i, a in enumerate(actions):
-            t = np.linspace(i, i + 0.5, 5)
-            traj = Trajectory(t, np.linspace(a.start_position, a.end_position, 5),
-                              np.tile([0.0, 0, 0, 1], (5, 1)))
-            items.append(ObservedAction(st.id, i, a, traj))
+        items = observed(actions, st.id)
         rng = random.Random(seed)
         learned = []
         i = 0

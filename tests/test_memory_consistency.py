@@ -47,6 +47,17 @@ def drifting_actions(seed: int, n: int) -> list[ActionRecord]:
     return out
 
 
+def observed(actions: list[ActionRecord], recording_id: int) -> list[ObservedAction]:
+    """The actions as a recording's observed actions, each with a straight 5-sample trajectory."""
+    items = []
+    for i, a in enumerate(actions):
+        t = np.linspace(i, i + 0.5, 5)
+        traj = Trajectory(t, np.linspace(a.start_position, a.end_position, 5),
+                          np.tile([0.0, 0, 0, 1], (5, 1)))
+        items.append(ObservedAction(recording_id, i, a, traj))
+    return items
+
+
 def edges_of(G) -> dict:
     return {(u, v, k): (d["count"], tuple(sorted(d["mode"].items())), tuple(sorted(d["path"].items())))
             for u, v, k, d in G.edges(keys=True, data=True)}
@@ -81,12 +92,7 @@ def test_random_streams_keep_the_store_consistent(db_url, seed):
         memories[0].create_scene(Scene(name="s"))
         st = memories[1].add_recording("s", f"{seed:064x}", source="synthetic", format="synthetic",
                                        n_actions=n)
-        items = []
-        for i, a in enumerate(actions):
-            t = np.linspace(i, i + 0.5, 5)
-            traj = Trajectory(t, np.linspace(a.start_position, a.end_position, 5),
-                              np.tile([0.0, 0, 0, 1], (5, 1)))
-            items.append(ObservedAction(st.id, i, a, traj))
+        items = observed(actions, st.id)
         rng = random.Random(seed)
         heads = {}
         i = 0
