@@ -12,11 +12,11 @@ tree's. Both segment the very same generated recordings:
   motion and by the grasp flag (unchanged methods: their ratio shows the noise).
 
 Per sample is per sample of every body of the recording (objects and hands).
-CPU time is ``time.process_time``, best of 5 runs of each; the before / after
-runs are interleaved so that machine noise hits both alike. The ratio is
+CPU time is ``time.process_time``, best of 5 runs of each, in ``--repeat``
+rounds (3 by default); the before / after rounds are interleaved so that machine noise hits both alike. The ratio is
 after / before (<= 1: no slower).
 
-Run: ``python bench/bench_segmentation.py [--rev REV] [--quick] [--markdown FILE]``.
+Run: ``python bench/bench_segmentation.py [--rev REV] [--quick] [--repeat N] [--markdown FILE]``.
 """
 
 from __future__ import annotations
@@ -93,6 +93,8 @@ def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--rev", default=BEFORE_REV, help="git revision of 'before'")
     parser.add_argument("--quick", action="store_true", help="fewer and shorter logs")
+    parser.add_argument("--repeat", type=int, default=3,
+                        help="interleaved before / after rounds per recording (best taken)")
     parser.add_argument("--markdown", help="also write the table to this file")
     args = parser.parse_args(argv)
     before = load_before(args.rev)
@@ -109,7 +111,7 @@ def main(argv=None) -> int:
             segment_recording(rec, scene, params_after)
 
         old = new = np.inf
-        for _ in range(3):  # interleaved
+        for _ in range(max(1, args.repeat)):  # interleaved
             old = min(old, cpu_time(run_before))
             new = min(new, cpu_time(run_after))
         found_old = len(before.recording.segment_recording(rec, scene, params_before))

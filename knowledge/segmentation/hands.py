@@ -74,9 +74,8 @@ logger = logging.getLogger(__name__)
 __all__ = ["segment_by_hands"]
 
 
-def _interp_positions(t: np.ndarray, hand: Trajectory, max_gap_s: float,
-                      with_gaps: bool = False) -> tuple[np.ndarray, ...]:
-    """Hand positions linearly interpolated to times ``t`` and where that is valid.
+def _interp_positions(t: np.ndarray, hand: Trajectory, max_gap_s: float) -> tuple[np.ndarray, np.ndarray]:
+    """Hand positions linearly interpolated to times ``t`` and where that is valid (the radius test's).
 
     Parameters
     ----------
@@ -85,8 +84,6 @@ def _interp_positions(t: np.ndarray, hand: Trajectory, max_gap_s: float,
     hand : Trajectory
     max_gap_s : float
         Longest gap of the hand's samples interpolated over, seconds.
-    with_gaps : bool
-        Also return the gaps.
 
     Returns
     -------
@@ -94,34 +91,54 @@ def _interp_positions(t: np.ndarray, hand: Trajectory, max_gap_s: float,
     valid : ndarray of bool, shape (T,)
         Inside the hand's time span and not inside one of its gaps longer than
         ``max_gap_s``.
-    gap : ndarray, shape (T,)
-        Only ``with_gaps``: the time between the hand's samples around each of
-        ``t``, seconds.
     """
     th = hand.t
     ph = hand.position
-    if not with_gaps:  # the radius test's
-        out = np.empty((t.shape[0], 3))
-        for k in range(3):
-            out[:, k] = np.interp(t, th, ph[:, k])
-        valid = (t >= th[0]) & (t <= th[-1])
-        if th.shape[0] > 1:
-            i = np.clip(np.searchsorted(th, t, side="left"), 1, th.shape[0] - 1)
-            valid &= (th[i] - th[i - 1]) <= max_gap_s
-        return out, valid
-    valid = (t >= th[0]) & (t <= th[-1])
     out = np.empty((t.shape[0], 3))
     for k in range(3):
         out[:, k] = np.interp(t, th, ph[:, k])
+    valid = (t >= th[0]) & (t <= th[-1])
+    if th.shape[0] > 1:
+        i = np.clip(np.searchsorted(th, t, side="left"), 1, th.shape[0] - 1)
+        valid &= (th[i] - th[i - 1]) <= max_gap_s
+    return out, valid
+
+
+def _interp_rows(t: np.ndarray, hand: Trajectory, max_gap_s: float, out: np.ndarray,
+                 valid: np.ndarray, gap: np.ndarray) -> None:
+    """Hand positions linearly interpolated to times ``t``, one row per axis, with validity and gaps.
+
+    Parameters
+    ----------
+    t : ndarray, shape (T,)
+        The object's sample times, seconds.
+    hand : Trajectory
+    max_gap_s : float
+        Longest gap of the hand's samples interpolated over, seconds.
+    out : ndarray, shape (3, T)
+        Receives the positions, metres (x, y, z rows: contiguous per axis).
+    valid : ndarray of bool, shape (T,)
+        Receives: inside the hand's time span and not inside one of its gaps
+        longer than ``max_gap_s``.
+    gap : ndarray, shape (T,)
+        Receives the time between the hand's samples around each of ``t``,
+        seconds (0 for a hand of one sample).
+    """
+    th = hand.t
+    ph = hand.position
+    np.greater_equal(t, th[0], out=valid)
+    valid &= t <= th[-1]
+    for k in range(3):
+        out[k] = np.interp(t, th, ph[:, k])
     if th.shape[0] < 2:
-        return out, valid, np.zeros(t.shape[0])
+        gap[:] = 0.0
+        return
     # the hand's samples around each time: np.interp of their indices (much
     # faster than np.searchsorted on sorted times)
     i = np.interp(t, th, np.arange(th.shape[0], dtype=float)).astype(np.intp)
     np.clip(i, 0, th.shape[0] - 2, out=i)
-    gap = th.take(i + 1) - th.take(i)
+    np.subtract(th.take(i + 1), th.take(i), out=gap)
     valid &= gap <= max_gap_s
-    return out, valid, gap
 
 
 def _hand_name(hand: Trajectory | TrackedBody) -> tuple[str, Trajectory]:
@@ -330,7 +347,7 @@ def _widen(mask: np.ndarray, tr: np.ndarray, margin_s: float) -> np.ndarray:
 
 
 def _gap_errors(gap_s: np.ndarray, tr: np.ndarray, window_s: float, accel_mps2: float,
-                min_gap_s: float) -> np.ndarray:
+                min_gap_s: float, at: np.ndarray) -> np.ndarray:
     """How far a hand's interpolated, smoothed position may be off around its gaps, metres.
 
     Linear interpolation over a gap of ``g`` seconds of a hand accelerating at
@@ -349,22 +366,62 @@ def _gap_errors(gap_s: np.ndarray, tr: np.ndarray, window_s: float, accel_mps2: 
         The hand's largest acceleration, m/s^2.
     min_gap_s : float
         Gaps up to this count as none.
+    at : ndarray of int, shape (N,)
+        The samples the bound is wanted at.
 
     Returns
     -------
-    ndarray, shape (T,)
-        The bound per sample, metres (0 away from gaps).
+    ndarray, shape (N,)
+        The bound at samples ``at``, metres (0 away from gaps): the largest
+        over the gaps whose spread covers the sample.
     """
-    err = np.zeros(tr.shape[0])
+    err = np.zeros(at.shape[0])
     starts, stops = true_runs(gap_s > min_gap_s)
     if starts.size == 0:
         return err
     lo = np.searchsorted(tr, tr[starts] - 0.5 * window_s, side="left")
     hi = np.searchsorted(tr, tr[stops - 1] + 0.5 * window_s, side="right")
     bound = 0.125 * accel_mps2 * gap_s[starts] ** 2
-    for a, b, e in zip(lo.tolist(), hi.tolist(), bound.tolist(), strict=True):
-        np.maximum(err[a:b], e, out=err[a:b])
+    # lo and hi never decrease, so the gaps covering a sample (lo <= i < hi)
+    # are the consecutive ones r0 .. r1 - 1; at most a few overlap
+    r0 = np.searchsorted(hi, at, side="right")
+    r1 = np.searchsorted(lo, at, side="right")
+    span = r1 - r0
+    last = bound.shape[0] - 1
+    for m in range(int(span.max(initial=0))):
+        cover = bound.take(np.minimum(r0 + m, last))
+        cover[span <= m] = 0.0
+        np.maximum(err, cover, out=err)
     return err
+
+
+def _far_enough(po: np.ndarray, starts: np.ndarray, stops: np.ndarray, min_m: float) -> np.ndarray:
+    """Per run, whether some sample is at least ``min_m`` from the run's first one.
+
+    The first test of :func:`_moved_with` (the same squared distances), for
+    all runs at once.
+
+    Parameters
+    ----------
+    po : ndarray, shape (N, 3)
+        Smoothed object positions, metres.
+    starts, stops : ndarray of int, shape (R,)
+        Runs ``[start, stop)``, in order, not empty.
+    min_m : float
+        Metres.
+
+    Returns
+    -------
+    ndarray of bool, shape (R,)
+        False where :func:`_moved_with` would return False at its first test.
+    """
+    lengths = stops - starts
+    first = np.cumsum(lengths) - lengths
+    rows = np.arange(int(lengths.sum())) + np.repeat(starts - first, lengths)
+    d = po.take(rows, axis=0)
+    d -= np.repeat(po.take(starts, axis=0), lengths, axis=0)
+    d2 = np.einsum("tk,tk->t", d, d)
+    return ~(np.maximum.reduceat(d2, first) < min_m ** 2)  # (NaN as _moved_with: not turned down)
 
 
 def _moved_with(po: np.ndarray, offsets: np.ndarray, p: SegmentationParams) -> bool:
@@ -399,16 +456,20 @@ def _moved_with(po: np.ndarray, offsets: np.ndarray, p: SegmentationParams) -> b
 def _to_object_frame(q: np.ndarray, v: np.ndarray, out: np.ndarray) -> None:
     """World vectors expressed in a body's frame, ``R(q)^T v``, for several vectors per sample.
 
+    Row layout (one contiguous row per vector component), so every product is
+    a contiguous pass.
+
     Parameters
     ----------
     q : ndarray, shape (T, 4)
         The body's unit quaternions, xyzw (either sign).
-    v : ndarray, shape (H, T, 3)
-        World-frame vectors, metres.
-    out : ndarray, shape (T, H, 3)
-        Receives the body-frame vectors (may be a view of a larger array).
+    v : ndarray, shape (H, 3, T)
+        World-frame vectors, metres (x, y, z rows per vector).
+    out : ndarray, shape (3 H, T)
+        Receives the body-frame vectors, row ``3 k + i`` component ``i`` of
+        vector ``k`` (may be a view of a larger array).
     """
-    x, y, z, w = q[:, 0], q[:, 1], q[:, 2], q[:, 3]
+    x, y, z, w = np.ascontiguousarray(q.T)
     xx, yy, zz = x * x, y * y, z * z
     xy, xz, yz = x * y, x * z, y * z
     wx, wy, wz = w * x, w * y, w * z
@@ -416,10 +477,14 @@ def _to_object_frame(q: np.ndarray, v: np.ndarray, out: np.ndarray) -> None:
     r = ((1 - 2 * (yy + zz), 2 * (xy + wz), 2 * (xz - wy)),
          (2 * (xy - wz), 1 - 2 * (xx + zz), 2 * (yz + wx)),
          (2 * (xz + wy), 2 * (yz - wx), 1 - 2 * (xx + yy)))
+    tmp = np.empty(q.shape[0])
     for k in range(v.shape[0]):
-        vx, vy, vz = v[k, :, 0], v[k, :, 1], v[k, :, 2]
+        vx, vy, vz = v[k]
         for i in range(3):
-            out[:, k, i] = r[i][0] * vx + r[i][1] * vy + r[i][2] * vz
+            row = out[3 * k + i]
+            np.multiply(r[i][0], vx, out=row)
+            row += np.multiply(r[i][1], vy, out=tmp)
+            row += np.multiply(r[i][2], vz, out=tmp)
 
 
 def _held_rigidly(traj: Trajectory, hands: list[Trajectory], p: SegmentationParams):
@@ -438,34 +503,39 @@ def _held_rigidly(traj: Trajectory, hands: list[Trajectory], p: SegmentationPara
     po_raw = traj.position
     valid = np.empty((n_hands, n), dtype=bool)
     gaps = np.empty((n_hands, n))
-    rel = np.empty((n_hands, n, 3))
+    # (H, 3, T) hand minus object, world frame: one contiguous row per axis
+    rel = np.empty((n_hands, 3, n))
+    po_rows = np.ascontiguousarray(po_raw.T)
     for k, h in enumerate(hands):
-        ph, valid[k], gaps[k] = _interp_positions(t, h, p.max_hand_dropout_s, with_gaps=True)
-        np.subtract(ph, po_raw, out=rel[k])
+        _interp_rows(t, h, p.max_hand_dropout_s, rel[k], valid[k], gaps[k])
+        rel[k] -= po_rows
     step = max(1, int(round(p.hold_step_s / max(traj.sample_period, 1e-9))))
+    ev = slice(None, None, step)  # the evaluation samples d = 0, step, 2 step, ...
     d = np.arange(0, n, step)
     nd = d.shape[0]
-    rel_d = rel[:, d]
+    valid_d = valid[:, ev]
+    rel_d = rel[:, :, ev]
     limit = (p.max_hold_distance_m + 0.05) ** 2
-    if not (valid[:, d] & (np.einsum("htk,htk->ht", rel_d, rel_d) <= limit)).any():
+    if not (valid_d & (np.einsum("hkt,hkt->ht", rel_d, rel_d) <= limit)).any():
         return None
     sm = Smoothed(t, po_raw, p.smooth_window_s, p.max_dropout_s, fast_bounds=True)
     po, so, tr, tv = sm.position, speeds(sm.velocity), sm.t, sm.virtual_t
     # The hands in the object's frame, averaged over the smoothing windows
-    # (never across the object's gaps) at the evaluation samples ``d``.
-    rel_obj = np.empty((n + 1, n_hands, 3))
-    rel_obj[0] = 0.0
-    _to_object_frame(traj.orientation, rel, rel_obj[1:])
-    csum = rel_obj.reshape(n + 1, 3 * n_hands)
-    np.cumsum(csum, axis=0, out=csum)
+    # (never across the object's gaps) at the evaluation samples ``d``: prefix
+    # sums along contiguous rows (3 H, T + 1).
+    csum = np.empty((3 * n_hands, n + 1))
+    csum[:, 0] = 0.0
+    _to_object_frame(traj.orientation, rel, csum[:, 1:])
+    np.cumsum(csum, axis=1, out=csum)
     half_s = 0.5 * p.smooth_window_s
-    tv_d = tv[d]
+    tv_d = tv[ev]
     lo, hi = window_bounds(tv, tv_d, half_s)
-    offsets = csum.take(hi, axis=0)
-    offsets -= csum.take(lo, axis=0)
-    offsets /= (hi - lo)[:, None]
-    offsets = offsets.reshape(nd, n_hands, 3)  # (N, H, 3), object frame, metres
-    po_d = po.take(d, axis=0)
+    rows = csum.take(hi, axis=1)
+    rows -= csum.take(lo, axis=1)
+    rows /= hi - lo
+    # (N, H, 3), object frame, metres
+    offsets = np.ascontiguousarray(rows.reshape(n_hands, 3, nd).transpose(2, 0, 1))
+    po_d = np.ascontiguousarray(po[ev])
     # The window's ends around each evaluation sample: the last one at least
     # half a window before it and the first at least half a window after it
     # (so a window spans the object's own short gaps), within its piece.
@@ -482,22 +552,28 @@ def _held_rigidly(traj: Trajectory, hands: list[Trajectory], p: SegmentationPara
     tol = np.broadcast_to(p.hold_offset_ratio * np.sqrt(np.einsum("tk,tk->t", dpo, dpo))
                           + p.hold_offset_floor_m, (n_hands, nd))
     if (gaps > 3.0 * traj.sample_period).any():
+        ends = np.concatenate((d.take(a), d.take(b)))
         err = np.stack([_gap_errors(g, tr, p.smooth_window_s, p.hand_accel_mps2,
-                                    3.0 * traj.sample_period)[d] for g in gaps])
-        tol = tol + err[:, a] + err[:, b]
+                                    3.0 * traj.sample_period, ends) for g in gaps])
+        tol = tol + err[:, :nd] + err[:, nd:]
     rigid = np.einsum("thk,thk->ht", doff, doff) <= tol * tol
     near = np.einsum("thk,thk->ht", offsets, offsets) <= p.max_hold_distance_m ** 2
-    cand = valid[:, d] & near & rigid
+    cand = valid_d & near & rigid
     held_d = np.zeros((n_hands, nd), dtype=bool)
     # moving samples so far: a run in which the object never moves holds no evidence
-    n_moving = np.concatenate(([0], np.cumsum(so[d] > p.speed_off_mps)))
-    t_d = t[d]
+    n_moving = np.concatenate(([0], np.cumsum(so[ev] > p.speed_off_mps)))
+    t_d = t[ev]
     for k in range(n_hands):
         starts, stops = true_runs(cand[k])
         # a noise spike shorter than max_flag_gap_s does not cut a hold from its evidence
         starts, stops = bridge_runs(starts, stops, t_d, p.max_flag_gap_s)
+        keep = n_moving[stops] > n_moving[starts]
+        starts, stops = starts[keep], stops[keep]
+        if starts.size:  # runs _moved_with would turn down at once
+            keep = _far_enough(po_d, starts, stops, p.hold_evidence_m)
+            starts, stops = starts[keep], stops[keep]
         for s, e in zip(starts.tolist(), stops.tolist(), strict=True):
-            if n_moving[e] > n_moving[s] and _moved_with(po_d[s:e], offsets[s:e, k], p):
+            if _moved_with(po_d[s:e], offsets[s:e, k], p):
                 # a rigid sample vouches for its whole window: the hold spans
                 # from the first sample's window start to the last one's end
                 held_d[k, a[s]:b[e - 1] + 1] = True
@@ -505,5 +581,8 @@ def _held_rigidly(traj: Trajectory, hands: list[Trajectory], p: SegmentationPara
         before = np.minimum((breaks - 1) // step, nd - 1)
         after = np.minimum(-(-breaks // step), nd - 1)
         breaks = breaks[~_carried_across(before, after, held_d, offsets, po_d, p)]
-    nearest = np.minimum((np.arange(n) + step // 2) // step, nd - 1)
-    return held_d[:, nearest], po, so, tr, breaks
+    # each sample takes its nearest evaluation: sample i that of
+    # min((i + step // 2) // step, nd - 1), i.e. evaluation j from j step - step // 2
+    first = np.arange(nd) * step - step // 2
+    first[0] = 0
+    return np.repeat(held_d, np.diff(first, append=n), axis=1), po, so, tr, breaks
