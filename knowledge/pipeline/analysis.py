@@ -53,10 +53,9 @@ def rotation_sequences(features: Sequence[ActionFeatures], preset: Preset,
     seqs = [f.orientation_features for f in features]
     if not preset.orientation.normalize_per_object:
         return seqs
-    objects = [f.object for f in features]
     if scale is None:
-        scale = PerObjectAngleScale().fit(seqs, objects)
-    return scale.transform(seqs, objects)
+        scale = fit_rotation_scale(features, preset)
+    return scale.transform(seqs, [f.object for f in features])
 
 
 def fit_rotation_scale(features: Sequence[ActionFeatures],

@@ -52,7 +52,7 @@ from dataclasses import replace
 from typing import Any
 
 from knowledge.maps.handling_prior import HandlingPrior
-from knowledge.maps.scene_knowledge import History, KnowledgeUpdate, SceneKnowledge
+from knowledge.maps.scene_knowledge import KnowledgeUpdate, SceneKnowledge
 from knowledge.records.action import ActionRecord
 from knowledge.records.scene import ObjectSpec, Scene
 
@@ -178,8 +178,7 @@ class SceneLearner:
         k = self.knowledge
         if action.object not in k.containers:
             register_object(k, action.object, action.class_name, action.grasp, self.priors)
-        history: History = self.history
-        update = k.learn(action, history=history)
+        update = k.learn(action, history=self.history)
         self.history.reassign(update.reassigned)
         assert update.record is not None
         self.history.add(update.record)
