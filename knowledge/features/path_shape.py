@@ -100,6 +100,7 @@ from knowledge.features.ragged import (
     frozen_instance,
     length_groups,
     range_reduce,
+    select_index,
 )
 from knowledge.trajectories.trajectory import Trajectory
 
@@ -630,9 +631,7 @@ def wander_batch(raw: np.ndarray, smoothed: np.ndarray, orientation: np.ndarray 
     need = np.flatnonzero(excess >= params.wander_m)
     if orientation is not None and params.pivot_max_m > 0 and need.size:
         # Only the actions in ``need``, end to end: samples ``full`` of the batch.
-        full = _range_index(Ranges(offsets[need], offsets[need + 1]))
-        sub_offsets = np.zeros(need.size + 1, dtype=np.intp)
-        np.cumsum(lengths[need], out=sub_offsets[1:])
+        full, sub_offsets = select_index(offsets, need)
         rot = _rotation_rows(orientation[:, full])  # (9, M)
         pos = raw[:, full]
         pos -= np.repeat(raw[:, offsets[need]], lengths[need], axis=1)  # from each action's start
@@ -641,8 +640,8 @@ def wander_batch(raw: np.ndarray, smoothed: np.ndarray, orientation: np.ndarray 
         moved = np.flatnonzero(r.any(axis=1))
         if moved.size:
             which = need[moved]
-            sub_grid = _range_index(Ranges(grid_offsets[which], grid_offsets[which + 1]))
-            counts = np.diff(grid_offsets)[which]
+            sub_grid, g_offsets = select_index(grid_offsets, which)
+            counts = np.diff(g_offsets)
             # the grid samples of ``which`` in the coordinates of ``full``
             local = grid[sub_grid] - np.repeat(offsets[which] - sub_offsets[moved], counts)
             window = np.ones(moved.size, dtype=np.intp)
@@ -655,8 +654,6 @@ def wander_batch(raw: np.ndarray, smoothed: np.ndarray, orientation: np.ndarray 
             # p - R r at the grid, smoothed and raw about smoothed
             c_at = at[:, sub_grid] - _apply(mean_rot, r_cols)
             c_off = off[:, sub_grid] - _apply(rot[:, local] - mean_rot, r_cols)
-            g_offsets = np.zeros(moved.size + 1, dtype=np.intp)
-            np.cumsum(counts, out=g_offsets[1:])
             w1, p1 = _wander(c_at, g_offsets, params.min_chord_m)
             n1 = _rms(c_off, g_offsets)
             e1 = w1 - params.wander_noise_factor * n1
@@ -889,7 +886,7 @@ def _wander(path: np.ndarray, offsets: np.ndarray, min_chord_m: float) -> tuple[
     if back.size:  # out and back: the line to the farthest point
         reach = rel[0] * rel[0] + rel[1] * rel[1]
         sub = Ranges(offsets[back], offsets[back + 1])
-        idx = _range_index(sub)
+        idx, _ = select_index(offsets, back)
         hit = np.flatnonzero(reach[idx] == np.repeat(range_reduce(np.maximum, reach, sub), sub.lengths))
         owner, first_hit = np.unique(np.repeat(np.arange(back.size), sub.lengths)[hit], return_index=True)
         chord[:, back[owner]] = rel[:2, idx[hit[first_hit]]]
@@ -909,14 +906,6 @@ def _wander(path: np.ndarray, offsets: np.ndarray, min_chord_m: float) -> tuple[
     signals[1] *= np.repeat(np.where(hi >= neg_lo, 1.0, -1.0), lengths)
     parts = _retreats_and_dips(signals, offsets)
     return parts.sum(axis=1), parts
-
-
-def _range_index(ranges: Ranges) -> np.ndarray:
-    """The sample indices of ``ranges``, range after range, shape (sum of lengths,)."""
-    lengths = ranges.lengths
-    cum = np.zeros(len(lengths) + 1, dtype=np.intp)
-    np.cumsum(lengths, out=cum[1:])
-    return np.repeat(ranges.starts - cum[:-1], lengths) + np.arange(cum[-1])
 
 
 def _retreats_and_dips(signals: np.ndarray, offsets: np.ndarray) -> np.ndarray:
