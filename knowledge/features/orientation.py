@@ -128,14 +128,6 @@ def window_bounds(
     return starts.astype(np.intp, copy=False), stops.astype(np.intp, copy=False)
 
 
-def _interleave(starts: np.ndarray, stops: np.ndarray) -> np.ndarray:
-    """``[start_0, stop_0, start_1, stop_1, ...]`` for ``ufunc.reduceat``."""
-    idx = np.empty(2 * len(starts), dtype=np.intp)
-    idx[0::2] = starts
-    idx[1::2] = stops
-    return idx
-
-
 def _window_mean(values: np.ndarray, starts: np.ndarray, stops: np.ndarray) -> np.ndarray:
     """Mean of ``values`` (T, c) over each window, shape (W, c), via a cumulative sum."""
     cs = np.zeros((values.shape[0] + 1, values.shape[1]))
@@ -147,9 +139,8 @@ def _window_mean_max_min(values: np.ndarray, starts: np.ndarray,
                          stops: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Mean, maximum and minimum of 1-D ``values`` (T,) over each window, shapes (W,).
 
-    The mean comes from a cumulative sum; ``ufunc.reduceat`` over interleaved
-    start/stop indices reduces ``values[start:stop]`` at the even positions,
-    and one padding sample makes ``stop == T`` a valid index.
+    The mean comes from a cumulative sum, the extrema from :func:`range_reduce`
+    (windows are non-empty).
     """
     n = values.shape[0]
     cs = np.empty(n + 1)
@@ -157,11 +148,8 @@ def _window_mean_max_min(values: np.ndarray, starts: np.ndarray,
     values.cumsum(out=cs[1:])
     mean = cs[stops] - cs[starts]
     mean /= stops - starts
-    padded = np.empty(n + 1)
-    padded[:n] = values
-    padded[n] = values[-1]
-    idx = _interleave(starts, stops)
-    return (mean, np.maximum.reduceat(padded, idx)[0::2], np.minimum.reduceat(padded, idx)[0::2])
+    windows = Ranges(starts, stops)
+    return mean, range_reduce(np.maximum, values, windows), range_reduce(np.minimum, values, windows)
 
 
 def _check_trajectory_arg(trajectory) -> tuple[np.ndarray, np.ndarray]:
