@@ -47,13 +47,13 @@ from integration.demonstrations.bodies import (
     vision_object,
 )
 from integration.demonstrations.protocols import (
-    _PROTOCOL_ID,
+    PROTOCOL_ID,
     TRACKING_BOX,
     TRACKING_TABLE,
     VISION_TABLE,
     Demonstration,
     SequenceSpec,
-    _demonstration,
+    synthesize_demonstration,
     vision_camera,
 )
 from integration.demonstrations.sensors import TrackingSensor
@@ -187,7 +187,7 @@ def path_cases(seed: int, n_actions: int = 200, sensor: str = "tracking", *,
     """
     if sensor not in SENSORS:
         raise ConfigurationError(f"sensor must be one of {SENSORS}, got {sensor!r}")
-    pid = _PROTOCOL_ID[sensor]
+    pid = PROTOCOL_ID[sensor]
     rng = np.random.default_rng([seed, _CASE_STREAM + pid, 0, 0, 0])
     if sensor == "tracking":
         models = [_case_style(tracking_object(name, rng)) for name in TRACKING_OBJECTS]
@@ -211,10 +211,10 @@ def path_cases(seed: int, n_actions: int = 200, sensor: str = "tracking", *,
         label = f"case-{k + 1}"
         spec = SequenceSpec(k + 1, movement, rotation, f"{label}:start",
                             f"{label}:start" if kind == "arbitrary-return" else f"{label}:end")
-        demo, _ = _demonstration(protocol=sensor, spec=spec, sequence=k + 1, model=model,
-                                 start_base=start, start_yaw=rng_h.uniform(-np.pi, np.pi),
-                                 end_base=end, rng_h=rng_h, rng_s=rng_s, ideal=ideal,
-                                 tracker=tracker, camera=camera)
+        demo, _ = synthesize_demonstration(protocol=sensor, spec=spec, sequence=k + 1, model=model,
+                                           start_base=start, start_yaw=rng_h.uniform(-np.pi, np.pi),
+                                           end_base=end, rng_h=rng_h, rng_s=rng_s, ideal=ideal,
+                                           tracker=tracker, camera=camera)
         demos.append(demo)
         kinds.append(kind)
     scene = Scene(f"path-cases-{sensor}", surfaces=surfaces,

@@ -113,7 +113,8 @@ VISION_PLACES = {
 #: below horizontal, 1.2-1.6 m from the places.
 VISION_CAMERA_POSITION = np.array([0.0, -1.05, 1.60])
 
-_PROTOCOL_ID = {"tracking": 1, "vision": 2}
+#: Each protocol's number in the seed streams (``[seed, PROTOCOL_ID[protocol], ...]``).
+PROTOCOL_ID = {"tracking": 1, "vision": 2}
 
 
 @dataclass(frozen=True, eq=False)
@@ -250,11 +251,11 @@ def _occlusion(rel: np.ndarray, duration: float, adjust: float, settle: float,
     return occ
 
 
-def _demonstration(*, protocol: str, spec: SequenceSpec, sequence: int, model: ObjectModel,
-                   start_base: np.ndarray, start_yaw: float, end_base: np.ndarray,
-                   rng_h: np.random.Generator, rng_s: np.random.Generator, ideal: bool,
-                   tracker: TrackingSensor | None, camera: StereoCamera | None,
-                   ) -> tuple[Demonstration, float]:
+def synthesize_demonstration(*, protocol: str, spec: SequenceSpec, sequence: int, model: ObjectModel,
+                             start_base: np.ndarray, start_yaw: float, end_base: np.ndarray,
+                             rng_h: np.random.Generator, rng_s: np.random.Generator, ideal: bool,
+                             tracker: TrackingSensor | None, camera: StereoCamera | None,
+                             ) -> tuple[Demonstration, float]:
     """Generate one sequence; returns it and the object's heading after the release."""
     dist = float(np.linalg.norm(end_base[:2] - start_base[:2]))
     duration = nominal_duration(rng_h, spec.movement, spec.rotation, dist, model.style.duration_factor)
@@ -312,7 +313,7 @@ def _demonstration(*, protocol: str, spec: SequenceSpec, sequence: int, model: O
 def _run(protocol: str, seed: int, models: list[ObjectModel], rows: list[tuple[int, int, SequenceSpec]],
          places: dict[str, np.ndarray], surfaces: dict[str, Surface], sigma: float, ideal: bool,
          tracker: TrackingSensor | None, camera: StereoCamera | None) -> tuple[Demonstration, ...]:
-    pid = _PROTOCOL_ID[protocol]
+    pid = PROTOCOL_ID[protocol]
     demos = []
     state: dict[int, tuple[str, np.ndarray, float]] = {}  # object index -> (place, base, yaw)
     for oi, sequence, spec in rows:
@@ -323,7 +324,7 @@ def _run(protocol: str, seed: int, models: list[ObjectModel], rows: list[tuple[i
             base = _place_target(rng_h, places[spec.start_place], surfaces[spec.start_place], sigma)
             yaw = rng_h.uniform(-np.pi, np.pi)
         end_base = _place_target(rng_h, places[spec.end_place], surfaces[spec.end_place], sigma)
-        demo, end_yaw = _demonstration(
+        demo, end_yaw = synthesize_demonstration(
             protocol=protocol, spec=spec, sequence=sequence, model=models[oi], start_base=base,
             start_yaw=yaw, end_base=end_base, rng_h=rng_h, rng_s=rng_s, ideal=ideal,
             tracker=tracker, camera=camera)
