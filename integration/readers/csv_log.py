@@ -60,6 +60,7 @@ import numpy as np
 import pandas as pd
 
 from knowledge.errors import RecordingError, TrajectoryError
+from knowledge.formatting import plain
 from knowledge.trajectories.recording import Recording, RecordingIssue, TrackedBody
 from knowledge.trajectories.trajectory import QUATERNION_NORM_TOLERANCE, Trajectory
 
@@ -92,11 +93,6 @@ _UTF8_CHUNK = 1 << 24
 def _plural(n: int, word: str) -> str:
     """``"1 bad row"``, ``"2 bad rows"``."""
     return f"{n} {word}" if n == 1 else f"{n} {word}s"
-
-
-def _number(value: float) -> str:
-    """A number as plain text (``0.55``, ``1e-05``, ``nan``), never a numpy repr."""
-    return repr(float(value))
 
 
 @dataclass(frozen=True)
@@ -795,7 +791,7 @@ def _check_values(data: np.ndarray, lines: np.ndarray, rows: np.ndarray,
     keep = rows & finite.all(axis=1)
     for row in np.flatnonzero(rows & ~keep).tolist():
         col = int(np.argmin(finite[row]))
-        issues.append((int(lines[row]), f"non-finite value {_number(data[row, col])} in column "
+        issues.append((int(lines[row]), f"non-finite value {plain(data[row, col])} in column "
                                         f"{NUMERIC_COLUMNS[col]!r}; expected a finite number"))
     q = data[:, 4:8]
     with np.errstate(invalid="ignore"):
@@ -878,8 +874,8 @@ def _in_time_order(rows: np.ndarray, t: np.ndarray, lines: np.ndarray, name: str
         step = _Backwards(int(lines[row]), float(t[row]), int(lines[prev]), float(t[prev]))
         first = first or step
         how = (f"the times decrease (the previous valid sample, line {step.previous_line}, "
-               f"has t={_number(step.previous_t)})")
-        issues.append((step.line, f"time t={_number(step.t)} of object {name!r} does not "
+               f"has t={plain(step.previous_t)})")
+        issues.append((step.line, f"time t={plain(step.t)} of object {name!r} does not "
                                   f"increase: {how}; expected strictly increasing times per "
                                   "object"))
     return np.delete(rows, bad), first, int(repeated.sum())
@@ -891,8 +887,8 @@ def _single_sample_message(name: str, backwards: _Backwards | None) -> str:
         return (f"object {name!r} has only this one valid sample; a trajectory needs at least 2, "
                 "so the object is dropped")
     what = (f"the times of object {name!r} decrease after this sample (first at line "
-            f"{backwards.line}: t={_number(backwards.t)} after t="
-            f"{_number(backwards.previous_t)})")
+            f"{backwards.line}: t={plain(backwards.t)} after t="
+            f"{plain(backwards.previous_t)})")
     return (f"{what}, which leaves it the object's only valid sample; a trajectory needs at "
             "least 2, so the object is dropped")
 

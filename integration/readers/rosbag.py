@@ -48,6 +48,7 @@ from typing import Literal
 import numpy as np
 
 from knowledge.errors import RecordingError, TrajectoryError
+from knowledge.formatting import plain
 from knowledge.trajectories.recording import Recording, RecordingIssue, TrackedBody
 from knowledge.trajectories.trajectory import QUATERNION_NORM_TOLERANCE, Trajectory
 
@@ -514,7 +515,7 @@ def _finish(name: str, buffer: _Buffer, issues: _Issues, source: str) -> Tracked
     for i in np.flatnonzero(~keep):
         topic, index = buffer.origin[i]
         issues.add(topic, f"message {index}: body {name!r} has a non-finite time or pose "
-                          f"(t={float(t[i])!r}, pose={values[i].tolist()})")
+                          f"(t={plain(t[i])}, pose={values[i].tolist()})")
     bad_q = keep & (np.abs(norm - 1.0) > QUATERNION_NORM_TOLERANCE)
     for i in np.flatnonzero(bad_q):
         topic, index = buffer.origin[i]
@@ -528,7 +529,7 @@ def _finish(name: str, buffer: _Buffer, issues: _Issues, source: str) -> Tracked
         for j in repeat:
             topic, index = buffer.origin[rows[j]]
             issues.add(topic, f"message {index}: body {name!r} repeats time "
-                              f"t={float(t[rows[j]])!r}; expected strictly increasing times "
+                              f"t={plain(t[rows[j]])}; expected strictly increasing times "
                               "per body")
         rows = np.delete(rows, repeat)
     if len(rows) < 2:
