@@ -353,10 +353,7 @@ class WorkingMemory:
                         s.add(row)
                         s.flush()
                         for surf in scene.surfaces:
-                            s.add(Surface(scene_id=row.id, name=surf.name,
-                                          center=_json_floats(surf.center),
-                                          normal=_json_floats(surf.normal),
-                                          size=_json_floats(surf.size)))
+                            s.add(Surface(scene_id=row.id, **surf.to_dict()))  # inf size -> null
                         logger.info("created scene %s (preset %s)", scene.name, preset)
                     elif row.preset != preset:
                         raise ConfigurationError(
