@@ -24,7 +24,7 @@ from collections.abc import Sequence
 from typing import Any
 
 from atlas import Atlas, AtlasError, check_atlas
-from integration.cli.output import plural
+from knowledge.formatting import plural
 
 #: Exit code when any problem is found.
 EXIT_INVALID = 2

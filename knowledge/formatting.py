@@ -1,4 +1,4 @@
-"""How values appear in messages: numbers plainly, whatever array library made them.
+"""How values appear in messages: numbers plainly, whatever array library made them; counts in their number.
 
 A message names what it got. ``repr`` of a numpy scalar reads
 ``np.float64(6.32)``, which is noise to a person: :func:`plain` gives ``6.32``.
@@ -37,3 +37,17 @@ def plain(value: Any) -> str:
     if isinstance(value, list | tuple):
         return "[" + ", ".join(plain(v) for v in value) + "]"
     return repr(value)
+
+
+def plural(n: int, word: str, many: str | None = None) -> str:
+    """``n`` and ``word`` in the number ``n`` asks for: ``1 recording``, ``2 recordings``.
+
+    Parameters
+    ----------
+    n : int
+    word : str
+        The singular.
+    many : str, optional
+        The plural when it is not ``word + "s"`` (``"classes"``).
+    """
+    return f"{n} {word if n == 1 else (many or word + 's')}"

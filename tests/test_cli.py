@@ -728,7 +728,7 @@ def test_version(capsys):
 
 
 def test_plural():
-    from integration.cli.output import plural
+    from knowledge.formatting import plural
 
     assert [plural(n, "recording") for n in (0, 1, 2)] == ["0 recordings", "1 recording",
                                                            "2 recordings"]

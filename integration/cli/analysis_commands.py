@@ -31,11 +31,11 @@ from integration.cli.output import (
     format_table,
     output_dir,
     pct,
-    plural,
 )
 from integration.cli.progress import Progress
 from integration.scene_file import load_scene
 from knowledge.errors import ConfigurationError, RecordingError
+from knowledge.formatting import plural
 from knowledge.records.scene import Scene
 
 if TYPE_CHECKING:

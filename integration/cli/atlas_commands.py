@@ -4,7 +4,8 @@ from __future__ import annotations
 
 import argparse
 
-from integration.cli.output import emit, format_table, plural
+from integration.cli.output import emit, format_table
+from knowledge.formatting import plural
 
 
 def atlas(args: argparse.Namespace) -> int:

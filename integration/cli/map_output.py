@@ -16,8 +16,9 @@ from typing import Any
 
 import networkx as nx
 
-from integration.cli.output import CommandError, emit, file_in, format_table, output_dir, plural
+from integration.cli.output import CommandError, emit, file_in, format_table, output_dir
 from integration.cli.parser import MAP_FORMATS, PICTURE_FORMATS
+from knowledge.formatting import plural
 
 #: Unit of the maximal accelerations and the acceleration class boundaries.
 ACC_UNIT = "m/s²"

@@ -19,9 +19,10 @@ from integration.cli.map_output import (
     print_knowledge,
     write_map,
 )
-from integration.cli.output import CommandError, emit, format_table, plural
+from integration.cli.output import CommandError, emit, format_table
 from integration.cli.progress import Progress
 from integration.scene_file import load_scene
+from knowledge.formatting import plural
 
 if TYPE_CHECKING:
     from working_memory.store import LearnedAction, WorkingMemory

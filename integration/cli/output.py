@@ -30,20 +30,6 @@ def emit(obj: Any) -> None:
     sys.stdout.write(json.dumps(obj, allow_nan=False) + "\n")
 
 
-def plural(n: int, word: str, many: str | None = None) -> str:
-    """``n`` and ``word`` in the number ``n`` asks for: ``1 recording``, ``2 recordings``.
-
-    Parameters
-    ----------
-    n : int
-    word : str
-        The singular.
-    many : str, optional
-        The plural when it is not ``word + "s"`` (``"classes"``).
-    """
-    return f"{n} {word if n == 1 else (many or word + 's')}"
-
-
 class StderrHandler(logging.Handler):
     """Log records as ``knowledge <cmd>: <level>: <message>`` on the *current* ``sys.stderr``.
 

@@ -60,7 +60,7 @@ import numpy as np
 import pandas as pd
 
 from knowledge.errors import RecordingError, TrajectoryError
-from knowledge.formatting import plain
+from knowledge.formatting import plain, plural
 from knowledge.trajectories.recording import Recording, RecordingIssue, TrackedBody
 from knowledge.trajectories.trajectory import QUATERNION_NORM_TOLERANCE, Trajectory
 
@@ -88,11 +88,6 @@ _HEAD_BYTES = 1 << 16
 _CHUNK = 1 << 22  # bytes per numpy pass over a file's bytes (cache-sized)
 _FEW_LINES = 10_000  # lines looked at one by one rather than by numpy passes over the file
 _UTF8_CHUNK = 1 << 24
-
-
-def _plural(n: int, word: str) -> str:
-    """``"1 bad row"``, ``"2 bad rows"``."""
-    return f"{n} {word}" if n == 1 else f"{n} {word}s"
 
 
 @dataclass(frozen=True)
@@ -322,15 +317,15 @@ def read_csv_log(path: str | PathLike[str], *, strict: bool = False) -> Recordin
     issues.sort(key=lambda item: item[0])
     if strict and issues:
         line, reason = issues[0]
-        more = f" ({_plural(len(issues) - 1, 'more bad row')})" if len(issues) > 1 else ""
+        more = f" ({plural(len(issues) - 1, 'more bad row')})" if len(issues) > 1 else ""
         raise RecordingError(f"{reason}{more}", source=source, line=line)
     if not bodies:
         first = f"; first problem: line {issues[0][0]}: {issues[0][1]}" if issues else ""
-        raise RecordingError(f"no valid rows: {_plural(table.n_rows, 'data row')} read, none "
+        raise RecordingError(f"no valid rows: {plural(table.n_rows, 'data row')} read, none "
                              f"usable{first}", source=source)
     if issues:
         logger.warning("%s: skipped %s (first at line %d: %s)", source,
-                       _plural(len(issues), "bad row"), issues[0][0], issues[0][1])
+                       plural(len(issues), "bad row"), issues[0][0], issues[0][1])
     return Recording(source=source, bodies=bodies,
                      issues=[RecordingIssue(source, line, reason) for line, reason in issues])
 
@@ -763,7 +758,7 @@ def _check_rows(table: _Table, layout: _Layout,
     if repeated:
         logger.warning("%s: dropped %s repeating an object's time stamp (the same body twice in "
                        "one frame, as NatNet bridges write); kept the first of each", source,
-                       _plural(repeated, "row"))
+                       plural(repeated, "row"))
     return bodies, issues
 
 

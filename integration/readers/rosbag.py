@@ -48,7 +48,7 @@ from typing import Literal
 import numpy as np
 
 from knowledge.errors import RecordingError, TrajectoryError
-from knowledge.formatting import plain
+from knowledge.formatting import plain, plural
 from knowledge.trajectories.recording import Recording, RecordingIssue, TrackedBody
 from knowledge.trajectories.trajectory import QUATERNION_NORM_TOLERANCE, Trajectory
 
@@ -457,7 +457,7 @@ def read_rosbag(path: str | PathLike[str], *, topics: str | Iterable[str] | None
             f"{first}", source=source)
     if issues.items:
         n = len(issues.items)
-        logger.warning("%s: skipped %d sample%s (first: %s)", source, n, "" if n == 1 else "s",
+        logger.warning("%s: skipped %s (first: %s)", source, plural(n, "sample"),
                        issues.items[0])
     return Recording(source=source, bodies=bodies, issues=issues.items)
 
@@ -534,7 +534,7 @@ def _finish(name: str, buffer: _Buffer, issues: _Issues, source: str) -> Tracked
         rows = np.delete(rows, repeat)
     if len(rows) < 2:
         topic = buffer.origin[0][0]
-        count = f"{len(rows)} valid sample" + ("" if len(rows) == 1 else "s")
+        count = plural(len(rows), "valid sample")
         issues.add(topic, f"body {name!r} has {count}; a trajectory needs at least 2, so the "
                           "body is dropped")
         return None
