@@ -53,7 +53,6 @@ from atlas import Atlas, default_atlas
 from knowledge.areas.geometry import LocationArea
 from knowledge.errors import ConfigurationError, UnknownNameError
 from knowledge.maps.functionality_map import map_from_state, with_map_attributes
-from knowledge.maps.handling_prior import HandlingPrior
 from knowledge.maps.object_container import ObjectContainer
 from knowledge.maps.revisions import map_as_of
 from knowledge.pipeline.presets import get_preset
@@ -529,10 +528,6 @@ class WorkingMemory:
 
         return self._retrying(read)
 
-    def _prior(self, class_name: str | None, grasp: str | None) -> HandlingPrior | None:
-        """The Atlas priors of a class in its default state (``None`` when it has none)."""
-        return self.atlas.registration_prior(class_name, grasp)
-
     def _transaction(self, scene: str, work: Callable[[Session, BatchWriter], T]) -> T:
         """Run ``work(session, writer)`` in one transaction on the locked scene.
 
@@ -567,9 +562,9 @@ class WorkingMemory:
 
     def _register(self, s: Session, w: BatchWriter, name: str, class_name: str | None,
                   grasp: str | None) -> None:
-        prior = self._prior(class_name, grasp)
-        w.k.register_object(name, class_name=class_name,
-                            state=prior.state if prior else "default", prior=prior)
+        from knowledge.pipeline.learning import register_object  # the learner, where it learns
+
+        _, prior = register_object(w.k, name, class_name, grasp, self.atlas.registration_prior)
         reason = f"{name!r} first seen" + (
             f"; priors of Atlas class {prior.class_name!r}, state {prior.state!r}" if prior else "")
         w.add_registration(s, name, reason)
