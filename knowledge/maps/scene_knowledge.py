@@ -63,6 +63,7 @@ from knowledge.maps.handling_prior import HandlingPrior
 from knowledge.maps.object_container import ObjectContainer
 from knowledge.maps.revisions import area_summary, edge_summary
 from knowledge.records.action import ActionRecord
+from knowledge.surprise.events import Hypothesis, SurpriseEvent
 
 if TYPE_CHECKING:  # the preset only supplies parameters; pipeline imports maps, not back
     from knowledge.pipeline.presets import Preset
@@ -130,6 +131,12 @@ class KnowledgeUpdate:
         the :data:`History` reference, ``"start_area"`` or ``"end_area"``, and
         the new id. A store writes them back, so that every stored action's
         area (through :attr:`SceneKnowledge.aliases`) is the one it is counted in.
+    surprises : list of SurpriseEvent
+        What the action did that the knowledge did not expect (judged before it
+        was learned; :mod:`knowledge.surprise`).
+    hypotheses : list of Hypothesis
+        Hypotheses whose status changed at this action (opened, confirmed,
+        refuted), ``revision`` not yet set (a store numbers them).
     """
 
     record: ActionRecord | None = None
@@ -141,6 +148,13 @@ class KnowledgeUpdate:
     edges_removed: set[EdgeId] = field(default_factory=set)
     objects_changed: set[str] = field(default_factory=set)
     reassigned: list[tuple[Any, str, str]] = field(default_factory=list)
+    surprises: list[SurpriseEvent] = field(default_factory=list)
+    hypotheses: list[Hypothesis] = field(default_factory=list)
+
+    @property
+    def confirmed(self) -> list[Hypothesis]:
+        """The hypotheses confirmed at this action: each is a revision of its own."""
+        return [h for h in self.hypotheses if h.status == "confirmed"]
 
 
 def online_area_params(preset: Preset) -> dict[str, Any]:

@@ -40,6 +40,11 @@ class ActionRecord:
     start_position, end_position : tuple of 3 floats
         Where the action started and ended, metres, world frame.
     surprises : list of dict
+        The surprise events this action raised (``SurpriseEvent.to_json_dict``),
+        empty for a command that does not learn (``analyze`` prints them too:
+        it learns in process).
+    hypotheses : list of dict
+        Each hypothesis whose status changed at this action (``Hypothesis.to_json_dict``).
     revision : int or None
     """
 
@@ -59,6 +64,7 @@ class ActionRecord:
     acceleration_class: int | None = None
     grasp: str | None = None
     surprises: list[dict[str, Any]] = field(default_factory=list)
+    hypotheses: list[dict[str, Any]] = field(default_factory=list)
     revision: int | None = None
 
     def describe(self) -> str:
@@ -84,5 +90,6 @@ class ActionRecord:
             "start_position": [round(float(v), 6) for v in self.start_position],
             "end_position": [round(float(v), 6) for v in self.end_position],
             "surprises": list(self.surprises),
+            "hypotheses": list(self.hypotheses),
             "revision": self.revision,
         }
