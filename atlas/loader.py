@@ -26,7 +26,7 @@ import importlib.resources
 import logging
 import os
 from collections.abc import Iterable, Iterator, Mapping, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -443,6 +443,8 @@ class Atlas(Mapping[str, ObjectClass]):
         Returns
         -------
         HandlingPrior or None
+            The default state's prior; its ``alternatives`` are the class's
+            other states (what a confirmed state change switches to).
             ``None`` for a class the Atlas does not know (logged at INFO: the
             commands check scene files first), and for an abstract class without states.
         """
@@ -454,11 +456,14 @@ class Atlas(Mapping[str, ObjectClass]):
         if not cls.state_names:
             return None
         try:
-            return cls.prior(None, grasp)
+            cls.prior(None, grasp)
         except UnknownNameError:  # a grasp the Atlas does not know for the class
             logger.warning("grasp %r is not a grasp of Atlas class %r: its priors use the class's "
                            "first grasp", grasp, class_name)
-            return cls.prior(None)
+            grasp = None
+        prior = cls.prior(None, grasp)
+        others = tuple(cls.prior(name, grasp) for name in cls.state_names if name != prior.state)
+        return replace(prior, alternatives=others)
 
     def ancestors(self, name: str) -> list[str]:
         """Parent chain of ``name``, nearest first (``["container", "object"]`` for ``cup``)."""

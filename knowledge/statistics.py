@@ -8,6 +8,8 @@ statistics, and so the results, are the same as numpy's).
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 
@@ -54,3 +56,67 @@ def quantile_nearest(values: np.ndarray, q: float) -> float:
     k = int(round(q * (len(a) - 1)))
     a.partition(k)
     return float(a[k])
+
+
+def _betacf(a: float, b: float, x: float, max_iter: int = 200, eps: float = 1e-14) -> float:
+    """Continued fraction of the regularised incomplete beta function (modified Lentz)."""
+    tiny = 1e-300
+    qab, qap, qam = a + b, a + 1.0, a - 1.0
+    c, d = 1.0, 1.0 - qab * x / qap
+    d = 1.0 / (d if abs(d) > tiny else tiny)
+    h = d
+    for m in range(1, max_iter + 1):
+        m2 = 2 * m
+        aa = m * (b - m) * x / ((qam + m2) * (a + m2))
+        d = 1.0 + aa * d
+        d = 1.0 / (d if abs(d) > tiny else tiny)
+        c = 1.0 + aa / c if abs(1.0 + aa / c) > tiny else tiny
+        h *= d * c
+        aa = -(a + m) * (qab + m) * x / ((a + m2) * (qap + m2))
+        d = 1.0 + aa * d
+        d = 1.0 / (d if abs(d) > tiny else tiny)
+        c = 1.0 + aa / c if abs(1.0 + aa / c) > tiny else tiny
+        delta = d * c
+        h *= delta
+        if abs(delta - 1.0) < eps:
+            break
+    return h
+
+
+def regularized_beta(a: float, b: float, x: float) -> float:
+    """The regularised incomplete beta function ``I_x(a, b)`` (``scipy.special.betainc``).
+
+    Parameters
+    ----------
+    a, b : float
+        Shape parameters, > 0.
+    x : float
+        In [0, 1].
+    """
+    if x <= 0.0:
+        return 0.0
+    if x >= 1.0:
+        return 1.0
+    ln_front = (math.lgamma(a + b) - math.lgamma(a) - math.lgamma(b)
+                + a * math.log(x) + b * math.log1p(-x))
+    if x < (a + 1.0) / (a + b + 2.0):
+        return math.exp(ln_front) * _betacf(a, b, x) / a
+    return 1.0 - math.exp(ln_front) * _betacf(b, a, 1.0 - x) / b
+
+
+def student_t_sf(t: float, dof: float) -> float:
+    """``P(T > t)`` for Student's t with ``dof`` degrees of freedom (``scipy.stats.t.sf``).
+
+    Parameters
+    ----------
+    t : float
+    dof : float
+        > 0.
+    """
+    tail = 0.5 * regularized_beta(0.5 * dof, 0.5, dof / (dof + t * t))
+    return tail if t >= 0 else 1.0 - tail
+
+
+def log_beta(a: float, b: float) -> float:
+    """``ln B(a, b)`` (``scipy.special.betaln``)."""
+    return math.lgamma(a) + math.lgamma(b) - math.lgamma(a + b)

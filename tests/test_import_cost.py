@@ -92,7 +92,7 @@ def test_classifying_and_learning_online_imports_neither_scikit_learn_scipy_nor_
                           "pandas": "pandas" in sys.modules,
                           "knowledge": isinstance(k, SceneKnowledge),
                           "actions": len(analysis.records),
-                          "learned": sum(c.n_actions for c in k.containers.values()),
+                          "learned": sum(k.actions_of(name) for name in k.containers),
                           "areas": len(k.areas.areas_), "seen": k.acceleration.n_seen,
                           "classes": [r.acceleration_class for r in analysis.records]}}))
     """)

@@ -33,7 +33,8 @@ def _actions(records) -> list[dict]:
     out = []
     for r in records:
         d = r.to_json_dict()
-        d.pop("revision")
+        d.pop("revision")  # a store numbers revisions (of the action and of its hypotheses)
+        d["hypotheses"] = [{k: v for k, v in h.items() if k != "revision"} for h in d["hypotheses"]]
         out.append(d)
     return out
 

@@ -98,7 +98,7 @@ def test_areas_drifting_together_fuse_without_losing_an_action():
     assert fused
     assert len(k.areas.areas_) == 1 and list(k.graph.nodes) == [k.areas.areas_[0].id]
     assert edge_total(k.graph) + k.graph.graph["unassigned_actions"] == len(pairs)
-    assert sum(c.n_actions for c in k.containers.values()) == len(pairs)
+    assert sum(k.actions_of(name) for name in k.containers) == len(pairs)
     retired = {ev.other for ev in fused}
     for u in updates:  # no action after its fusion names a retired area
         if u.area_events and any(ev.kind == "fused" for ev in u.area_events):

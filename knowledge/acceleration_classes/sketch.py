@@ -158,6 +158,12 @@ class LogHistogram:
                 self._values = None
         return self
 
+    def values(self) -> list[float]:
+        """The values added: exact while they fit ``exact_capacity``, else each bin's representative."""
+        if self._values is not None:
+            return list(self._values)
+        return [self._representative(i) for i, n in sorted(self._bins.items()) for _ in range(n)]
+
     def add_many(self, xs: Iterable[float]) -> LogHistogram:
         """:meth:`add` every value of ``xs`` (shape (N,)); all are checked first."""
         values = [nonnegative_value(x, f"LogHistogram value at index {k}") for k, x in enumerate(

@@ -15,7 +15,7 @@ consumes it; the Atlas builds it from its YAML classes.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Any
 
 from knowledge.errors import ConfigurationError
@@ -45,6 +45,10 @@ class HandlingPrior:
     weight : float
         Pseudo-observations the prior counts for (>= 0; 0 = no prior influence
         once one action is observed).
+    alternatives : tuple of HandlingPrior
+        The class's other states (each without alternatives of its own): what
+        a state change can lead to (:mod:`knowledge.surprise`). Empty when
+        the class has one state or the prior is not from the Atlas.
     """
 
     class_name: str
@@ -55,6 +59,7 @@ class HandlingPrior:
     grasp: str | None = None
     approach_vector: tuple[float, float, float] | None = None
     weight: float = 3.0
+    alternatives: tuple[HandlingPrior, ...] = ()
 
     def __post_init__(self):
         where = f"handling prior of class {self.class_name!r}, state {self.state!r}"
@@ -78,6 +83,19 @@ class HandlingPrior:
             object.__setattr__(self, "approach_vector", tuple(x / n for x in v))
         object.__setattr__(self, "max_acceleration", float(a))
         object.__setattr__(self, "weight", float(w))
+        alternatives = tuple(self.alternatives)
+        for alt in alternatives:
+            if not isinstance(alt, HandlingPrior) or alt.class_name != self.class_name \
+                    or alt.alternatives:
+                raise ConfigurationError(f"{where}: alternatives must be priors of other states of "
+                                         f"class {self.class_name!r} without alternatives, got {alt!r}")
+        object.__setattr__(self, "alternatives", alternatives)
+
+    def states(self) -> dict[str, HandlingPrior]:
+        """This state and its alternatives by state name (each without alternatives)."""
+        out = {self.state: replace(self, alternatives=())}
+        out.update((a.state, a) for a in self.alternatives if a.state not in out)
+        return out
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-safe fields."""
@@ -87,6 +105,7 @@ class HandlingPrior:
             "mode": self.mode, "grasp": self.grasp,
             "approach_vector": None if self.approach_vector is None else list(self.approach_vector),
             "weight": self.weight,
+            "alternatives": [a.to_dict() for a in self.alternatives],
         }
 
     @classmethod
@@ -104,6 +123,7 @@ class HandlingPrior:
                        max_acceleration=d["max_acceleration"], allow_rotation=d["allow_rotation"],
                        mode=d.get("mode", "lift"), grasp=d.get("grasp"),
                        approach_vector=None if av is None else tuple(av),
-                       weight=d.get("weight", 3.0))
+                       weight=d.get("weight", 3.0),
+                       alternatives=tuple(cls.from_dict(a) for a in d.get("alternatives") or ()))
         except KeyError as exc:
             raise ConfigurationError(f"handling prior record: missing field {exc.args[0]!r}") from None

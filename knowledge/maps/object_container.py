@@ -62,9 +62,17 @@ logger = logging.getLogger(__name__)
 
 #: Column of the acceleration table for actions without / with rotation.
 NO_ROTATION, ROTATION = 0, 1
+#: Floor of an action's maximal acceleration in the log moments, m/s^2 (a resting
+#: object measures 0).
+MIN_ACCELERATION = 1e-2
 #: Per-action maximal accelerations kept exactly (exact quantiles) before the
 #: sketch relies on its log bins alone.
 EXACT_ACCELERATIONS = 128
+
+
+def connection_key(start: str, end: str) -> str:
+    """Key of a connection in :attr:`ObjectContainer.connections`: ``"LA1>LA3"``."""
+    return f"{start}>{end}"
 
 
 def _where(action: ActionRecord) -> str:
@@ -106,6 +114,15 @@ class ObjectContainer:
         Grasp type -> number of actions (actions without grasp are not counted).
     prior : HandlingPrior or None
         Atlas prior set by :meth:`set_prior`.
+    connections : dict of str to dict
+        The object's connections in this state: ``"LA1>LA3"`` (start and end
+        area ids as learned) -> ``{"count", "push", "arbitrary", "rotation"}``
+        action counts. The Functionality Map holds the same counts summed over
+        the object's states; these are what the object's expectation in its
+        current state rests on (:mod:`knowledge.surprise.predictive`).
+    log_acceleration : tuple of 3 floats
+        ``(n, mean, m2)`` of ``ln(max_acceleration / (1 m/s^2))`` over the
+        actions (Welford's running moments; ``m2`` is the sum of squared deviations).
     """
 
     def __init__(
@@ -142,6 +159,8 @@ class ObjectContainer:
         self.rotation_count = 0
         self.unclassified_acceleration = 0
         self.grasps: Counter = Counter()
+        self.connections: dict[str, dict[str, int]] = {}
+        self.log_acceleration: tuple[float, float, float] = (0.0, 0.0, 0.0)
         self._table = np.zeros((int(n_acceleration_classes), 2), dtype=int)
 
     # ---------------------------------------------------------------- updates
@@ -199,7 +218,43 @@ class ObjectContainer:
             self._table[cls - 1, ROTATION if rotated else NO_ROTATION] += 1
         if action.grasp is not None:
             self.grasps[action.grasp] += 1
+        self._count_connection(action, rotated)
+        n, mean, m2 = self.log_acceleration
+        x = math.log(max(float(acc), MIN_ACCELERATION))
+        n += 1
+        delta = x - mean
+        mean += delta / n
+        self.log_acceleration = (n, mean, m2 + delta * (x - mean))
         return self
+
+    def _count_connection(self, action: ActionRecord, rotated: bool) -> None:
+        if action.start_area is None or action.end_area is None:
+            return
+        c = self.connections.setdefault(connection_key(action.start_area, action.end_area),
+                                        {"count": 0, "push": 0, "arbitrary": 0, "rotation": 0})
+        c["count"] += 1
+        c["push"] += int(action.mode == "push")
+        c["arbitrary"] += int(action.path == "arbitrary")
+        c["rotation"] += int(rotated)
+
+    def connection_counts(self, area_of=None) -> dict[tuple[str, str], dict[str, int]]:
+        """:attr:`connections` by ``(start, end)``, area ids mapped through ``area_of``.
+
+        Parameters
+        ----------
+        area_of : callable, optional
+            Maps a learned area id to the id it goes by now (fusions); the
+            counts of connections that end up equal are added.
+        """
+        out: dict[tuple[str, str], dict[str, int]] = {}
+        for key, counts in self.connections.items():
+            s, t = key.split(">", 1)
+            if area_of is not None:
+                s, t = area_of(s) or s, area_of(t) or t
+            into = out.setdefault((s, t), dict.fromkeys(counts, 0))
+            for name, v in counts.items():
+                into[name] = into.get(name, 0) + int(v)
+        return out
 
     def set_prior(self, prior: HandlingPrior) -> ObjectContainer:
         """Set the Atlas prior ``prior`` of this container, in place (see the module docstring).
@@ -420,6 +475,8 @@ class ObjectContainer:
             "grasps": {str(g): int(n) for g, n in sorted(self.grasps.items())},
             "acceleration_sketch": self.acceleration_sketch.to_dict(),
             "prior": None if self.prior is None else self.prior.to_dict(),
+            "connections": {k: dict(v) for k, v in sorted(self.connections.items())},
+            "log_acceleration": [float(v) for v in self.log_acceleration],
         }
 
     @classmethod
@@ -472,6 +529,13 @@ class ObjectContainer:
             oc.rotation_count = int(d.get("rotation_count", table[:, ROTATION].sum()))
             oc.unclassified_acceleration = int(d.get("unclassified_acceleration", 0))
             oc.grasps = Counter({str(g): int(n) for g, n in dict(d.get("grasps", {})).items()})
+            oc.connections = {str(k): {str(n): int(v) for n, v in dict(c).items()}
+                              for k, c in dict(d.get("connections") or {}).items()}
+            la = d.get("log_acceleration")
+            if la is None:  # an older record: the moments of the values the sketch holds
+                la = _log_moments(oc.acceleration_sketch.values())
+            n, mean, m2 = (float(v) for v in la)
+            oc.log_acceleration = (n, mean, m2)
         except KeyError as exc:
             raise ConfigurationError(f"{where}: missing field {exc.args[0]!r}") from None
         except (TypeError, ValueError) as exc:
@@ -491,6 +555,14 @@ class ObjectContainer:
     def __repr__(self) -> str:
         return (f"ObjectContainer(object={self.object!r}, class_name={self.class_name!r}, "
                 f"state={self.state!r}, n_actions={self.n_actions})")
+
+
+def _log_moments(values: Iterable[float]) -> tuple[float, float, float]:
+    """``(n, mean, m2)`` of the logs of ``values`` (m/s^2), floored at :data:`MIN_ACCELERATION`."""
+    x = np.log(np.maximum(np.asarray(list(values), dtype=float), MIN_ACCELERATION))
+    if not len(x):
+        return (0.0, 0.0, 0.0)
+    return (float(len(x)), float(x.mean()), float(((x - x.mean()) ** 2).sum()))
 
 
 def build_containers(actions: Iterable[ActionRecord], **params) -> dict[str, ObjectContainer]:

@@ -64,6 +64,8 @@ from knowledge.maps.object_container import ObjectContainer
 from knowledge.maps.revisions import area_summary, edge_summary
 from knowledge.records.action import ActionRecord
 from knowledge.surprise.events import Hypothesis, SurpriseEvent
+from knowledge.surprise.hypotheses import HypothesisTracker
+from knowledge.surprise.predictive import judge_action
 
 if TYPE_CHECKING:  # the preset only supplies parameters; pipeline imports maps, not back
     from knowledge.pipeline.presets import Preset
@@ -198,6 +200,7 @@ class SceneKnowledge:
         self.graph = new_functionality_map(scene)
         self.n_actions = 0
         self.aliases: dict[str, str] = {}
+        self.hypotheses = HypothesisTracker(preset.surprise)
 
     def current_area(self, area: str | None) -> str | None:
         """The id an area goes by now (following fusions); ``None`` stays ``None``."""
@@ -264,6 +267,11 @@ class SceneKnowledge:
         if action.object not in self.containers:
             update.objects_changed |= self.register_object(action.object,
                                                            class_name=action.class_name).objects_changed
+        judgement = None
+        if self.preset.surprise.enabled:  # what was expected, before anything is learned
+            container = self.containers[action.object]
+            judgement = judge_action(action, container if container.n_actions or container.prior
+                                     else None, self.areas, self.current_area, self.preset.surprise)
 
         added_to: list[str] = []
         for point in (action.start_position, action.end_position):
@@ -280,12 +288,12 @@ class SceneKnowledge:
         container = self.containers[action.object]
         if record.class_name is None:
             record = replace(record, class_name=container.class_name)
-        container.add(record)
-        update.objects_changed.add(action.object)
         edge = count_connection(self.graph, record)
         if edge is not None:
             update.edges_changed.add(edge)
         self.n_actions += 1
+        self._judge(record, judgement, update)
+        update.objects_changed.add(action.object)
 
         # Fuse close areas with equal connection properties (paper II-C-2a).
         touched = [self.areas.area(a) for a in {start, end} if a is not None]
@@ -299,11 +307,33 @@ class SceneKnowledge:
             if update.areas_retired:
                 record = replace(record, start_area=self.current_area(record.start_area),
                                  end_area=self.current_area(record.end_area))
-        update.record = record
+        update.record = replace(record, surprises=[e.to_json_dict() for e in update.surprises],
+                                hypotheses=[h.to_json_dict() for h in update.hypotheses])
         touched_edges = update.edges_changed | update.edges_removed
         update.edges_changed = {e for e in touched_edges if self.graph.has_edge(*e)}
         update.edges_removed = touched_edges - update.edges_changed
         return update
+
+    def _judge(self, record: ActionRecord, judgement, update: KnowledgeUpdate) -> None:
+        """Surprises and hypotheses of a learned action; its Object Container counts it (or holds it)."""
+        if judgement is None:
+            self.containers[record.object].add(record)
+            return
+        resolution = self.hypotheses.observe(record, judgement, self.containers, self.current_area)
+        for r in resolution.to_container:
+            self.containers[record.object].add(r)
+        update.surprises = resolution.surprises
+        update.hypotheses = resolution.changed
+
+    def actions_of(self, name: str) -> int:
+        """Actions learned on object ``name``: in its containers of every state and held by a hypothesis."""
+        h = self.hypotheses
+        return (self.container(name).n_actions + len(h.held.get(name, ()))
+                + sum(c.n_actions for c in h.kept.get(name, {}).values()))
+
+    def surprise_state(self) -> dict[str, Any]:
+        """The hypotheses' state (JSON-safe): open ones, held actions, containers of other states."""
+        return self.hypotheses.to_dict()
 
     def _areas_state(self, *ids: str | None) -> dict[str, Any]:
         return {i: area_summary(self.areas.area(i)) for i in ids
@@ -436,7 +466,8 @@ class SceneKnowledge:
                    acceleration_state: Mapping[str, Any] | None,
                    containers: Iterable[Mapping[str, Any]], edges: Iterable[Mapping[str, Any]],
                    n_actions: int, unassigned_actions: int = 0,
-                   aliases: Mapping[str, str] | None = None) -> SceneKnowledge:
+                   aliases: Mapping[str, str] | None = None,
+                   surprise_state: Mapping[str, Any] | None = None) -> SceneKnowledge:
         """Rebuild the knowledge from stored parts (the inverse of the store's writes).
 
         Parameters
@@ -452,6 +483,8 @@ class SceneKnowledge:
         n_actions, unassigned_actions : int
         aliases : mapping of str to str, optional
             Retired area id -> id it was fused into.
+        surprise_state : mapping, optional
+            :meth:`surprise_state` record (``None``: no hypothesis yet).
         """
         k = cls(scene, preset)
         if areas_state is not None:
@@ -465,4 +498,5 @@ class SceneKnowledge:
             k.containers[c.object] = c
         k.n_actions = int(n_actions)
         k.aliases = {str(a): str(b) for a, b in dict(aliases or {}).items()}
+        k.hypotheses = HypothesisTracker.from_dict(surprise_state, preset.surprise)
         return k

@@ -28,6 +28,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field, replace
 
+from knowledge.surprise.predictive import SurpriseParams
 from knowledge.errors import ConfigurationError, UnknownNameError
 from knowledge.features.acceleration import AccelerationParams
 from knowledge.features.path_shape import PathParams
@@ -167,6 +168,8 @@ class Preset:
     path: PathParams = field(default_factory=PathParams)
     pickup: PickupParams = field(default_factory=PickupParams)
     location_areas: LocationAreaParams = field(default_factory=LocationAreaParams)
+    #: What the knowledge expects of an action and when it is surprised (:mod:`knowledge.surprise`).
+    surprise: SurpriseParams = field(default_factory=SurpriseParams)
     #: Name of the packaged rotation model used when nothing is trained in the run.
     rotation_model: str = "default"
 

@@ -1,0 +1,357 @@
+"""Hypotheses: what a surprise suggests changed, confirmed or refuted by the object's next actions.
+
+A surprise on an object that has no open hypothesis opens one
+(:class:`HypothesisTracker`), named from the Atlas where it can be:
+
+* ``unknown_area`` / ``unexpected_target`` -> ``function_change``: the object
+  has a new usual target (a cup that goes to the floor or the sink is not a
+  drinking cup any more). ``from`` is its usual target from that start,
+  ``to`` the area it went to.
+* ``rotation_change``, ``mode_change``, ``acceleration_change`` ->
+  ``state_change`` when one of the class's Atlas states explains the observed
+  value and another explains the evidence before it: ``from`` is the state
+  that best explains the object's past (:func:`~knowledge.surprise.predictive.state_weights`),
+  ``to`` a state whose prior allows what was seen (rotation allowed, the
+  observed mode, a higher or lower acceleration limit). A cup carried upright
+  that is suddenly tilted supports ``filled -> empty``.
+* otherwise (and always for ``path_change``) ``handling_change``: ``from``
+  and ``to`` name the property's old and new value (``upright -> tilted``,
+  ``lift -> push``, ``usual -> faster``).
+
+**Confirmation.** Every later action of the object is judged against the open
+hypothesis: it *supports* it when it shows the changed value again (tilted
+again, pushed again, again much faster than the old expectation, again to the
+new target), *contradicts* it when it shows the old one, and is *neutral* for
+a function change when it leaves the new place. The hypothesis is confirmed
+when ``confirm_support`` actions support it (default 2: the opening one and
+one more) within ``confirm_window`` actions of the object (default 3), and
+refuted as soon as that can no longer happen. Two supporting actions out of
+three: under "nothing changed" each is a surprise of at least the threshold
+(probability ``2^-bits``, below 1/32), so two within three are below
+``3 * 2^(-2 bits)``: about one in 300 even at the lowest threshold; one
+classifier error among the changed actions does not stop a real change from
+being confirmed at its third action.
+
+**Where the actions go meanwhile.** The object's actions are learned into the
+map at once (areas and connections are about places), but into its Object
+Container only once the hypothesis is decided: the actions it held go to the
+new state's container when it is confirmed, back to the old one when it is
+refuted -- so a refuted one-off changes nothing but the hypothesis's own
+counts, and the old state's knowledge is not diluted by the new state's
+actions.
+
+**A confirmed hypothesis** switches the object's container: the old one is
+kept under its state's name (the state that explained it), the new state
+starts from the container kept for it earlier (a cup filled again returns to
+its filled knowledge, not to zero) or from that state's Atlas prior. A
+function or handling change makes a state named after the change
+(``"filled, target LA5"``, ``"empty, rotation tilted"``) with the same prior.
+"""
+
+from __future__ import annotations
+
+import logging
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass, field, replace
+from typing import Any
+
+from knowledge.maps.handling_prior import HandlingPrior
+from knowledge.maps.object_container import ObjectContainer
+from knowledge.records.action import ActionRecord
+from knowledge.surprise.events import PROPERTY_OF_KIND, Hypothesis, SurpriseEvent
+from knowledge.surprise.predictive import (
+    ActionJudgement,
+    PropertyScore,
+    SurpriseParams,
+)
+
+logger = logging.getLogger(__name__)
+
+#: The words a handling change uses for a property's old and new value.
+_ROTATION_WORDS = {True: "tilted", False: "upright"}
+
+SUPPORTS, NEUTRAL, CONTRADICTS = 1, 0, -1
+
+
+@dataclass
+class Resolution:
+    """What :meth:`HypothesisTracker.observe` decided for one action.
+
+    Attributes
+    ----------
+    surprises : list of SurpriseEvent
+        The action's surprise events, each with the hypothesis it opened or supports.
+    changed : list of Hypothesis
+        Hypotheses whose status changed at this action (opened, confirmed, refuted).
+    to_container : list of ActionRecord
+        The actions to add to the object's (possibly new) Object Container now,
+        in order; empty while a hypothesis holds them.
+    switched : bool
+        The object's container was switched to another state.
+    """
+
+    surprises: list[SurpriseEvent] = field(default_factory=list)
+    changed: list[Hypothesis] = field(default_factory=list)
+    to_container: list[ActionRecord] = field(default_factory=list)
+    switched: bool = False
+
+
+def _record_to_dict(r: ActionRecord) -> dict[str, Any]:
+    d = r.to_json_dict()
+    d.pop("surprises", None)
+    d.pop("hypotheses", None)
+    return d
+
+
+def _record_from_dict(d: Mapping[str, Any]) -> ActionRecord:
+    return ActionRecord(
+        object=str(d["object"]), class_name=d.get("class"), t_start=float(d["t_start"]),
+        t_end=float(d["t_end"]), mode=str(d["mode"]), path=str(d["path"]),
+        rotation=bool(d["rotation"]), max_acceleration=float(d["max_acceleration"]),
+        pickup_speed=float(d["pickup_speed"]), start_position=tuple(d["start_position"]),
+        end_position=tuple(d["end_position"]), start_area=d.get("start_area"),
+        end_area=d.get("end_area"), acceleration_class=d.get("acceleration_class"),
+        grasp=d.get("grasp"), revision=d.get("revision"))
+
+
+def _explains(prior: HandlingPrior, score: PropertyScore, reference: HandlingPrior | None) -> bool:
+    """Whether a state's prior allows the observed value of ``score`` (and ``reference`` does not)."""
+    if score.kind == "rotation_change":
+        ok = prior.allow_rotation == bool(score.observed)
+        return ok and (reference is None or reference.allow_rotation != prior.allow_rotation)
+    if score.kind == "mode_change":
+        ok = prior.mode == score.observed
+        return ok and (reference is None or reference.mode != prior.mode)
+    if score.kind == "acceleration_change" and reference is not None:
+        if score.direction == "faster":
+            return prior.max_acceleration > reference.max_acceleration
+        return prior.max_acceleration < reference.max_acceleration
+    return False
+
+
+class HypothesisTracker:
+    """Open hypotheses of a scene's objects, the actions they hold, and the containers of other states.
+
+    Parameters
+    ----------
+    params : SurpriseParams
+
+    Attributes
+    ----------
+    next_id : int
+        Number of the next hypothesis id (``"H<next_id>"``).
+    open : dict of str to Hypothesis
+        The open hypothesis of each object (at most one per object).
+    held : dict of str to list of ActionRecord
+        The actions an open hypothesis holds back from the object's container.
+    kept : dict of str to dict of str to ObjectContainer
+        Per object, its containers of other states (kept for when it returns).
+    """
+
+    def __init__(self, params: SurpriseParams):
+        self.params = params
+        self.next_id = 1
+        self.open: dict[str, Hypothesis] = {}
+        self.held: dict[str, list[ActionRecord]] = {}
+        self.kept: dict[str, dict[str, ObjectContainer]] = {}
+
+    # ------------------------------------------------------------- observing
+    def observe(self, record: ActionRecord, judgement: ActionJudgement,
+                containers: dict[str, ObjectContainer],
+                area_of: Callable[[str | None], str | None]) -> Resolution:
+        """Judge a learned action against its object's hypothesis; open, confirm or refute.
+
+        Parameters
+        ----------
+        record : ActionRecord
+            The action as learned (areas and acceleration class set).
+        judgement : ActionJudgement
+            Its properties scored before it was learned.
+        containers : dict of str to ObjectContainer
+            The scene's current containers; a confirmation replaces the object's.
+        area_of : callable
+            Area id -> the id it goes by now.
+
+        Returns
+        -------
+        Resolution
+        """
+        p = self.params
+        obj = record.object
+        out = Resolution()
+        surprising = judgement.surprises(p)
+        h = self.open.get(obj)
+        if h is None:
+            if surprising:
+                h = self._open(record, judgement, surprising[0], containers.get(obj), area_of)
+                self.open[obj] = h
+                self.held[obj] = []
+                out.changed.append(h)
+        else:
+            verdict = self._verdict(h, record, judgement, area_of)
+            h = replace(h, seen=h.seen + 1, support=h.support + (verdict == SUPPORTS),
+                        against=h.against + (verdict == CONTRADICTS))
+            self.open[obj] = h
+        if h is not None:
+            for s in surprising:
+                linked = self._supports(h, s, containers.get(obj))
+                out.surprises.append(SurpriseEvent(s.kind, obj, s.score, s.expected, s.observed,
+                                                   h.id if linked else None))
+        else:
+            out.surprises = [SurpriseEvent(s.kind, obj, s.score, s.expected, s.observed)
+                             for s in surprising]
+        if h is None:
+            out.to_container = [record]
+            return out
+        self.held[obj].append(record)
+        if h.support >= p.confirm_support:
+            out.switched = self._confirm(h, containers)
+            h = replace(h, status="confirmed")
+        elif h.support + (p.confirm_window - h.seen) < p.confirm_support:
+            h = replace(h, status="refuted")
+        else:
+            return out
+        if out.changed and out.changed[-1].id == h.id:
+            out.changed[-1] = h  # opened and decided at one action
+        else:
+            out.changed.append(h)
+        out.to_container = self.held.pop(obj)
+        del self.open[obj]
+        logger.info("hypothesis %s on %r %s: %s %s -> %s", h.id, obj, h.status, h.kind, h.from_, h.to)
+        return out
+
+    def _open(self, record: ActionRecord, judgement: ActionJudgement, first: PropertyScore,
+              container: ObjectContainer | None,
+              area_of: Callable[[str | None], str | None]) -> Hypothesis:
+        hid = f"H{self.next_id}"
+        self.next_id += 1
+        prop = PROPERTY_OF_KIND[first.kind]
+        obj = record.object
+        if prop == "target":
+            usual = self._usual_target(container, judgement.start_area, area_of)
+            at_start = judgement.scores.get("start") is first  # picked up in no known area
+            to = area_of(record.start_area if at_start else record.end_area)
+            return Hypothesis(hid, obj, "function_change", "target", usual or "none", str(to),
+                              observed=str(to))
+        states = container.prior.states() if container is not None and container.prior else {}
+        weights = judgement.state_weights
+        if states and weights and prop in ("rotation", "mode", "acceleration"):
+            old = max(weights, key=lambda s: (weights[s], s == container.state))
+            candidates = [s for s, st in states.items()
+                          if s != old and _explains(st, first, states[old])]
+            if candidates:
+                to = max(candidates, key=lambda s: (weights.get(s, 0.0), s))
+                return Hypothesis(hid, obj, "state_change", prop, old, to,
+                                  observed=self._observed(first), extra={"kind": first.kind})
+        old_word, new_word = self._words(first, container)
+        return Hypothesis(hid, obj, "handling_change", prop, old_word, new_word,
+                          observed=self._observed(first), extra={"kind": first.kind})
+
+    @staticmethod
+    def _observed(score: PropertyScore) -> Any:
+        return score.direction if score.kind == "acceleration_change" else score.observed
+
+    @staticmethod
+    def _words(score: PropertyScore, container: ObjectContainer | None) -> tuple[str, str]:
+        if score.kind == "rotation_change":
+            return _ROTATION_WORDS[not bool(score.observed)], _ROTATION_WORDS[bool(score.observed)]
+        if score.kind == "mode_change":
+            return ("push" if score.observed == "lift" else "lift"), str(score.observed)
+        if score.kind == "path_change":
+            return ("arbitrary" if score.observed == "constrained" else "constrained"), str(score.observed)
+        return "usual", str(score.direction)
+
+    @staticmethod
+    def _usual_target(container: ObjectContainer | None, start: str | None,
+                      area_of: Callable[[str | None], str | None]) -> str | None:
+        if container is None:
+            return None
+        counts: dict[str, int] = {}
+        for (s, t), c in container.connection_counts(area_of).items():
+            if start is None or s == start:
+                counts[t] = counts.get(t, 0) + int(c["count"])
+        return min(counts, key=lambda a: (-counts[a], a)) if counts else None
+
+    def _verdict(self, h: Hypothesis, record: ActionRecord, judgement: ActionJudgement,
+                 area_of: Callable[[str | None], str | None]) -> int:
+        """Whether the action supports, contradicts or says nothing about ``h``."""
+        if h.property == "target":
+            if area_of(record.end_area) == h.to:
+                return SUPPORTS
+            return NEUTRAL if area_of(record.start_area) == h.to else CONTRADICTS
+        if h.property == "rotation":
+            return SUPPORTS if bool(record.rotation) == h.observed else CONTRADICTS
+        if h.property == "mode":
+            return SUPPORTS if record.mode == h.observed else CONTRADICTS
+        if h.property == "path":
+            return SUPPORTS if record.path == h.observed else CONTRADICTS
+        score = judgement.scores.get("acceleration_change")
+        # again far in the same tail of the old expectation: half the surprise threshold
+        if score is not None and score.direction == h.observed \
+                and score.score >= 0.5 * self.params.acceleration_bits:
+            return SUPPORTS
+        return CONTRADICTS
+
+    def _supports(self, h: Hypothesis, score: PropertyScore,
+                  container: ObjectContainer | None) -> bool:
+        """Whether a surprise is what ``h`` says (its property, or explained by its new state)."""
+        if PROPERTY_OF_KIND[score.kind] == h.property:
+            return True
+        if h.kind == "state_change" and container is not None and container.prior is not None:
+            states = container.prior.states()
+            if h.to in states and h.from_ in states:
+                return _explains(states[h.to], score, states[h.from_])
+        return False
+
+    # --------------------------------------------------------- confirmation
+    def _confirm(self, h: Hypothesis, containers: dict[str, ObjectContainer]) -> bool:
+        """Switch the object's container for a confirmed hypothesis; returns True."""
+        obj = h.object
+        old = containers[obj]
+        kept = self.kept.setdefault(obj, {})
+        if h.kind == "state_change":
+            old_state, new_state = h.from_, h.to
+        else:
+            old_state = old.state
+            word = "target" if h.property == "target" else h.property
+            new_state = f"{old.state.split(', ')[0]}, {word} {h.to}"
+        old.state = old_state
+        kept[old_state] = old
+        new = kept.pop(new_state, None)
+        if new is None:
+            new = ObjectContainer(obj, old.class_name, n_acceleration_classes=old.n_acceleration_classes,
+                                  rotation_threshold=old.rotation_threshold,
+                                  acceleration_quantile=old.acceleration_quantile)
+            if old.prior is not None:
+                states = old.prior.states()
+                base = states.get(new_state, old.prior if h.kind != "state_change" else None)
+                if base is not None:
+                    others = tuple(s for name, s in states.items() if name != base.state)
+                    new.prior = replace(base, alternatives=others)
+            new.state = new_state
+        containers[obj] = new
+        return True
+
+    # -------------------------------------------------------------- storage
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-safe state: ``next_id``, ``open``, ``held``, ``kept`` (container records)."""
+        return {"next_id": self.next_id,
+                "open": {o: h.to_dict() for o, h in sorted(self.open.items())},
+                "held": {o: [_record_to_dict(r) for r in rs] for o, rs in sorted(self.held.items())},
+                "kept": {o: {s: c.to_dict() for s, c in sorted(cs.items())}
+                         for o, cs in sorted(self.kept.items()) if cs}}
+
+    @classmethod
+    def from_dict(cls, d: Mapping[str, Any] | None, params: SurpriseParams) -> HypothesisTracker:
+        """Inverse of :meth:`to_dict` (``None``: a tracker with nothing yet)."""
+        t = cls(params)
+        if not d:
+            return t
+        t.next_id = int(d.get("next_id", 1))
+        t.open = {str(o): Hypothesis.from_dict(h) for o, h in dict(d.get("open") or {}).items()}
+        t.held = {str(o): [_record_from_dict(r) for r in rs]
+                  for o, rs in dict(d.get("held") or {}).items()}
+        t.kept = {str(o): {str(s): ObjectContainer.from_dict(c) for s, c in dict(cs).items()}
+                  for o, cs in dict(d.get("kept") or {}).items()}
+        return t
+
