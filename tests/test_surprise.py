@@ -1,0 +1,242 @@
+"""The expectation before an action, surprise events, and hypotheses (knowledge/surprise)."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from scipy import special, stats
+
+from atlas import default_atlas
+from knowledge.errors import ConfigurationError
+from knowledge.maps.scene_knowledge import SceneKnowledge
+from knowledge.pipeline.learning import register_object
+from knowledge.pipeline.presets import get_preset
+from knowledge.records.action import ActionRecord
+from knowledge.statistics import log_beta, regularized_beta, student_t_sf
+from knowledge.surprise.predictive import SurpriseParams, acceleration_predictive
+
+SHELF = np.array([0.0, 0.0, 0.75])
+TABLE = np.array([0.6, 0.0, 0.75])
+FLOOR = np.array([1.5, 1.2, 0.0])
+
+
+def _action(i: int, start, end, *, obj="cup", rotation=False, mode="lift", acc=1.0,
+            rng: np.random.Generator) -> ActionRecord:
+    jitter = rng.normal(0, 0.01, 3) * [1, 1, 0]
+    return ActionRecord(object=obj, class_name="cup", t_start=10.0 * i, t_end=10.0 * i + 3,
+                        mode=mode, path="constrained", rotation=rotation,
+                        max_acceleration=acc * float(np.exp(rng.normal(0, 0.15))), pickup_speed=0.2,
+                        start_position=tuple(map(float, start + jitter)),
+                        end_position=tuple(map(float, end - jitter)), grasp="medium_wrap")
+
+
+def _scene(params: SurpriseParams | None = None) -> SceneKnowledge:
+    preset = get_preset("default")
+    if params is not None:
+        preset = preset.with_changes(surprise=params)
+    k = SceneKnowledge("kitchen", preset)
+    register_object(k, "cup", "cup", "handle", default_atlas().registration_prior)
+    return k
+
+
+def _warm(k: SceneKnowledge, n: int, rng) -> list:
+    """``n`` upright, gentle trips of the cup between shelf and table."""
+    updates = []
+    for i in range(n):
+        a, b = (SHELF, TABLE) if i % 2 == 0 else (TABLE, SHELF)
+        updates.append(k.learn(_action(i, a, b, rng=rng)))
+    return updates
+
+
+def _trip(k, i, rng, **kw):
+    a, b = (SHELF, TABLE) if i % 2 == 0 else (TABLE, SHELF)
+    return k.learn(_action(i, a, b, rng=rng, **kw))
+
+
+# ----------------------------------------------------------------- statistics
+@pytest.mark.parametrize("t,dof", [(0.0, 2.0), (0.7, 3.0), (2.5, 12.0), (-1.3, 5.0), (9.0, 40.0),
+                                   (25.0, 2.5)])
+def test_student_t_tail_matches_scipy(t, dof):
+    assert student_t_sf(t, dof) == pytest.approx(stats.t.sf(t, dof), rel=1e-9, abs=1e-300)
+
+
+@pytest.mark.parametrize("a,b,x", [(0.5, 0.5, 0.3), (2.0, 3.0, 0.9), (0.15, 12.85, 0.01),
+                                   (30.0, 2.0, 0.95)])
+def test_incomplete_beta_matches_scipy(a, b, x):
+    assert regularized_beta(a, b, x) == pytest.approx(special.betainc(a, b, x), rel=1e-9)
+    assert log_beta(a, b) == pytest.approx(special.betaln(a, b), rel=1e-12)
+
+
+def test_acceleration_predictive_narrows_with_evidence():
+    k = _scene()
+    rng = np.random.default_rng(0)
+    _warm(k, 2, rng)
+    wide = acceleration_predictive(k.container("cup"), k.preset.surprise)
+    _warm(k, 20, rng)
+    narrow = acceleration_predictive(k.container("cup"), k.preset.surprise)
+    assert narrow.scale < wide.scale and narrow.dof > wide.dof
+    # centred on the observed peaks (about 1 m/s^2, ln = 0)
+    assert abs(narrow.loc) < 0.15
+
+
+def test_parameters_are_checked():
+    with pytest.raises(ConfigurationError, match="rotation_bits"):
+        SurpriseParams(rotation_bits=0.0)
+    with pytest.raises(ConfigurationError, match="confirm_support"):
+        SurpriseParams(confirm_support=4, confirm_window=3)
+
+
+# ------------------------------------------------------------------- surprises
+def test_ordinary_trips_raise_no_surprise():
+    rng = np.random.default_rng(1)
+    k = _scene()
+    updates = _warm(k, 40, rng)
+    assert [u.surprises for u in updates] == [[]] * 40
+    assert not k.hypotheses.open
+
+
+def test_thin_evidence_gives_no_surprise():
+    """Two upright trips say little: a tilt on the third is not a surprise yet."""
+    rng = np.random.default_rng(2)
+    k = _scene()
+    _warm(k, 2, rng)
+    u = _trip(k, 2, rng, rotation=True)
+    assert u.surprises == []
+
+
+def test_a_cup_always_upright_then_tilted_supports_filled_to_empty():
+    rng = np.random.default_rng(3)
+    k = _scene()
+    _warm(k, 12, rng)
+    assert k.container("cup").state == "empty"  # the Atlas default state of a cup
+    first = _trip(k, 12, rng, rotation=True)
+    kinds = [s.kind for s in first.surprises]
+    assert kinds == ["rotation_change"]
+    s = first.surprises[0]
+    assert s.score >= k.preset.surprise.rotation_bits
+    assert s.expected["true"] < 0.05 and s.observed is True
+    (h,) = first.hypotheses
+    # the evidence (never tilted) is explained by "filled", the tilt by "empty"
+    assert (h.kind, h.property, h.from_, h.to, h.status) == ("state_change", "rotation", "filled",
+                                                             "empty", "open")
+    assert s.hypothesis == h.id
+    assert k.container("cup").n_actions == 12  # held by the hypothesis meanwhile
+    second = _trip(k, 13, rng, rotation=True)
+    (h2,) = second.hypotheses
+    assert h2.id == h.id and h2.status == "confirmed"
+    cup = k.container("cup")
+    assert cup.state == "empty" and cup.n_actions == 2 and cup.rotation_count == 2
+    assert cup.prior is not None and cup.prior.state == "empty" and cup.prior.allow_rotation
+    kept = k.hypotheses.kept["cup"]["filled"]
+    assert kept.n_actions == 12 and kept.rotation_count == 0
+    assert k.actions_of("cup") == 14
+
+
+def test_a_one_off_is_refuted_and_counted_where_it_belongs():
+    rng = np.random.default_rng(4)
+    k = _scene()
+    _warm(k, 12, rng)
+    opened = _trip(k, 12, rng, rotation=True)
+    assert opened.hypotheses[0].status == "open"
+    assert _trip(k, 13, rng).hypotheses == []  # one against: two supports still possible
+    last = _trip(k, 14, rng)
+    (h,) = last.hypotheses
+    assert h.status == "refuted" and (h.support, h.against) == (1, 2)
+    cup = k.container("cup")
+    assert cup.n_actions == 15 and cup.rotation_count == 1 and cup.state == "empty"
+    assert "cup" not in k.hypotheses.kept
+
+
+def test_returning_to_a_state_returns_to_its_knowledge():
+    """An empty cup may be carried upright: only a low threshold makes upright-again news."""
+    rng = np.random.default_rng(5)
+    k = _scene(SurpriseParams(rotation_bits=3.0))
+    _warm(k, 12, rng)
+    for i in range(12, 24):  # now tilted every time: confirmed at the second
+        _trip(k, i, rng, rotation=True)
+    assert k.container("cup").state == "empty"
+    back = [_trip(k, i, rng) for i in range(24, 30)]  # upright again
+    confirmed = [h for u in back for h in u.hypotheses if h.status == "confirmed"]
+    assert [(h.from_, h.to) for h in confirmed] == [("empty", "filled")]
+    cup = k.container("cup")
+    assert cup.state == "filled"
+    # the filled knowledge came back (12 upright trips), with the new upright trips on top
+    assert cup.n_actions > 12 and cup.rotation_count == 0
+    assert k.hypotheses.kept["cup"]["empty"].n_actions >= 10
+
+
+def test_a_cup_on_the_floor_is_an_unknown_area_and_a_new_usual_target():
+    rng = np.random.default_rng(6)
+    k = _scene()
+    _warm(k, 12, rng)
+    u = k.learn(_action(12, SHELF, FLOOR, rng=rng))
+    assert [s.kind for s in u.surprises] == ["unknown_area"]
+    s = u.surprises[0]
+    assert s.expected["new"] < 0.1 and s.score >= k.preset.surprise.unknown_area_bits
+    (h,) = u.hypotheses
+    floor = u.record.end_area
+    assert (h.kind, h.to) == ("function_change", floor)
+    assert h.from_ == "LA2"  # from the shelf it always went to the table
+    k.learn(_action(13, FLOOR, SHELF, rng=rng))  # leaving the new place: neutral
+    u = k.learn(_action(14, SHELF, FLOOR, rng=rng))
+    (h,) = u.hypotheses
+    assert h.status == "confirmed"
+    assert k.container("cup").state == f"empty, target {floor}"
+
+
+def test_pushed_instead_of_lifted_is_a_handling_change_for_a_cup():
+    rng = np.random.default_rng(7)
+    k = _scene()
+    _warm(k, 12, rng)
+    u = _trip(k, 12, rng, mode="push")
+    assert [s.kind for s in u.surprises] == ["mode_change"]
+    (h,) = u.hypotheses
+    assert (h.kind, h.from_, h.to) == ("handling_change", "lift", "push")  # no cup state is pushed
+
+
+def test_much_faster_supports_the_state_with_the_higher_limit():
+    rng = np.random.default_rng(8)
+    k = _scene()
+    _warm(k, 15, rng)
+    u = _trip(k, 15, rng, acc=4.0)
+    assert "acceleration_change" in [s.kind for s in u.surprises]
+    s = next(s for s in u.surprises if s.kind == "acceleration_change")
+    assert s.expected["p95"] < 2.0 < s.observed
+    (h,) = u.hypotheses
+    assert (h.kind, h.property, h.from_, h.to) == ("state_change", "acceleration", "filled", "empty")
+    u = _trip(k, 16, rng, acc=4.0)
+    assert u.hypotheses[0].status == "confirmed"
+
+
+def test_surprise_state_round_trips_and_learning_goes_on_identically():
+    rng = np.random.default_rng(9)
+    actions = [_action(i, *((SHELF, TABLE) if i % 2 == 0 else (TABLE, SHELF)), rng=rng,
+                       rotation=i >= 12) for i in range(16)]
+    whole = _scene()
+    lines_whole = [whole.learn(a).record.to_json_dict() for a in actions]
+    first = _scene()
+    lines = [first.learn(a).record.to_json_dict() for a in actions[:13]]  # a hypothesis is open
+    assert first.hypotheses.open
+    resumed = SceneKnowledge.from_state(
+        "kitchen", first.preset, areas_state=first.areas.to_dict(),
+        acceleration_state=first.acceleration.to_dict(),
+        containers=[c.to_dict() for c in first.containers.values()],
+        edges=[d for _, _, d in first.graph.edges(data=True)], n_actions=first.n_actions,
+        aliases=first.aliases, surprise_state=first.surprise_state())
+    lines += [resumed.learn(a).record.to_json_dict() for a in actions[13:]]
+    assert lines == lines_whole
+    assert resumed.surprise_state() == whole.surprise_state()
+    assert any(h["status"] == "confirmed" for line in lines for h in line["hypotheses"])
+
+
+def test_disabled_surprise_judges_nothing():
+    rng = np.random.default_rng(10)
+    k = _scene(SurpriseParams(enabled=False))
+    _warm(k, 12, rng)
+    u = _trip(k, 12, rng, rotation=True)
+    assert u.surprises == [] and u.hypotheses == []
+    assert k.container("cup").n_actions == 13
+    # the Atlas prior (empty: rotation allowed) counts 3 pseudo-actions with rotation
+    assert math.isclose(k.container("cup").rotation_fraction, (1 + 3) / (13 + 3))
