@@ -22,6 +22,9 @@ import networkx as nx
 import numpy as np
 import pytest
 
+from knowledge.pipeline.presets import get_preset
+from knowledge.surprise.events import SURPRISE_KINDS
+
 from integration.cli import main
 from integration.demonstrations import continuous_log, continuous_log_scene, tracking_protocol
 from integration.readers.csv_log import write_csv_log
@@ -165,7 +168,10 @@ def test_analyze_json_finds_the_true_actions(capsys, data, grasped):
         spec = data["objects"][a["object"]]
         assert a["class"] == spec.class_name
         assert a["grasp"] == spec.grasp
-        assert a["surprises"] == [] and a["revision"] is None  # analyze is stateless
+        assert a["revision"] is None  # analyze keeps nothing: no revision
+        for s in a["surprises"]:  # ...but it learns in process, and is surprised alike
+            assert s["kind"] in SURPRISE_KINDS
+            assert s["score"] >= get_preset("default").surprise.threshold(s["kind"]) - 1e-3
     assert [a["t_start"] for a in actions] == sorted(a["t_start"] for a in actions)
     match(actions, data["truth"], by_motion=not grasped)
     # the generator's log holds pushes and lifts; both must show up
@@ -905,7 +911,11 @@ def test_analyze_learns_what_replay_learns_into_a_new_scene(capsys, tmp_path, da
     assert rc == 0, err
     replayed = json_lines(out)
     assert len(analyzed) == 2 * len(data["truth"])
-    assert [{**a, "revision": None} for a in replayed] == analyzed  # areas and classes too
+    def unnumbered(a: dict) -> dict:  # what only a store has: revisions
+        return {**a, "revision": None,
+                "hypotheses": [{**h, "revision": None} for h in a["hypotheses"]]}
+
+    assert [unnumbered(a) for a in replayed] == [unnumbered(a) for a in analyzed]  # areas too
     rc, out, err = run(capsys, "analyze", *argv)
     assert rc == 0, err
     rc, shown, err = run(capsys, "show", SCENE_NAME, "--db", url)

@@ -33,6 +33,7 @@ from integration.cli.output import (
     pct,
 )
 from integration.cli.progress import Progress
+from integration.cli.surprise_output import print_surprises, surprise_summary
 from integration.scene_file import load_scene
 from knowledge.errors import ConfigurationError, RecordingError
 from knowledge.formatting import plural
@@ -80,6 +81,9 @@ def analyze(args: argparse.Namespace) -> int:
                         "grasp"], rows,
                        title=f"{plural(len(rows), 'action')}, preset {preset.name}"))
     print(acceleration_classes_line(analysis.acceleration_classes))
+    lines = [r.to_json_dict() for r in analysis.records]
+    print_surprises(lines)
+    print(surprise_summary(lines))
     return 0
 
 
@@ -235,7 +239,12 @@ def demo(args: argparse.Namespace) -> int:
               f"memory: nothing added.")
     print(f"Scene {scene.name}: {plural(info['actions'], 'action')}, "
           f"{plural(info['areas'], 'Location Area')}, {plural(info['objects'], 'object')}, "
-          f"revision {info['revision']}.\n")
+          f"revision {info['revision']}.")
+    lines = [a.record.to_json_dict() for a in summary.learned]
+    print(f"The protocol changes how the objects are handled between its sequences (pushed, "
+          f"then tilted): {surprise_summary(lines)}.")
+    print_surprises(lines)
+    print()
     print_knowledge(G, acceleration)
     print()
     for p in pictures:

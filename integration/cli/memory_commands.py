@@ -21,6 +21,7 @@ from integration.cli.map_output import (
 )
 from integration.cli.output import CommandError, emit, format_table
 from integration.cli.progress import Progress
+from integration.cli.surprise_output import print_surprises, surprise_summary
 from integration.scene_file import load_scene
 from knowledge.formatting import plural
 
@@ -92,6 +93,9 @@ def replay(args: argparse.Namespace) -> int:
                                 f"max_acc [{ACC_UNIT}]", "acc_class", "revision"], rows,
                                title=f"learned {plural(len(rows), 'action')}"))
             print(acceleration_classes_line(memory.acceleration_boundaries(scene.name)))
+            lines = [a.record.to_json_dict() for a in summary.learned]
+            print_surprises(lines)
+            print(surprise_summary(lines))
         for path in summary.already_in_memory:
             print(f"{path}: already in memory, nothing added")
         info = memory.scene_info(scene.name)
