@@ -55,7 +55,8 @@ def slerp(q0: np.ndarray, q1: np.ndarray, fraction: np.ndarray) -> np.ndarray:
         Unit quaternions, xyzw.
     """
     keys = Rotation.from_quat(np.stack([np.asarray(q0, float), np.asarray(q1, float)]))
-    return Slerp([0.0, 1.0], keys)(np.asarray(fraction, dtype=float)).as_quat()
+    # a smoothstep can overshoot 1 by an ulp, which Slerp refuses
+    return Slerp([0.0, 1.0], keys)(np.clip(np.asarray(fraction, dtype=float), 0.0, 1.0)).as_quat()
 
 
 def random_rotation(rng: np.random.Generator) -> np.ndarray:
