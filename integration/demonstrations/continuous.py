@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import logging
 from dataclasses import dataclass, field, replace
+from typing import Protocol
 
 import numpy as np
 from scipy.spatial.transform import Rotation
@@ -139,6 +140,36 @@ class HandEvent:
     t_end: float
 
 
+class ActionHook(Protocol):
+    """Changes what :func:`continuous_log` plans for some actions (``hook=``).
+
+    Called for actions only (never for held-in-place episodes), with the
+    object's index ``obj`` (0-based, as the log's objects) and ``index``, the
+    number of the object's actions planned before this one. Without a hook
+    (the default) the log is the one the seed gives;
+    :mod:`~integration.demonstrations.changes` injects changes of handling
+    through one.
+    """
+
+    def choose(self, obj: int, index: int, place: str, own_places: list[str],
+               choice: tuple[str, bool, str]) -> tuple[str, bool, str]:
+        """The action's ``(movement, rotation, end place)`` instead of the drawn ``choice``.
+
+        ``place`` is where the object rests, ``own_places`` the three places of
+        :data:`CONTINUOUS_PLACES` it uses. A ``"pushed"`` movement must end on
+        the surface it starts on and cannot rotate the object.
+        """
+        ...
+
+    def spot(self, obj: int, place: str) -> np.ndarray:
+        """Where the object's base stands at a place not in :data:`CONTINUOUS_PLACES`, shape (3,), m."""
+        ...
+
+    def duration(self, obj: int, index: int, duration: float) -> float:
+        """The action's grasp-to-release duration instead of the drawn ``duration``, s (> 1)."""
+        ...
+
+
 @dataclass
 class _Grip:
     """A hand at an object: reaches it, stays at a fixed offset in its frame, withdraws.
@@ -209,7 +240,7 @@ def _choose_action(rng: np.random.Generator, place: str, own_places: list[str]) 
     movement = str(rng.choice(kinds, p=w / w.sum()))
     others = [p for p in own_places if p != place]
     if movement == "pushed":
-        same = [p for p in others if _PLACE_SURFACE[p] == _PLACE_SURFACE[place]]
+        same = [p for p in others if _PLACE_SURFACE[p] == _PLACE_SURFACE.get(place)]
         if same:
             return movement, False, str(rng.choice(same))
         movement = "line"
@@ -300,7 +331,8 @@ def _grip_offset(rng: np.random.Generator, rig: RigProperties | None, model: Obj
 
 def _schedule(seed: int, models: list[ObjectModel], own_places: list[list[str]], slots: np.ndarray,
               duration_s: float, rate_hz: float, clock: float,
-              rig: RigProperties | None = None) -> tuple[list[_Episode], list, list[_Grip]]:
+              rig: RigProperties | None = None,
+              hook: ActionHook | None = None) -> tuple[list[_Episode], list, list[_Grip]]:
     """Plan and synthesise every episode.
 
     Returns the episodes, each object's initial (place, base, yaw) and the
@@ -319,6 +351,7 @@ def _schedule(seed: int, models: list[ObjectModel], own_places: list[list[str]],
     free_at = {h: float(rng.uniform(0.5, 3.0)) for h in HANDS}
     busy_until = np.full(n_obj, 1.0)
     uses = np.zeros(n_obj)
+    n_actions = [0] * n_obj  # per object, actions planned so far (what a hook counts)
     episodes: list[_Episode] = []
     n_samples = int(round(duration_s * rate_hz))
     idle = rig.idle_s if rig is not None else (0.3, 3.0)
@@ -333,12 +366,20 @@ def _schedule(seed: int, models: list[ObjectModel], own_places: list[list[str]],
             end_base = base.copy()
             end_base[:2] += np.clip(ep_rng.normal(0.0, 0.001, 2), -0.003, 0.003)
         else:
-            movement, rotation, end_place = forced or _choose_action(ep_rng, place, own_places[j])
-            spot = CONTINUOUS_PLACES[end_place] + slots[j, names.index(end_place)]
+            choice = forced or _choose_action(ep_rng, place, own_places[j])
+            if hook is not None:
+                choice = hook.choose(j, n_actions[j], place, own_places[j], choice)
+            movement, rotation, end_place = choice
+            if end_place in CONTINUOUS_PLACES:
+                spot = CONTINUOUS_PLACES[end_place] + slots[j, names.index(end_place)]
+            else:
+                spot = hook.spot(j, end_place)
             end_base = spot.copy()
             end_base[:2] += np.clip(ep_rng.normal(0.0, 0.01, 2), -0.025, 0.025)
         dist = float(np.linalg.norm(end_base[:2] - base[:2]))
         duration = nominal_duration(ep_rng, movement, rotation, dist, model.style.duration_factor)
+        if hook is not None and movement != "hold":
+            duration = hook.duration(j, n_actions[j], duration)
         var = (_rig_variation(rig_rng, rig, movement, duration, grasp, free_at[_other(hand)])
                if rig is not None else _RigVariation())
         total = duration + var.extra_s
@@ -372,6 +413,7 @@ def _schedule(seed: int, models: list[ObjectModel], own_places: list[list[str]],
         episodes.append(ep)
         state[j] = (end_place, motion.end_base, motion.end_yaw)
         uses[j] += 1
+        n_actions[j] += action is not None
         return ep
 
     while np.isfinite(min(free_at.values())):
@@ -573,7 +615,8 @@ def _check(n_objects, duration_s: float, rate_hz: float, sensor: str,
         raise ConfigurationError(f"continuous_log: rig must be RigProperties or None, got {type(rig).__name__}")
 
 
-def _plan(seed: int, n_objects: int, duration_s: float, rate_hz: float, rig: RigProperties | None):
+def _plan(seed: int, n_objects: int, duration_s: float, rate_hz: float, rig: RigProperties | None,
+          hook: ActionHook | None = None):
     """The objects, their episodes and the free hands' visits of one log."""
     layout = np.random.default_rng([seed, 3, 0])
     models = [continuous_object(j, layout) for j in range(n_objects)]
@@ -583,14 +626,15 @@ def _plan(seed: int, n_objects: int, duration_s: float, rate_hz: float, rig: Rig
     slots = _slots(layout, n_objects)
     clock = float(layout.uniform(10.0, 5000.0))
     episodes, initial, visits = _schedule(seed, models, own_places, slots, duration_s, rate_hz,
-                                          clock, rig)
+                                          clock, rig, hook)
     return models, episodes, initial, visits, clock
 
 
 def continuous_log(seed: int = 0, n_objects: int = 4, duration_s: float = 120.0,
                    rate_hz: float = 50.0, with_grasp_flag: bool = True, with_hands: bool = False,
                    *, ideal: bool = False, rig: RigProperties | None = None,
-                   sensor: str = "tracking") -> tuple[Recording, list[GroundTruthAction]]:
+                   sensor: str = "tracking",
+                   hook: ActionHook | None = None) -> tuple[Recording, list[GroundTruthAction]]:
     """Generate a continuous observation log of several objects handled by one person.
 
     Parameters
@@ -620,6 +664,9 @@ def continuous_log(seed: int = 0, n_objects: int = 4, duration_s: float = 120.0,
         :data:`CONTINUOUS_CAMERA_POSITION` (:class:`StereoCamera`: depth error
         8-12 mm at these ranges, hands occluding the objects they hold; the
         hands seen by it too); give it ``rate_hz=30``.
+    hook : ActionHook, optional
+        Alters the planned actions (:mod:`~integration.demonstrations.changes`);
+        ``None``: the log the seed gives.
 
     Returns
     -------
@@ -636,7 +683,7 @@ def continuous_log(seed: int = 0, n_objects: int = 4, duration_s: float = 120.0,
     """
     _check(n_objects, duration_s, rate_hz, sensor, rig)
     n_objects = int(n_objects)
-    models, episodes, initial, visits, clock = _plan(seed, n_objects, duration_s, rate_hz, rig)
+    models, episodes, initial, visits, clock = _plan(seed, n_objects, duration_s, rate_hz, rig, hook)
     n = int(round(duration_s * rate_hz))
     t = np.arange(n) / rate_hz
     tracker = TrackingSensor(rate_hz=rate_hz)
@@ -700,12 +747,13 @@ def continuous_log(seed: int = 0, n_objects: int = 4, duration_s: float = 120.0,
 
 
 def continuous_log_events(seed: int = 0, n_objects: int = 4, duration_s: float = 120.0,
-                          rate_hz: float = 50.0, *, rig: RigProperties | None = None) -> list[HandEvent]:
+                          rate_hz: float = 50.0, *, rig: RigProperties | None = None,
+                          hook: ActionHook | None = None) -> list[HandEvent]:
     """What the hands do in :func:`continuous_log` with the same arguments (no sensor is run).
 
     Parameters
     ----------
-    seed, n_objects, duration_s, rate_hz, rig
+    seed, n_objects, duration_s, rate_hz, rig, hook
         As for :func:`continuous_log` (the sensor does not change the events).
 
     Returns
@@ -720,7 +768,7 @@ def continuous_log_events(seed: int = 0, n_objects: int = 4, duration_s: float =
         As :func:`continuous_log`.
     """
     _check(n_objects, duration_s, rate_hz, "tracking", rig)
-    models, episodes, _, visits, clock = _plan(seed, int(n_objects), duration_s, rate_hz, rig)
+    models, episodes, _, visits, clock = _plan(seed, int(n_objects), duration_s, rate_hz, rig, hook)
     grips = [g for ep in episodes for g in ep.grips] + visits
     return sorted((HandEvent(g.kind, g.hand, models[g.obj].name, clock + g.t_on, clock + g.t_off)
                    for g in grips), key=lambda e: (e.t_start, e.hand))
