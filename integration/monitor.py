@@ -1,0 +1,1093 @@
+"""The live monitor (``knowledge monitor``): an observation log learned as it arrives.
+
+A CSV observation log (``docs/formats.md``) comes in as a byte stream --
+standard input, or a file followed as it grows -- and every action is learned
+into the Working Memory as soon as later samples can no longer change it, one
+transaction per action. What is learned is what ``knowledge replay`` learns
+from the same log (the one learning path, :mod:`knowledge.pipeline.learning`):
+the monitor runs the same segmentation
+(:func:`~knowledge.segmentation.segment_recording`), measurement
+(:func:`~knowledge.pipeline.extraction.extract_features_batch`) and
+classification (:func:`~knowledge.pipeline.analysis.classify_actions`) as
+:func:`integration.replay.plan_recordings`, on a bounded window of each
+body's buffered samples, and feeds the actions to
+:meth:`WorkingMemory.learn <working_memory.store.WorkingMemory.learn>` in the
+one learning order.
+
+How it works
+------------
+1. :class:`StreamReader` splits the bytes into physical lines and checks the
+   rows with the CSV reader's own code (:mod:`integration.readers.csv_log`):
+   the same values, the same skipped rows and messages, line numbers of the
+   stream.
+2. Every :attr:`MonitorParams.round_s` seconds of stream time the window of
+   every body (its samples from a little before its last learned action on) is
+   segmented again. An action is *complete* when its release lies far enough
+   behind the body's newest sample that no later sample can change it
+   (:func:`release_horizon`: the grasp flag's bridging gap, the smoothing and
+   rest windows of the segmentation, the rest the measurement looks at after
+   the release); it is then measured and classified.
+3. A complete action is learned once no other object can still produce an
+   action that starts earlier (:meth:`Monitor._earliest_start`), so the
+   learning order is replay's: by start time, then object.
+4. Each body's buffer is trimmed to its window.
+5. At the end of the stream what is left is segmented and learned as replay
+   would from the whole log.
+
+The ``paper-*`` presets normalise the rotation features per object over all
+actions read together (the paper's batch step): a stream never has them all,
+so the monitor refuses those presets (:func:`check_preset`).
+"""
+
+from __future__ import annotations
+
+import csv
+import hashlib
+import io
+import logging
+import math
+import os
+import re
+import time
+from collections.abc import Callable, Iterator
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import TYPE_CHECKING, BinaryIO, TextIO
+
+import numpy as np
+
+from integration.readers.csv_log import (
+    _GRASP_VALUES,
+    _LINE_BREAK,
+    GRASP_TYPE_COLUMN,
+    GRASPED_COLUMN,
+    _Backwards,
+    _check_values,
+    _in_time_order,
+    _is_blank,
+    _Layout,
+    _read_header,
+    _read_numbers,
+    _scan_header,
+    _single_sample_message,
+)
+from knowledge.errors import ConfigurationError, RecordingError
+from knowledge.pipeline.analysis import classify_actions
+from knowledge.pipeline.extraction import extract_features_batch
+from knowledge.pipeline.learning import learning_order
+from knowledge.pipeline.presets import Preset
+from knowledge.records.scene import Scene
+from knowledge.records.segment import Segment
+from knowledge.rotation.classifier import RotationClassifier
+from knowledge.segmentation import segment_recording
+from knowledge.segmentation.runs import bridge_runs, true_runs
+from knowledge.segmentation.smoothing import Smoothed, speeds
+from knowledge.trajectories.recording import Recording, TrackedBody
+from knowledge.trajectories.trajectory import Trajectory, check_trajectory
+
+if TYPE_CHECKING:
+    from working_memory.store import LearnedAction, WorkingMemory
+
+logger = logging.getLogger(__name__)
+
+#: A line break of the log's text (as the reader's: ``\r\n``, ``\r`` or ``\n``).
+_TEXT_BREAK = re.compile(r"\r\n|\r|\n")
+#: Bytes read from a stream at a time.
+READ_BYTES = 1 << 16
+
+
+def check_preset(preset: Preset) -> None:
+    """Refuse a preset whose classification needs the whole batch of actions.
+
+    Raises
+    ------
+    ConfigurationError
+        The preset normalises rotation features per object over all actions
+        read together (``paper-*``).
+    """
+    if preset.orientation.normalize_per_object:
+        raise ConfigurationError(
+            f"preset {preset.name!r} normalises the rotation features of each object by its "
+            "largest angle over all its actions (the paper's batch step), which a live stream "
+            "does not have yet; monitor with preset 'default', or replay the log once it is "
+            "complete")
+
+
+def _after_rest_s(preset: Preset) -> float:
+    """How long after a release the measurement looks at the object's rest, seconds."""
+    la = preset.location_areas
+    return max(la.rest_window_s if la.endpoint == "rest" else 0.0, preset.support.rest_window_s)
+
+
+def release_horizon(method: str, preset: Preset) -> float:
+    """Stream seconds after a release past which later samples cannot change the action.
+
+    The least time the monitor waits after an action's last sample
+    (``t_end``) before it learns the action, when the body's samples keep
+    coming; the measurement's rest after the release (``rest_window_s`` of the
+    Location Areas and the contact test) is waited for too.
+
+    * ``"grasped"``: the flag's bridging gap (``max_flag_gap_s``) and half a
+      smoothing window (the excursion test);
+    * ``"hands"``: the bridging gap, half a hold window and half a smoothing
+      window (the rigid test's window ends), one evaluation step
+      (``hold_step_s``) and one smoothing window (the object's speed);
+    * ``"motion"``: ``min_rest_s`` (a motion starting sooner is the same
+      action), two smoothing windows (speeds are final one window before the
+      newest sample; the next motion's rise spreads one window back) and the
+      rest window (the next motion's rest level).
+
+    Parameters
+    ----------
+    method : {"grasped", "hands", "motion"}
+    preset : Preset
+
+    Returns
+    -------
+    float
+        Seconds.
+    """
+    p = preset.segmentation
+    after = _after_rest_s(preset)
+    if method == "grasped":
+        return max(p.max_flag_gap_s, 0.5 * p.smooth_window_s, after)
+    if method == "hands":
+        return max(p.max_flag_gap_s + 0.5 * (p.hold_window_s + p.smooth_window_s) + p.hold_step_s
+                   + p.smooth_window_s, after)
+    if method == "motion":
+        return max(p.min_rest_s + 2.0 * p.smooth_window_s + p.rest_window_s, after)
+    raise ConfigurationError(f"unknown segmentation method {method!r}")
+
+
+def _early_motion_horizon(preset: Preset) -> float:
+    """The shorter wait of a motion action whose object is seen still after ``min_rest_s``, seconds.
+
+    When a sample at least ``min_rest_s`` after the release has a final speed
+    at or below ``rest_speed_mps`` (the lowest rest level), no later motion
+    can reach back to the action: only the action's own end (its rest level is
+    measured one smoothing window plus ``rest_window_s`` after the motion) and
+    the measurement's rest are waited for.
+    """
+    p = preset.segmentation
+    return max(2.0 * p.smooth_window_s + p.rest_window_s, p.min_rest_s + p.smooth_window_s,
+               _after_rest_s(preset))
+
+
+def _reach_back_s(method: str, preset: Preset) -> float:
+    """How far before the point where a body's samples are final an unseen action may start, seconds."""
+    p = preset.segmentation
+    if method == "motion":  # the rise and the rest level of a motion seen only in part
+        return 2.0 * p.smooth_window_s + p.rest_window_s + 1.0
+    if method == "hands":  # a hold starts up to max_idle_hold_s before the first motion
+        return p.smooth_window_s + p.max_idle_hold_s + p.hold_window_s + 1.0
+    return 0.0
+
+
+@dataclass(frozen=True)
+class MonitorParams:
+    """How the monitor reads and when it segments.
+
+    Attributes
+    ----------
+    round_s : float
+        Stream seconds between two segmentations of the buffered samples
+        (an action is learned at most this much later than it could be).
+        Default 0.1 s.
+    keep_s : float
+        Stream seconds of samples kept before the newest one of a body with no
+        action in progress (its window while it rests). Default 10 s.
+    margin_s : float
+        Samples kept before the start of the last learned action of a body,
+        seconds (the rests and smoothing windows an action is measured with).
+        Default 3 s.
+    """
+
+    round_s: float = 0.1
+    keep_s: float = 10.0
+    margin_s: float = 3.0
+
+    def __post_init__(self):
+        for name in ("round_s", "keep_s", "margin_s"):
+            value = getattr(self, name)
+            if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
+                raise ConfigurationError(f"monitor parameter {name}: expected a number > 0, "
+                                         f"got {value!r}")
+
+
+@dataclass
+class Samples:
+    """New valid samples of one body, in time order.
+
+    Attributes
+    ----------
+    t : ndarray, shape (n,)
+        Seconds.
+    position : ndarray, shape (n, 3)
+        Metres.
+    orientation : ndarray, shape (n, 4)
+        Unit quaternions, xyzw (normalised as the reader does).
+    grasped : ndarray of bool, shape (n,), or None
+        Without a ``grasped`` column: None.
+    grasp_type : ndarray of str, shape (n,), or None
+        Without a ``grasp`` column: None.
+    """
+
+    t: np.ndarray
+    position: np.ndarray
+    orientation: np.ndarray
+    grasped: np.ndarray | None
+    grasp_type: np.ndarray | None
+
+
+class StreamReader:
+    """An observation log (CSV) read from a stream, chunk by chunk, with the CSV reader's checks.
+
+    Bytes go in with :meth:`feed`; :meth:`rows` parses the complete lines
+    received so far and returns the new valid samples per body. A row is
+    accepted or skipped exactly as :func:`~integration.readers.csv_log.read_csv_log`
+    would (the same parser, checks and messages), each skipped row logged as a
+    warning naming its line in the stream (1-based physical lines, header and
+    comments included).
+
+    Parameters
+    ----------
+    source : str
+        Names the stream in messages (``-`` for standard input, or the file).
+    strict : bool
+        A bad row raises a :class:`RecordingError` instead of being skipped.
+
+    Attributes
+    ----------
+    layout : _Layout or None
+        The header's columns, once read.
+    newest_t : float
+        The latest time of a valid sample, seconds (``-inf`` before any).
+    n_rows, n_skipped, n_repeated : int
+        Data rows parsed, rows skipped as bad, rows dropped for repeating
+        their body's time stamp.
+    """
+
+    def __init__(self, source: str, *, strict: bool = False):
+        self.source = source
+        self.strict = strict
+        self.layout: _Layout | None = None
+        self.newest_t = -math.inf
+        self.n_rows = self.n_skipped = self.n_repeated = 0
+        self._head = b""
+        self._pending = bytearray()
+        self._lines = 0  # physical lines before self._pending
+        self._offset = 0  # stream byte offset of self._pending
+        self._last: dict[str, tuple[float, int]] = {}  # body -> (t, line) of its last sample
+        self._counts: dict[str, int] = {}
+        self._backwards: dict[str, _Backwards] = {}
+        #: With ``strict``, the error of the first bad row (no row after it is read).
+        self.error: RecordingError | None = None
+
+    @property
+    def has_grasp_flag(self) -> bool:
+        """The header has a ``grasped`` column."""
+        return self.layout is not None and GRASPED_COLUMN in self.layout.columns
+
+    def feed(self, data: bytes) -> None:
+        """Take more bytes of the stream (nothing is parsed yet but the header)."""
+        if self.layout is None:
+            self._head += data
+            found = _scan_header(self._head, False, self.source)
+            if found is None:
+                return
+            self.layout = _read_header(io.BytesIO(self._head), self.source)
+            header_line, start = found[1], found[2]
+            self._lines = header_line
+            self._offset = start
+            data = self._head[start:]
+            self._head = b""
+        self._pending += data
+
+    def peek_time(self) -> float | None:
+        """The time of the last complete line received, if it reads as one (scheduling only)."""
+        if self.layout is None:
+            return None
+        buf = self._pending
+        end = max(buf.rfind(b"\n"), buf.rfind(b"\r"))  # the last complete line ends here
+        while end >= 0 and buf[end] in b"\r\n":
+            end -= 1
+        if end < 0:
+            return None
+        start = max(buf.rfind(b"\n", 0, end), buf.rfind(b"\r", 0, end)) + 1
+        fields = bytes(buf[start:end + 1]).split(b",")
+        try:
+            return float(fields[self.layout.columns["t"]])
+        except (IndexError, ValueError):
+            return None
+
+    def rows(self, *, final: bool = False) -> dict[str, Samples]:
+        """Parse the complete lines received (``final``: the last one too) and check them.
+
+        Returns
+        -------
+        dict of str to Samples
+            Per body with new valid samples, in order of the bodies' first appearance.
+
+        Raises
+        ------
+        RecordingError
+            No header by the end of the stream, a header without a required
+            column, bytes that are not UTF-8 (naming the line and byte), or
+            (``strict``) a bad row.
+        """
+        if self.error is not None:
+            return {}
+        if self.layout is None:
+            if final:
+                self.layout = _read_header(io.BytesIO(self._head), self.source)  # raises
+                self._lines, self._offset = self.layout.header_line, len(self._head)
+                self._head = b""
+            return {}
+        chunk = self._complete(final)
+        if not chunk:
+            return {}
+        first_line = self._lines + 1
+        try:
+            text = chunk.decode("utf-8")
+        except UnicodeDecodeError as exc:
+            line = first_line + len(_LINE_BREAK.findall(chunk, 0, exc.start))
+            raise RecordingError(f"not UTF-8 text: {exc.reason} at byte {self._offset + exc.start}",
+                                 source=self.source, line=line) from None
+        self._offset += len(chunk)
+        breaks = len(_LINE_BREAK.findall(chunk))
+        self._lines += breaks + (0 if chunk[-1:] in (b"\n", b"\r") else 1)
+        return self._check(text, first_line)
+
+    def finish(self) -> None:
+        """At the end of the stream: a body left with one valid sample is dropped, as the reader does."""
+        for name, count in self._counts.items():
+            if count == 1:
+                self._issue(self._last[name][1], _single_sample_message(name, self._backwards.get(name)))
+
+    def _complete(self, final: bool) -> bytes:
+        """Take the complete lines off the pending bytes (a trailing ``\\r`` may start ``\\r\\n``)."""
+        buf = self._pending
+        if final:
+            out = bytes(buf)
+            buf.clear()
+            return out
+        end = max(buf.rfind(b"\n"), buf.rfind(b"\r"))
+        if end == len(buf) - 1 and buf[end:] == b"\r":
+            end = max(buf.rfind(b"\n", 0, end), buf.rfind(b"\r", 0, end))
+        if end < 0:
+            return b""
+        out = bytes(buf[:end + 1])
+        del buf[:end + 1]
+        return out
+
+    def _issue(self, line: int, reason: str) -> None:
+        self.n_skipped += 1
+        if self.strict:
+            self.error = self.error or RecordingError(reason, source=self.source, line=line)
+            return
+        logger.warning("%s, line %d: skipped: %s", self.source, line, reason)
+
+    def _parse(self, text: str, first_line: int) -> tuple[list, list, list, list, list]:
+        """Split and convert the lines of ``text`` one by one, as the reader's row-by-row check does.
+
+        Comment and blank lines are skipped; a row with the wrong number of
+        fields, a quoted field left open, a value that is no number, an empty
+        object name or a ``grasped`` value other than 0/1 is an issue.
+
+        Returns
+        -------
+        values, lines, names, flags, types : lists
+            Per readable row: its 8 numbers, line, object, flag (or None) and
+            grasp type (or None); ``issues`` as ``(line, reason)``.
+        """
+        layout = self.layout
+        columns = layout.columns
+        flag_column, type_column = columns.get(GRASPED_COLUMN), columns.get(GRASP_TYPE_COLUMN)
+        values, lines, names, flags, types, issues = [], [], [], [], [], []
+        line = first_line - 1
+        for line_text in _TEXT_BREAK.split(text):
+            line += 1
+            if line_text.lstrip().startswith("#"):
+                continue
+            if '"' in line_text:
+                reader = csv.reader([line_text + "\n", ""])
+                try:
+                    fields = next(reader, [])
+                except csv.Error:  # e.g. a field over csv.field_size_limit()
+                    fields = line_text.split(",")
+                if reader.line_num > 1:
+                    self.n_rows += 1
+                    issues.append((line, "a quoted field is not closed on this line; expected the "
+                                         "closing '\"' before the line ends (line breaks inside a "
+                                         "field are not supported)"))
+                    continue
+            else:
+                fields = line_text.split(",")
+            if _is_blank(fields):
+                continue
+            self.n_rows += 1
+            if not layout.needed <= len(fields) <= layout.n_fields:
+                issues.append((line, layout.fields_message(len(fields))))
+                continue
+            numbers, reason = _read_numbers(fields, columns)
+            name = fields[columns["object"]].strip()
+            if numbers is not None and not name:
+                reason = "empty value in column 'object'; expected the tracked body's name"
+            flag = None
+            if flag_column is not None and not reason:
+                raw = fields[flag_column]
+                flag = _GRASP_VALUES.get(raw.strip().lower())
+                if flag is None:
+                    reason = f"value {raw!r} in column 'grasped'; expected 0 or 1"
+            if reason:
+                issues.append((line, reason))
+                continue
+            values.append(numbers)
+            lines.append(line)
+            names.append(name)
+            flags.append(flag)
+            types.append(None if type_column is None else fields[type_column].strip())
+        return values, lines, names, flags, types, issues
+
+    def _check(self, text: str, first_line: int) -> dict[str, Samples]:
+        """The rows of complete lines, checked as :func:`csv_log.read_csv_log` checks a file's.
+
+        Each rejected row gets one issue, for the first check it fails: its
+        fields, its numbers, its object name, its ``grasped`` flag, finite
+        values, its quaternion, its time.
+        """
+        values, lines, names, flags, types, issues = self._parse(text, first_line)
+        values = np.array(values, dtype=float).reshape(-1, 8)
+        lines = np.array(lines, dtype=np.int64)
+        names = np.array(names, dtype=object)
+        keep = _check_values(values, lines, np.ones(len(values), dtype=bool), issues)
+        order = np.flatnonzero(keep)
+        kept = {name: self._in_order(name, order[names[order] == name], values[:, 0], lines, issues)
+                for name in dict.fromkeys(names[order].tolist())}
+        issues.sort()
+        if issues and self.strict:  # the rows before the first bad one stand, then the error
+            self.n_skipped += 1
+            self.error = RecordingError(issues[0][1], source=self.source, line=issues[0][0])
+            kept = {name: rows[lines[rows] < issues[0][0]] for name, rows in kept.items()}
+            issues = []
+        flags = np.array(flags, dtype=bool) if self.has_grasp_flag else None
+        types = np.array(types, dtype=str) if GRASP_TYPE_COLUMN in self.layout.columns else None
+        out: dict[str, Samples] = {}
+        for name, rows in kept.items():
+            if len(rows):
+                t, p, q = check_trajectory(values[rows, 0], values[rows, 1:4], values[rows, 4:8],
+                                           name=name, min_samples=1)
+                out[name] = Samples(t, p, q, None if flags is None else flags[rows],
+                                    None if types is None else types[rows])
+        for line, reason in issues:
+            self._issue(line, reason)
+        return out
+
+    def _in_order(self, name: str, rows: np.ndarray, t: np.ndarray, lines: np.ndarray,
+                  issues: list[tuple[int, str]]) -> np.ndarray:
+        """The rows of one body whose time increases past its previous sample (the reader's rule)."""
+        previous = self._last.get(name)
+        if previous is None:
+            kept, backwards, repeats = _in_time_order(rows, t, lines, name, issues)
+        else:  # the body's last sample goes first, as in the reader's pass over the whole file
+            local_t = np.concatenate([[previous[0]], t[rows]])
+            local_lines = np.concatenate([[previous[1]], lines[rows]])
+            kept, backwards, repeats = _in_time_order(np.arange(len(rows) + 1), local_t,
+                                                      local_lines, name, issues)
+            kept = rows[kept[1:] - 1]
+        self.n_repeated += repeats
+        if backwards is not None:
+            self._backwards.setdefault(name, backwards)
+        if len(kept):
+            self._last[name] = (float(t[kept[-1]]), int(lines[kept[-1]]))
+            self._counts[name] = self._counts.get(name, 0) + len(kept)
+            self.newest_t = max(self.newest_t, self._last[name][0])
+        return kept
+
+
+class _Buffer:
+    """The buffered samples of one body: arrays that grow at the end and are trimmed at the front.
+
+    Arrays handed out (:meth:`body`) are never written again: appending writes
+    past their end, trimming copies.
+
+    Attributes
+    ----------
+    base : int
+        Stream index (0-based, among the body's valid samples) of the first
+        sample held.
+    n : int
+        Samples held.
+    """
+
+    def __init__(self, name: str, first: Samples):
+        self.name = name
+        self.base = 0
+        self.n = 0
+        cap = max(256, 2 * len(first.t))
+        self._t = np.empty(cap)
+        self._p = np.empty((cap, 3))
+        self._q = np.empty((cap, 4))
+        self._g = None if first.grasped is None else np.empty(cap, dtype=bool)
+        self._k = None if first.grasp_type is None else np.empty(cap, dtype=object)
+        self._body: TrackedBody | None = None
+
+    @property
+    def t(self) -> np.ndarray:
+        """Times held, seconds, shape (n,)."""
+        return self._t[:self.n]
+
+    @property
+    def newest(self) -> float:
+        """Time of the newest sample, seconds."""
+        return float(self._t[self.n - 1])
+
+    def append(self, s: Samples) -> None:
+        """Add new samples at the end."""
+        m = len(s.t)
+        if self.n + m > len(self._t):
+            self._resize(max(2 * len(self._t), 2 * (self.n + m)), 0)
+        end = self.n + m
+        self._t[self.n:end] = s.t
+        self._p[self.n:end] = s.position
+        self._q[self.n:end] = s.orientation
+        if self._g is not None:
+            self._g[self.n:end] = s.grasped
+        if self._k is not None:
+            self._k[self.n:end] = s.grasp_type
+        self.n = end
+        self._body = None
+
+    def trim(self, index: int) -> None:
+        """Drop the samples before buffer index ``index``."""
+        if index <= 0:
+            return
+        self._resize(max(256, 2 * (self.n - index)), index)
+        self.n -= index
+        self.base += index
+        self._body = None
+
+    def _resize(self, cap: int, start: int) -> None:
+        """New arrays of capacity ``cap`` holding samples ``start ..`` (the old ones stay as they are)."""
+        n = self.n - start
+
+        def moved(a: np.ndarray | None) -> np.ndarray | None:
+            if a is None:
+                return None
+            out = np.empty((cap, *a.shape[1:]), dtype=a.dtype)
+            out[:n] = a[start:self.n]
+            return out
+
+        self._t, self._p, self._q = moved(self._t), moved(self._p), moved(self._q)
+        self._g, self._k = moved(self._g), moved(self._k)
+
+    def body(self) -> TrackedBody:
+        """The samples held as a tracked body (views; built once per change)."""
+        if self._body is None:
+            n = self.n
+            traj = Trajectory.trusted(self._t[:n], self._p[:n], self._q[:n], self.name)
+            self._body = TrackedBody(self.name, traj, None if self._g is None else self._g[:n],
+                                     None if self._k is None else self._k[:n].astype(str))
+        return self._body
+
+
+@dataclass
+class _Complete:
+    """An action that later samples can no longer change, waiting for its turn in the learning order."""
+
+    key: tuple
+    record: object
+    trajectory: Trajectory
+
+
+@dataclass
+class _ObjectState:
+    """What the monitor learned of one object so far.
+
+    Attributes
+    ----------
+    done_start, done_end : float
+        Grasp and release time of the object's last complete action, seconds.
+    diverged : set of float
+        Release times of complete actions that later samples turned out to
+        extend (warned about once).
+    """
+
+    done_start: float = -math.inf
+    done_end: float = -math.inf
+    diverged: set = field(default_factory=set)
+
+
+@dataclass
+class MonitorSummary:
+    """What a monitor did.
+
+    Attributes
+    ----------
+    recording_id : int or None
+        The stream's recording in the Working Memory.
+    learned : int
+        Actions learned (committed), each in its own transaction.
+    skipped : int
+        Actions the recording already held (a resumed stream).
+    rows, bad_rows : int
+        Data rows read and skipped.
+    diverged : int
+        Actions learned as complete that later samples extended (replay would
+        learn one longer action; see :meth:`Monitor._new_segments`).
+    finished : bool
+        The stream ended and the recording was closed with its number of actions.
+    revision : int
+        The scene's head revision afterwards.
+    """
+
+    recording_id: int | None = None
+    learned: int = 0
+    skipped: int = 0
+    rows: int = 0
+    bad_rows: int = 0
+    diverged: int = 0
+    finished: bool = False
+    revision: int = 0
+
+
+def stream_digest(source: str) -> str:
+    """The identity of a stream's recording in the Working Memory (SHA-256, hex).
+
+    A followed file is named by its resolved path, so that a monitor started
+    again on the same file resumes its recording (actions already learned are
+    skipped); standard input by the process and the wall-clock time it started.
+    """
+    if source == "-":
+        key = f"monitor:stdin:{os.getpid()}:{time.time_ns()}"
+    else:
+        key = f"monitor:follow:{Path(source).resolve()}"
+    return hashlib.sha256(key.encode()).hexdigest()
+
+
+class Monitor:
+    """The live reading, segmenting and learning loop over one stream.
+
+    Parameters
+    ----------
+    scene : Scene
+        Created in the memory when it is new.
+    preset : Preset
+        Must decide every action on its own (:func:`check_preset`).
+    rotation_model : RotationClassifier
+        Fitted.
+    memory : WorkingMemory
+    source : str
+        ``-`` (standard input) or the followed file; names the stream in
+        messages and the recording in the memory.
+    strict : bool
+        A bad row ends the stream with an error (what was complete is learned).
+    params : MonitorParams, optional
+    on_learned : callable, optional
+        Called with each :class:`LearnedAction` as soon as its transaction committed.
+    digest : str, optional
+        The recording's identity (default :func:`stream_digest`).
+
+    Attributes
+    ----------
+    reader : StreamReader
+    summary : MonitorSummary
+    """
+
+    def __init__(self, scene: Scene, preset: Preset, rotation_model: RotationClassifier,
+                 memory: WorkingMemory, *, source: str = "-", strict: bool = False,
+                 params: MonitorParams | None = None,
+                 on_learned: Callable[[LearnedAction], None] | None = None,
+                 digest: str | None = None):
+        check_preset(preset)
+        self.scene = scene
+        self.preset = preset
+        self.model = rotation_model
+        self.memory = memory
+        self.source = source
+        self.params = params or MonitorParams()
+        self.on_learned = on_learned
+        self.reader = StreamReader("<stdin>" if source == "-" else source, strict=strict)
+        self.summary = MonitorSummary()
+        self._digest = digest or stream_digest(source)
+        self._buffers: dict[str, _Buffer] = {}
+        self._objects: dict[str, _ObjectState] = {}
+        self._complete: list[_Complete] = []
+        self._index = 0  # the next action's index in the recording
+        self._last_round = -math.inf
+        self._hands_seen = False
+        memory.create_scene(scene, preset.name)
+
+    # ------------------------------------------------------------ the stream
+    @property
+    def stream_time(self) -> float:
+        """The newest sample time read, seconds (``-inf`` before any)."""
+        return self.reader.newest_t
+
+    def feed(self, data: bytes) -> None:
+        """Take more bytes of the stream; segment and learn when a round of stream time has passed."""
+        self.reader.feed(data)
+        t = self.reader.peek_time()
+        if t is not None and t - self._last_round >= self.params.round_s:
+            self.step()
+
+    def step(self) -> None:
+        """Read the complete lines received, learn what is complete and may be learned now.
+
+        Raises
+        ------
+        RecordingError
+            The stream is no observation log, or (``strict``) a bad row.
+        """
+        self._add(self.reader.rows())
+        if self.reader.newest_t > -math.inf:
+            self._last_round = self.reader.newest_t
+            self._round(final=False)
+        if self.reader.error is not None:
+            raise self.reader.error
+
+    def finish(self) -> MonitorSummary:
+        """The end of the stream: learn what is left as replay would, close the recording.
+
+        Raises
+        ------
+        RecordingError
+            As :meth:`step`; what was complete before is learned, the recording stays open.
+        """
+        self._add(self.reader.rows(final=True))
+        if self.reader.error is not None:
+            raise self.reader.error
+        self.reader.finish()
+        self._round(final=True)
+        self._learn_ready(final=True)
+        rid = self._recording_id()
+        self.memory.finish_recording(self.scene.name, rid, self._index)
+        self.summary.finished = True
+        return self._summarise()
+
+    def interrupt(self) -> MonitorSummary:
+        """Ctrl-C: learn the actions that are complete (in learning order); the recording stays open."""
+        if self.reader.error is None:
+            self._add(self.reader.rows())
+        self._round(final=False)
+        self._learn_ready(final=True)
+        return self._summarise()
+
+    def _summarise(self) -> MonitorSummary:
+        s = self.summary
+        s.rows, s.bad_rows = self.reader.n_rows, self.reader.n_skipped
+        if self.reader.n_repeated:
+            logger.warning("%s: dropped %d rows repeating an object's time stamp (the same body "
+                           "twice in one frame); kept the first of each", self.source,
+                           self.reader.n_repeated)
+        s.revision = self.memory.scene_info(self.scene.name)["revision"]
+        return s
+
+    def _add(self, new: dict[str, Samples]) -> None:
+        for name, samples in new.items():
+            if not (self.scene.is_object(name) or name in self.scene.hands):
+                continue  # neither object nor hand: read (and checked), not kept
+            buf = self._buffers.get(name)
+            if buf is None:
+                buf = self._buffers[name] = _Buffer(name, samples)
+            buf.append(samples)
+            if name in self.scene.hands and buf.n >= 2:
+                self._hands_seen = True
+
+    # ------------------------------------------------------------ the rounds
+    def _method(self) -> str | None:
+        """How the objects are segmented, as replay would on the whole log (None: not known yet)."""
+        if self.reader.has_grasp_flag:
+            return "grasped"
+        if self._hands_seen:
+            return "hands"
+        return None if self.scene.hands else "motion"
+
+    def _round(self, *, final: bool) -> None:
+        """Segment every window; measure what became complete; learn what may be learned; trim."""
+        method = self._method()
+        if method is None and not final:
+            return  # the scene names hands none of which has been seen: replay may cut by hands
+        bodies = {n: b.body() for n, b in self._buffers.items() if b.n >= 2}
+        segments = segment_recording(Recording(self.source, bodies), self.scene,
+                                     self.preset.segmentation)
+        per_object: dict[str, list[Segment]] = {}
+        for s in segments:
+            per_object.setdefault(s.object, []).append(s)
+        method = method or "motion"
+        done: list[Segment] = []
+        pending: dict[str, float] = {}
+        for name, segs in per_object.items():
+            fresh, waiting = self._new_segments(name, segs, method, final)
+            done += fresh
+            if waiting is not None:
+                pending[name] = waiting
+        if done:
+            self._measure(done)
+        self._learn_ready(final=final, pending=pending, method=method)
+        if not final:
+            self._trim(method, pending)
+
+    def _available(self, name: str, method: str) -> float:
+        """Up to what time the samples of an object (and the hands) are final, seconds.
+
+        Its newest sample; for the grasp flag and motion ``inf`` once the body
+        has been silent longer than every gap the segmentation bridges (a later
+        sample starts afresh); with hands also no later than the newest sample
+        of a hand that may still be interpolated over.
+        """
+        p = self.preset.segmentation
+        now = self.reader.newest_t
+        newest = self._buffers[name].newest
+        if method != "hands":
+            quiet = max(p.max_dropout_s, p.max_flag_gap_s, _after_rest_s(self.preset))
+            return math.inf if now - newest > quiet else newest
+        for hand in self.scene.hands:
+            buf = self._buffers.get(hand)
+            if buf is not None and now - buf.newest <= p.max_hand_dropout_s:
+                newest = min(newest, buf.newest)
+        return newest
+
+    def _is_final(self, s: Segment, method: str, available: float) -> bool:
+        """Whether later samples can no longer change segment ``s`` (see :func:`release_horizon`)."""
+        if available == math.inf:
+            return True
+        body_t = s.body.t
+        if s.stop >= len(body_t) or available < float(body_t[s.stop]) + _after_rest_s(self.preset):
+            return False  # the rest after the release is not all there yet
+        if available >= s.t_end + release_horizon(method, self.preset):
+            return True
+        if method != "motion" or available < s.t_end + _early_motion_horizon(self.preset):
+            return False
+        p = self.preset.segmentation
+        i0 = int(body_t.searchsorted(s.t_end + p.min_rest_s - 2.0 * p.smooth_window_s))
+        sm = Smoothed(body_t[i0:], s.body.position[i0:], p.smooth_window_s, p.max_dropout_s)
+        t = body_t[i0:]
+        final = (t >= s.t_end + p.min_rest_s) & (t <= available - p.smooth_window_s)
+        return bool((speeds(sm.velocity)[final] <= p.rest_speed_mps).any())
+
+    def _new_segments(self, name: str, segs: list[Segment], method: str,
+                      final: bool) -> tuple[list[Segment], float | None]:
+        """The object's segments that became complete now, and the start of the first still open.
+
+        Segments ending at or before the object's last complete action were
+        learned already. One that starts before that action ends and ends
+        after it means later samples extended an action learned as complete
+        (replay, seeing the whole log, would learn one longer action): it is
+        warned about once and not learned again.
+        """
+        state = self._objects.setdefault(name, _ObjectState())
+        available = math.inf if final else self._available(name, method)
+        fresh: list[Segment] = []
+        for s in segs:
+            if s.t_end <= state.done_end:
+                continue
+            if s.t_start <= state.done_end:
+                if state.done_end not in state.diverged:
+                    state.diverged.add(state.done_end)
+                    self.summary.diverged += 1
+                    logger.warning(
+                        "%s: the action of %r that ended at t=%.3f s, learned as complete, goes "
+                        "on in later samples (to t=%.3f s); replaying the whole log would learn "
+                        "one longer action", self.source, name, state.done_end, s.t_end)
+                continue
+            if not self._is_final(s, method, available):
+                return fresh, s.t_start
+            fresh.append(s)
+            state.done_start, state.done_end = s.t_start, s.t_end
+        return fresh, None
+
+    def _measure(self, segments: list[Segment]) -> None:
+        """Measure and classify complete segments as replay does; queue them for learning."""
+        feats = extract_features_batch(segments, self.preset, self.scene)
+        records = classify_actions(feats, self.preset, self.model)
+        for f, r in zip(feats, records, strict=True):
+            self._complete.append(_Complete(learning_order(r, 0, 0)[:2], r, f.segment.trajectory))
+        self._complete.sort(key=lambda c: c.key)
+
+    def _earliest_start(self, name: str, method: str, pending: dict[str, float]) -> float:
+        """The earliest time an action of ``name`` not complete yet may start, seconds.
+
+        The start of its open segment, else of a grasp flag still set (or set
+        within the bridging gap), else how far back an action not seen yet may
+        reach from where the object's samples are final
+        (:func:`_reach_back_s`); never before the end of its last complete action.
+        """
+        if name in pending:
+            return pending[name]
+        state = self._objects.get(name, _ObjectState())
+        available = self._available(name, method)
+        if available == math.inf:
+            return max(self.reader.newest_t, state.done_end)
+        earliest = available - _reach_back_s(method, self.preset)
+        body = self._buffers[name].body()
+        if method == "grasped" and body.grasped is not None and body.grasped.any():
+            starts, stops = true_runs(body.grasped)
+            starts, stops = bridge_runs(starts, stops, body.trajectory.t,
+                                        self.preset.segmentation.max_flag_gap_s)
+            t = body.trajectory.t
+            if t[stops[-1] - 1] >= available - self.preset.segmentation.max_flag_gap_s:
+                earliest = min(earliest, float(t[starts[-1]]))
+        return max(earliest, state.done_end)
+
+    def _learn_ready(self, *, final: bool, pending: dict[str, float] | None = None,
+                     method: str | None = None) -> None:
+        """Learn the complete actions that no other object's action can precede any more."""
+        bounds: list[tuple[float, str]] = []
+        if not final:
+            for name in self._buffers:
+                if self.scene.is_object(name):
+                    bounds.append((self._earliest_start(name, method, pending or {}), name))
+        while self._complete:
+            c = self._complete[0]
+            if any(c.key >= b for b in bounds if b[1] != c.key[1]):
+                return
+            self._learn(c)
+            self._complete.pop(0)
+
+    def _recording_id(self) -> int:
+        if self.summary.recording_id is None:
+            t0 = min((b.body().trajectory.t[0] for b in self._buffers.values() if b.base == 0
+                      and b.n), default=None)
+            status = self.memory.add_recording(self.scene.name, self._digest, source=self.source,
+                                               format="csv-stream", n_actions=None,
+                                               t_start=None if t0 is None else float(t0))
+            if status.actions_done:
+                logger.info("%s: resuming after %d actions already in memory", self.source,
+                            status.actions_done)
+            self.summary.recording_id = status.id
+        return self.summary.recording_id
+
+    def _learn(self, c: _Complete) -> None:
+        """Learn one action in its own transaction."""
+        from working_memory.store import ObservedAction
+
+        item = ObservedAction(self._recording_id(), self._index, c.record, c.trajectory)
+        for learned in self.memory.learn(self.scene.name, [item]):
+            if learned.skipped:
+                self.summary.skipped += 1
+            else:
+                self.summary.learned += 1
+                if self.on_learned is not None:
+                    self.on_learned(learned)
+        self._index += 1
+
+    def _trim(self, method: str, pending: dict[str, float]) -> None:
+        """Drop the samples no later segmentation needs (see :class:`MonitorParams`)."""
+        prm = self.params
+        starts = []
+        for name, buf in self._buffers.items():
+            if not self.scene.is_object(name):
+                continue
+            state = self._objects.get(name, _ObjectState())
+            keep = max(state.done_start - prm.margin_s, buf.newest - prm.keep_s)
+            if name in pending:
+                keep = min(keep, pending[name] - prm.margin_s)
+            body = buf.body()
+            if method == "grasped" and body.grasped is not None and body.grasped[-1]:
+                starts_, _ = true_runs(body.grasped)
+                keep = min(keep, float(body.trajectory.t[starts_[-1]]) - prm.margin_s)
+            index = int(buf.t.searchsorted(keep, side="left"))
+            if method == "hands":  # the rigid test's evaluation grid runs from the first sample
+                step = max(1, int(round(self.preset.segmentation.hold_step_s
+                                        / max(body.trajectory.sample_period, 1e-9))))
+                index = (buf.base + index) // step * step - buf.base
+            index = min(index, buf.n - 2)
+            if index > 0:
+                buf.trim(index)
+            starts.append(float(buf.t[0]))
+        first = min(starts, default=self.reader.newest_t - prm.keep_s) - 1.0
+        for hand in self.scene.hands:
+            buf = self._buffers.get(hand)
+            if buf is not None:
+                buf.trim(min(int(buf.t.searchsorted(first, side="left")) - 1, buf.n - 2))
+
+
+# ---------------------------------------------------------------- sources
+def read_chunks(stream: BinaryIO | TextIO) -> Iterator[bytes]:
+    """The bytes of a stream as they arrive, until it is closed.
+
+    A binary stream with a file descriptor is read with one ``os.read`` at a
+    time (what is there, at most :data:`READ_BYTES`); text streams
+    (``io.StringIO``) are encoded as UTF-8.
+    """
+    binary = getattr(stream, "buffer", stream)
+    if isinstance(binary, io.TextIOBase):
+        while chunk := binary.read(READ_BYTES):
+            yield chunk.encode("utf-8")
+        return
+    try:
+        fd = binary.fileno()
+    except (AttributeError, OSError, io.UnsupportedOperation):
+        fd = None
+    while True:
+        chunk = os.read(fd, READ_BYTES) if fd is not None else binary.read(READ_BYTES)
+        if not chunk:
+            return
+        yield chunk
+
+
+def follow_chunks(path: str | Path, *, poll_s: float = 0.1, idle_exit_s: float | None = None,
+                  stop: Callable[[], bool] | None = None) -> Iterator[bytes]:
+    """The bytes of a file as it grows (``tail -f``), polled every ``poll_s`` seconds.
+
+    Parameters
+    ----------
+    path : str or path-like
+    poll_s : float
+        Seconds between two looks at a file that has not grown.
+    idle_exit_s : float, optional
+        End (as at the end of a stream) once the file has not grown for this
+        many seconds; ``None``: follow until interrupted or ``stop``.
+    stop : callable, optional
+        Checked between polls; true ends the stream.
+
+    Raises
+    ------
+    RecordingError
+        The file does not exist, cannot be read, or shrinks (it was replaced).
+    """
+    source = str(path)
+    try:
+        handle = open(path, "rb")  # noqa: SIM115 - closed below
+    except OSError as exc:
+        missing = isinstance(exc, FileNotFoundError)
+        raise RecordingError("no such file" if missing else
+                             f"cannot open file: {exc.strerror or exc}", source=source) from None
+    with handle:
+        idle_since = time.monotonic()
+        position = 0
+        while True:
+            chunk = handle.read(READ_BYTES)
+            if chunk:
+                position += len(chunk)
+                idle_since = time.monotonic()
+                yield chunk
+                continue
+            if os.fstat(handle.fileno()).st_size < position:
+                raise RecordingError(f"the file shrank below the {position} bytes read (was it "
+                                     "replaced?); expected a log that only grows", source=source)
+            if stop is not None and stop():
+                return
+            if idle_exit_s is not None and time.monotonic() - idle_since >= idle_exit_s:
+                return
+            time.sleep(poll_s)
+
+
+def run_monitor(chunks: Iterator[bytes], monitor: Monitor) -> MonitorSummary:
+    """Feed a stream's chunks to a monitor until the stream ends, then finish it.
+
+    A ``KeyboardInterrupt`` learns what was complete (:meth:`Monitor.interrupt`)
+    and is raised again.
+
+    Returns
+    -------
+    MonitorSummary
+    """
+    try:
+        for chunk in chunks:
+            monitor.feed(chunk)
+        return monitor.finish()
+    except (KeyboardInterrupt, RecordingError):
+        monitor.interrupt()
+        raise

@@ -1,0 +1,366 @@
+"""The live monitor learns from a stream what ``replay`` learns from the finished file.
+
+Generated multi-object logs (grasp flag, tracked hands, motion only) go
+through the monitor from a stream -- an in-memory text stream, a pipe into a
+subprocess, a file appended to while it is followed -- into one SQLite memory,
+and through ``replay`` into another; the action lines, Object Containers and
+Functionality Maps are compared. Also: a stream cut mid-action, bad lines, a
+refused batch preset, Ctrl-C and a killed monitor.
+"""
+
+from __future__ import annotations
+
+import argparse
+import io
+import json
+import math
+import os
+import signal
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+import yaml
+
+from atlas import default_atlas
+from integration.cli import monitor_command
+from integration.cli.errors import run_command
+from integration.demonstrations import continuous_log, continuous_log_scene
+from integration.monitor import Monitor, StreamReader, follow_chunks, read_chunks, run_monitor
+from integration.readers.csv_log import read_csv_log, write_csv_log
+from integration.replay import replay
+from integration.scene_file import scene_to_dict
+from knowledge.errors import RecordingError
+from knowledge.pipeline.presets import get_preset
+from knowledge.rotation.classifier import RotationClassifier
+from working_memory.store import WorkingMemory
+
+REPO = Path(__file__).resolve().parents[1]
+PRESET = get_preset("default")
+
+
+@pytest.fixture(scope="module")
+def model():
+    return RotationClassifier.load_packaged("default")
+
+
+def _log(tmp: Path, how: str, seed: int = 4, duration_s: float = 90.0):
+    """A 3-object continuous log segmented by ``how``, its CSV file and its scene."""
+    rec, truth = continuous_log(seed, 3, duration_s, with_grasp_flag=how == "grasped",
+                                with_hands=how == "hands")
+    path = tmp / f"log-{how}-{seed}.csv"
+    write_csv_log(path, rec)
+    return path, continuous_log_scene(3, with_hands=how == "hands"), truth
+
+
+def _replayed(path: Path, scene, model, url: str):
+    with WorkingMemory(url, atlas=default_atlas()) as memory:
+        summary = replay([str(path)], scene, PRESET, model, memory)
+        return [a.record.to_json_dict() for a in summary.learned], memory.functionality_map(scene.name)
+
+
+def _monitored(chunks, scene, model, url: str, **kw):
+    lines, stream_times = [], []
+    with WorkingMemory(url, atlas=default_atlas()) as memory:
+        mon = Monitor(scene, PRESET, model, memory, **kw)
+
+        def learned(a):
+            lines.append(a.record.to_json_dict())
+            stream_times.append(mon.stream_time)
+
+        mon.on_learned = learned
+        summary = run_monitor(chunks, mon)
+        status = memory.recording(scene.name, mon._digest)
+        return lines, memory.functionality_map(scene.name), summary, status, stream_times
+
+
+def _close(a, b, path="") -> None:
+    """``a == b``, floats to 1e-12 relative (see docs/monitor.md: the last bit of a sum)."""
+    if isinstance(a, float) and isinstance(b, float):
+        assert math.isclose(a, b, rel_tol=1e-12, abs_tol=1e-15), f"{path}: {a} != {b}"
+    elif isinstance(a, dict) and isinstance(b, dict):
+        assert a.keys() == b.keys(), f"{path}: keys {sorted(a)} != {sorted(b)}"
+        for k in a:
+            _close(a[k], b[k], f"{path}.{k}")
+    elif isinstance(a, (list, tuple)) and isinstance(b, (list, tuple)):
+        assert len(a) == len(b), f"{path}: {len(a)} != {len(b)} items"
+        for i, (x, y) in enumerate(zip(a, b)):
+            _close(x, y, f"{path}[{i}]")
+    else:
+        assert a == b, f"{path}: {a!r} != {b!r}"
+
+
+def _same_knowledge(G_replay, G_monitor) -> None:
+    _close(G_replay.graph["objects"], G_monitor.graph["objects"], "objects")
+    assert list(G_replay.nodes) == list(G_monitor.nodes)
+    _close(dict(G_replay.nodes(data=True)), dict(G_monitor.nodes(data=True)), "nodes")
+    _close({(u, v, k): d for u, v, k, d in G_replay.edges(keys=True, data=True)},
+           {(u, v, k): d for u, v, k, d in G_monitor.edges(keys=True, data=True)}, "edges")
+    assert G_replay.graph["actions"] == G_monitor.graph["actions"]
+
+
+def _chunks(data: bytes, seed: int):
+    """``data`` in pieces of 1..8000 bytes (seeded), cutting lines and ``\\r\\n`` anywhere."""
+    rng = np.random.default_rng(seed)
+    i = 0
+    while i < len(data):
+        n = int(rng.integers(1, 8000))
+        yield data[i:i + n]
+        i += n
+
+
+@pytest.mark.parametrize("how", ["grasped", "hands", "motion"])
+def test_monitor_learns_what_replay_learns(tmp_path, model, how):
+    path, scene, truth = _log(tmp_path, how)
+    expected, G_replay = _replayed(path, scene, model, f"sqlite:///{tmp_path / 'r.db'}")
+    text = io.StringIO(path.read_text(encoding="utf-8"))
+    got, G_monitor, summary, status, stream_times = _monitored(
+        read_chunks(text), scene, model, f"sqlite:///{tmp_path / 'm.db'}", source=str(path))
+    assert len(expected) >= 0.7 * len(truth)  # the log is not trivial: most true actions found
+    assert got == expected  # every field, revisions too: same order, one transaction per action
+    _same_knowledge(G_replay, G_monitor)
+    assert summary.finished and summary.diverged == 0 and summary.learned == len(expected)
+    assert status.complete and status.n_actions == status.actions_done == len(expected)
+    # learned while the stream went on, not all at its end
+    assert sum(t < stream_times[-1] for t in stream_times) >= len(got) // 2
+
+
+def test_chunks_cut_anywhere_and_crlf_give_the_same_actions(tmp_path, model):
+    path, scene, _ = _log(tmp_path, "grasped", seed=5, duration_s=60.0)
+    crlf = tmp_path / "crlf.csv"
+    crlf.write_bytes(path.read_bytes().replace(b"\n", b"\r\n"))
+    expected, G_replay = _replayed(crlf, scene, model, f"sqlite:///{tmp_path / 'r.db'}")
+    got, G_monitor, *_ = _monitored(_chunks(crlf.read_bytes(), 0), scene, model,
+                                    f"sqlite:///{tmp_path / 'm.db'}", source=str(crlf))
+    assert got == expected and len(got) >= 5
+    _same_knowledge(G_replay, G_monitor)
+
+
+def test_followed_file_appended_to_while_the_monitor_reads(tmp_path, model):
+    path, scene, _ = _log(tmp_path, "grasped", seed=6, duration_s=60.0)
+    expected, G_replay = _replayed(path, scene, model, f"sqlite:///{tmp_path / 'r.db'}")
+    lines = path.read_bytes().splitlines(keepends=True)
+    growing = tmp_path / "growing.csv"
+    growing.write_bytes(b"")
+    done = threading.Event()
+
+    def writer():
+        with growing.open("ab") as f:
+            for i in range(0, len(lines), 400):
+                f.write(b"".join(lines[i:i + 400]))
+                f.flush()
+                time.sleep(0.01)
+        done.set()
+
+    thread = threading.Thread(target=writer)
+    thread.start()
+    chunks = follow_chunks(growing, poll_s=0.01, stop=done.is_set)
+    got, G_monitor, summary, *_ = _monitored(chunks, scene, model,
+                                             f"sqlite:///{tmp_path / 'm.db'}", source=str(growing))
+    thread.join()
+    assert got == expected and len(got) >= 5
+    _same_knowledge(G_replay, G_monitor)
+
+
+def test_a_stream_cut_mid_action_loses_only_that_action(tmp_path, model):
+    path, scene, _ = _log(tmp_path, "grasped", seed=4, duration_s=60.0)
+    full, _ = _replayed(path, scene, model, f"sqlite:///{tmp_path / 'full.db'}")
+    middle = full[len(full) // 2]
+    t_cut = 0.5 * (middle["t_start"] + middle["t_end"])
+    cut = tmp_path / "cut.csv"
+    text = path.read_text(encoding="utf-8").splitlines(keepends=True)
+    cut.write_text(text[0] + "".join(r for r in text[1:] if float(r.split(",", 1)[0]) < t_cut),
+                   encoding="utf-8")
+    expected, G_replay = _replayed(cut, scene, model, f"sqlite:///{tmp_path / 'r.db'}")
+    got, G_monitor, *_ = _monitored(read_chunks(io.BytesIO(cut.read_bytes())), scene, model,
+                                    f"sqlite:///{tmp_path / 'm.db'}", source=str(cut))
+    assert got == expected  # at the end of the stream: what replay learns from the cut file
+    _same_knowledge(G_replay, G_monitor)
+
+    def fields(lines):
+        return [{k: v for k, v in d.items() if k not in ("revision", "surprises", "hypotheses")}
+                for d in lines]
+
+    # every action that ended before the cut is the full log's; the cut one is not
+    before = [d for d in full if d["t_end"] < t_cut - 1.0]
+    assert fields(got[:len(before)]) == fields(before)
+    assert middle["t_end"] not in [d["t_end"] for d in got if d["object"] == middle["object"]]
+
+
+def test_stream_reader_reads_a_messy_log_as_the_csv_reader(tmp_path):
+    rows = ["# a comment before the header", "", "T,Object,x,y,z,qx,qy,qz,qw,Grasped,extra"]
+    rng = np.random.default_rng(3)
+    t = 0.0
+    for i in range(400):
+        t += 0.02
+        for name in ("cup", "bowl"):
+            q = rng.normal(size=4)
+            q /= np.linalg.norm(q)
+            rows.append(f"{t!r},{name},{rng.normal()!r},{rng.normal()!r},0.75,"
+                        f"{q[0]!r},{q[1]!r},{q[2]!r},{q[3]!r},{i % 7 < 3:d},x")
+    bad = {20: "0.5,cup,1,2", 35: "abc,cup,1,2,3,0,0,0,1,0,", 50: "0.9,,1,2,3,0,0,0,1,0,",
+           64: "1.0,cup,1,2,3,0,0,0,1,2,", 80: "1.1,cup,1,2,3,0,0,0,0,0,", 90: "# comment",
+           95: "   ", 101: '1.2,"cup,1,2,3,0,0,0,1,0,', 120: "0.3,bowl,1,2,3,0,0,0,1,0,",
+           140: "2.0,cup,nan,2,3,0,0,0,1,0,", 150: '"2.1",bowl,1,2,3,0,0,0,1,1,q'}
+    for line, text in sorted(bad.items()):
+        rows.insert(line - 1, text)
+    path = tmp_path / "messy.csv"
+    path.write_bytes(("\ufeff" + "\n".join(rows) + "\n").encode("utf-8").replace(b"\n", b"\r\n", 40))
+    rec = read_csv_log(path)
+    reader = StreamReader(str(path))
+    got: dict[str, list] = {}
+    for chunk in _chunks(path.read_bytes(), 1):
+        reader.feed(chunk)
+        for name, s in reader.rows().items():
+            got.setdefault(name, []).append(s)
+    for name, s in reader.rows(final=True).items():
+        got.setdefault(name, []).append(s)
+    assert list(got) == list(rec.bodies)
+    for name, body in rec.bodies.items():
+        t = np.concatenate([s.t for s in got[name]])
+        assert np.array_equal(t, body.trajectory.t)
+        assert np.array_equal(np.concatenate([s.position for s in got[name]]), body.trajectory.position)
+        assert np.array_equal(np.concatenate([s.orientation for s in got[name]]),
+                              body.trajectory.orientation)
+        assert np.array_equal(np.concatenate([s.grasped for s in got[name]]), body.grasped)
+    assert reader.n_skipped == len(rec.issues) >= 8
+    assert reader.n_rows == 800 + 9
+
+
+def test_bad_line_mid_stream_is_named_and_skipped_or_ends_a_strict_stream(tmp_path, model, caplog):
+    path, scene, _ = _log(tmp_path, "grasped", seed=5, duration_s=60.0)
+    lines = path.read_text(encoding="utf-8").splitlines(keepends=True)
+    at = len(lines) // 2
+    lines.insert(at, "12.5,cup-1,0.1,0.2,not-a-number,0,0,0,1,0\n")
+    bad = tmp_path / "bad.csv"
+    bad.write_text("".join(lines), encoding="utf-8")
+    expected, _ = _replayed(bad, scene, model, f"sqlite:///{tmp_path / 'r.db'}")
+    with caplog.at_level("WARNING"):
+        got, *_ = _monitored(read_chunks(io.BytesIO(bad.read_bytes())), scene, model,
+                             f"sqlite:///{tmp_path / 'm.db'}", source=str(bad))
+    assert got == expected  # skipped as replay skips it
+    assert f"{bad}, line {at + 1}: skipped: value 'not-a-number' in column 'z' is not a number" \
+        in caplog.text
+    url = f"sqlite:///{tmp_path / 's.db'}"
+    with pytest.raises(RecordingError) as err:
+        _monitored(read_chunks(io.BytesIO(bad.read_bytes())), scene, model, url, source=str(bad),
+                   strict=True)
+    assert str(err.value).startswith(f"{bad}, line {at + 1}: value 'not-a-number'")
+    t_bad = float(lines[at - 1].split(",", 1)[0])
+    with WorkingMemory(url) as memory:
+        stored = [a for a in memory.iter_actions(scene.name)]
+    # what was complete before the bad line is learned, and only the full log's actions
+    done_before = [d for d in expected if d["t_end"] < t_bad - 2.0]
+    assert len(stored) >= len(done_before) >= 1
+    assert [round(a["t_start"], 6) for a in stored] == [d["t_start"] for d in expected[:len(stored)]]
+
+
+def _parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="knowledge")
+    monitor_command.add_parser(p.add_subparsers(dest="command"))
+    return p
+
+
+def _scene_file(tmp: Path, scene) -> Path:
+    f = tmp / "scene.yaml"
+    f.write_text(yaml.safe_dump(scene_to_dict(scene), sort_keys=False), encoding="utf-8")
+    return f
+
+
+def test_cli_refuses_batch_presets_and_wrong_sources(tmp_path, capsys):
+    scene = _scene_file(tmp_path, continuous_log_scene(3))
+    db = str(tmp_path / "k.db")
+    for argv, says in (
+            (["monitor", "-", "--scene", str(scene), "--db", db, "--preset", "paper-tracking"],
+             "preset 'paper-tracking' normalises the rotation features of each object"),
+            (["monitor", "--scene", str(scene), "--db", db], "expected SOURCE '-'"),
+            (["monitor", "x.csv", "--scene", str(scene), "--db", db], "got 'x.csv'"),
+            (["monitor", "-", "--follow", "f.csv", "--scene", str(scene), "--db", db], "not both"),
+            (["monitor", "--follow", str(tmp_path / "none.csv"), "--scene", str(scene), "--db", db],
+             "none.csv: no such file")):
+        code = run_command(monitor_command.monitor, _parser().parse_args(argv), "knowledge monitor")
+        err = capsys.readouterr().err
+        assert code == 2 and says in err and err.count("\n") == 1, (argv, err)
+
+
+def test_cli_prints_each_action_line_from_standard_input(tmp_path, model, monkeypatch, capsys):
+    path, scene, _ = _log(tmp_path, "grasped", seed=6, duration_s=60.0)
+    expected, _ = _replayed(path, scene, model, f"sqlite:///{tmp_path / 'r.db'}")
+    args = _parser().parse_args(["monitor", "-", "--scene", str(_scene_file(tmp_path, scene)),
+                                 "--db", str(tmp_path / "m.db"), "--json"])
+    monkeypatch.setattr(sys, "stdin", io.StringIO(path.read_text(encoding="utf-8")))
+    assert run_command(monitor_command.monitor, args, "knowledge monitor") == 0
+    out = [json.loads(line) for line in capsys.readouterr().out.splitlines()]
+    assert out == expected
+    args.json = False
+    monkeypatch.setattr(sys, "stdin", io.StringIO(path.read_text(encoding="utf-8")))
+    assert run_command(monitor_command.monitor, args, "knowledge monitor") == 0
+    text = capsys.readouterr().out.splitlines()
+    assert text[0].split()[:3] == ["object", "t_start", "[s]"]
+    assert [line.split()[:3] for line in text[1:-1]] == \
+        [[d["object"], f"{d['t_start']:.2f}", f"{d['t_end']:.2f}"] for d in expected]
+    assert text[-1].startswith(f"stream ended: {len(expected)} actions learned")
+
+
+_RUN = ("import sys; from integration.cli.errors import run_command; "
+        "from tests.test_monitor import _parser; from integration.cli import monitor_command; "
+        "sys.exit(run_command(monitor_command.monitor, _parser().parse_args(sys.argv[1:]), "
+        "'knowledge monitor'))")
+
+
+def _start(tmp_path: Path, scene_file: Path, db: Path) -> subprocess.Popen:
+    env = dict(os.environ, PYTHONPATH=str(REPO))
+    return subprocess.Popen([sys.executable, "-c", _RUN, "monitor", "-", "--scene", str(scene_file),
+                             "--db", str(db), "--json"], stdin=subprocess.PIPE,
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, env=env, cwd=tmp_path)
+
+
+def _feed_until(proc: subprocess.Popen, lines: list[bytes], n_actions: int) -> list[dict]:
+    """Write the log into the monitor's stdin until it printed ``n_actions`` action lines."""
+    out: list[dict] = []
+    os.set_blocking(proc.stdout.fileno(), False)
+    pending = b""
+    for i in range(0, len(lines), 200):
+        proc.stdin.write(b"".join(lines[i:i + 200]))
+        proc.stdin.flush()
+        deadline = time.monotonic() + 0.2
+        while time.monotonic() < deadline:
+            chunk = proc.stdout.read()
+            if chunk:
+                pending += chunk
+                *done, pending = pending.split(b"\n")
+                out += [json.loads(d) for d in done if d.strip()]
+            if len(out) >= n_actions:
+                return out
+            time.sleep(0.02)
+    raise AssertionError(f"only {len(out)} actions printed")
+
+
+@pytest.mark.parametrize("how", ["sigint", "sigkill"])
+def test_ctrl_c_or_a_kill_keeps_the_completed_actions(tmp_path, model, how):
+    path, scene, _ = _log(tmp_path, "grasped", seed=4, duration_s=60.0)
+    expected, _ = _replayed(path, scene, model, f"sqlite:///{tmp_path / 'r.db'}")
+    db = tmp_path / "m.db"
+    proc = _start(tmp_path, _scene_file(tmp_path, scene), db)
+    printed = _feed_until(proc, path.read_bytes().splitlines(keepends=True), 4)
+    proc.send_signal(signal.SIGINT if how == "sigint" else signal.SIGKILL)
+    try:
+        _, err = proc.communicate(timeout=60)
+    finally:
+        proc.kill()
+    with WorkingMemory(f"sqlite:///{db}") as memory:
+        stored = [{"t_start": round(a["t_start"], 6), "object": a["object"]}
+                  for a in memory.iter_actions(scene.name)]
+    assert [{"t_start": d["t_start"], "object": d["object"]} for d in printed] == stored[:len(printed)]
+    assert stored == [{"t_start": d["t_start"], "object": d["object"]} for d in expected[:len(stored)]]
+    assert len(stored) < len(expected)
+    if how == "sigint":
+        assert proc.returncode == 130, err
+        assert b"knowledge monitor: interrupted" in err
+        assert len(stored) >= len(printed)
+    else:
+        assert proc.returncode == -signal.SIGKILL
