@@ -86,6 +86,7 @@ from knowledge.trajectories.recording import Recording, TrackedBody
 from knowledge.trajectories.trajectory import Trajectory, check_trajectory
 
 if TYPE_CHECKING:
+    from knowledge.records.action import ActionRecord
     from working_memory.store import LearnedAction, WorkingMemory
 
 logger = logging.getLogger(__name__)
@@ -596,7 +597,7 @@ class _Complete:
     """An action that later samples can no longer change, waiting for its turn in the learning order."""
 
     key: tuple
-    record: object
+    record: ActionRecord
     trajectory: Trajectory
 
 
@@ -972,6 +973,31 @@ class Monitor:
                     self.on_learned(learned)
         self._index += 1
 
+    def _cut(self, body: TrackedBody, method: str, index: int) -> int:
+        """The first sample to keep, at or before ``index``, outside anything that may be an action.
+
+        A window must not start inside a run of the grasp flag (bridged as the
+        segmentation bridges it) or a run of motion (smoothed speed above
+        ``speed_off_mps``): the part of it left in the window would be tested
+        as an action from another first sample. The cut moves back to before
+        such a run, and a smoothing window further (the smoothing of its
+        first samples).
+        """
+        p = self.preset.segmentation
+        t = body.trajectory.t
+        if method == "grasped" and body.grasped is not None:
+            starts, stops = bridge_runs(*true_runs(body.grasped), t, p.max_flag_gap_s)
+        else:
+            speed = speeds(Smoothed(t, body.trajectory.position, p.smooth_window_s,
+                                    p.max_dropout_s, fast_bounds=True).velocity)
+            starts, stops = true_runs(speed > p.speed_off_mps)
+        while index > 0:
+            k = int(stops.searchsorted(index, side="right"))  # the first run ending after index
+            if k == len(starts) or starts[k] > index:
+                return index  # not inside a run
+            index = int(t.searchsorted(t[starts[k]] - p.smooth_window_s, side="left"))
+        return 0
+
     def _trim(self, method: str, pending: dict[str, float]) -> None:
         """Drop the samples no later segmentation needs (see :class:`MonitorParams`)."""
         prm = self.params
@@ -984,10 +1010,7 @@ class Monitor:
             if name in pending:
                 keep = min(keep, pending[name] - prm.margin_s)
             body = buf.body()
-            if method == "grasped" and body.grasped is not None and body.grasped[-1]:
-                starts_, _ = true_runs(body.grasped)
-                keep = min(keep, float(body.trajectory.t[starts_[-1]]) - prm.margin_s)
-            index = int(buf.t.searchsorted(keep, side="left"))
+            index = self._cut(body, method, int(buf.t.searchsorted(keep, side="left")))
             if method == "hands":  # the rigid test's evaluation grid runs from the first sample
                 step = max(1, int(round(self.preset.segmentation.hold_step_s
                                         / max(body.trajectory.sample_period, 1e-9))))
