@@ -418,3 +418,33 @@ def test_explaining_states_of_the_generated_objects_in_the_atlas():
     assert explaining_states("tilted", [prior, *prior.alternatives]) == ("empty",)
     spoon = atlas.registration_prior("spoon", "precision")
     assert set(explaining_states("faster", [spoon, *spoon.alternatives])) == {"clean", "dirty"}
+
+
+def _bench():
+    import importlib.util
+    import sys
+    from pathlib import Path
+
+    path = Path(__file__).resolve().parents[1] / "bench" / "bench_surprise.py"
+    spec = importlib.util.spec_from_file_location("bench_surprise", path)
+    module = importlib.util.module_from_spec(spec)
+    sys.modules.setdefault(spec.name, module)  # its dataclasses look their module up
+    spec.loader.exec_module(module)
+    return module
+
+
+def test_the_bench_overrides_surprise_parameters_by_name_and_type():
+    from dataclasses import replace
+
+    bench = _bench()
+    params = get_preset("default").surprise
+    out = bench.settings(params, ["rotation_bits=6", "enabled=false"], ["confirm_window=3,4"])
+    assert list(out.values()) == [{"rotation_bits": 6.0, "enabled": False, "confirm_window": 3},
+                                  {"rotation_bits": 6.0, "enabled": False, "confirm_window": 4}]
+    assert all(isinstance(o["confirm_window"], int) for o in out.values())
+    assert replace(params, **out[next(iter(out))]).rotation_bits == 6.0
+    assert list(bench.settings(params, [], [])) == ["preset"]
+    with pytest.raises(SystemExit, match="NAME=VALUE"):
+        bench.settings(params, ["no_such_bits=3"], [])
+    with pytest.raises(SystemExit, match="float"):
+        bench.settings(params, ["rotation_bits=high"], [])
