@@ -2,8 +2,9 @@
 
 Everything the robot learns in a scene -- its objects and their Object Containers,
 the recordings replayed, the actions found in them with their trajectories, the
-Location Areas, the Functionality Map edges, the surprises -- is kept in one
-relational database, with an append-only log of revisions. A single robot uses a
+Location Areas, the Functionality Map edges, the surprises and the hypotheses they
+opened -- is kept in one relational database, with an append-only log of
+revisions (``docs/revisions.md``: their kinds, ``diff`` and ``revert``). A single robot uses a
 SQLite file (default ``sqlite:///knowledge.db``, or ``$KNOWLEDGE_DB``); a fleet
 shares a PostgreSQL database (``postgresql://USER@HOST:5432/DB``).
 
@@ -78,6 +79,7 @@ from working_memory.models import (
     AreaRow,
     Base,
     EdgeRow,
+    HypothesisRow,
     Recording,
     Revision,
     Scene,
@@ -99,6 +101,7 @@ __all__ = [
     "DatabaseFullError",
     "DatabaseUnavailableError",
     "EdgeRow",
+    "HypothesisRow",
     "Recording",
     "Revision",
     "Scene",

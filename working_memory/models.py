@@ -2,8 +2,8 @@
 
 One row of :class:`Scene` owns everything learned in that scene: its support
 surfaces, the objects seen in it, the recordings replayed into it, the actions
-found in them, the Location Areas and Functionality Map edges, the surprises and an
-append-only log of :class:`Revision` rows. Every child table references
+found in them, the Location Areas and Functionality Map edges, the surprises, the
+hypotheses they opened and an append-only log of :class:`Revision` rows. Every child table references
 ``scenes.id`` with ``ON DELETE CASCADE``, so deleting a scene deletes its knowledge.
 
 Storage rules
@@ -95,6 +95,11 @@ def _json_object() -> Mapped[dict[str, Any]]:
     return mapped_column(JSON, nullable=False, default=dict, server_default=_EMPTY_JSON_OBJECT)
 
 
+def _active() -> Mapped[bool]:
+    """Not-null flag defaulting to true: the row is part of the scene's knowledge at its head."""
+    return mapped_column(Boolean, nullable=False, default=True, server_default=true())
+
+
 def _count(default: int = 0) -> Mapped[int]:
     """Not-null integer counter defaulting to ``default``."""
     return mapped_column(
@@ -147,7 +152,11 @@ class Surface(Base):
 
 
 class SceneObject(Base):
-    """An object of a scene in one state, with its Object Container as a JSON record."""
+    """An object of a scene in one state, with its Object Container as a JSON record.
+
+    ``active`` is false for an object a revert took out of the knowledge (it was
+    registered after the revision reverted to); the row stays for its actions.
+    """
 
     __tablename__ = "objects"
     __table_args__ = (UniqueConstraint("scene_id", "name"),)
@@ -163,6 +172,7 @@ class SceneObject(Base):
     container: Mapped[dict[str, Any]] = _json_object()
     n_actions: Mapped[int] = _count()
     registered_revision: Mapped[int] = _count()
+    active: Mapped[bool] = _active()  # migration 0003
 
 
 class Recording(Base):
@@ -200,6 +210,9 @@ class Action(Base):
     ``trajectory_t`` (float64, shape ``(T,)``, seconds) and ``trajectory_pose``
     (float32, shape ``(T, 7)``: x, y, z in metres, then qx, qy, qz, qw; world
     frame). Use :func:`encode_trajectory` / :func:`decode_trajectory`.
+
+    ``active`` is false for an action a revert took out of the knowledge (it was
+    learned after the revision reverted to); the row stays, as history.
     """
 
     __tablename__ = "actions"
@@ -232,6 +245,7 @@ class Action(Base):
     trajectory_t: Mapped[bytes | None] = mapped_column(LargeBinary)
     trajectory_pose: Mapped[bytes | None] = mapped_column(LargeBinary)
     revision: Mapped[int] = mapped_column(Integer, nullable=False)
+    active: Mapped[bool] = _active()  # migration 0003
 
 
 class AreaRow(Base):
@@ -252,9 +266,7 @@ class AreaRow(Base):
     radius: Mapped[float | None] = mapped_column(Float)
     count: Mapped[int | None] = mapped_column(Integer)
     data: Mapped[dict[str, Any]] = _json_object()
-    active: Mapped[bool] = mapped_column(
-        Boolean, nullable=False, default=True, server_default=true()
-    )
+    active: Mapped[bool] = _active()
     created_revision: Mapped[int | None] = mapped_column(Integer)
     retired_revision: Mapped[int | None] = mapped_column(Integer)
     merged_into: Mapped[str | None] = mapped_column(String(20))
@@ -290,9 +302,12 @@ class EdgeRow(Base):
 class Revision(Base):
     """One entry of a scene's append-only change log.
 
-    ``number`` counts up from 1 within a scene; ``kind`` is e.g. ``"action"``,
-    ``"object_registered"``, ``"area_created"``, ``"area_fused"`` or
-    ``"area_split"``. Updating or deleting a revision through the ORM raises
+    ``number`` counts up from 1 within a scene; ``kind`` is one of
+    :data:`knowledge.maps.revisions.REVISION_KINDS` (``"action"``,
+    ``"object_registered"``, ``"area_created"``, ``"area_fused"``,
+    ``"area_split"``, ``"hypothesis_confirmed"``, ``"reverted"``). ``action_id``
+    is the action whose learning step wrote it (``None`` for a registration or
+    a revert; ``docs/revisions.md``). Updating or deleting a revision through the ORM raises
     :class:`~working_memory.engine.StoreError`.
     """
 
@@ -302,7 +317,7 @@ class Revision(Base):
     id: Mapped[int] = mapped_column(primary_key=True)
     scene_id: Mapped[int] = _scene_fk()
     number: Mapped[int] = mapped_column(Integer, nullable=False)
-    kind: Mapped[str] = mapped_column(String(40), nullable=False)
+    kind: Mapped[str] = mapped_column(String(40), nullable=False)  # REVISION_KINDS
     reason: Mapped[str | None] = mapped_column(Text)
     action_id: Mapped[int | None] = mapped_column(ForeignKey("actions.id"), index=True)
     changes: Mapped[dict[str, Any]] = _json_object()
@@ -312,7 +327,12 @@ class Revision(Base):
 
 
 class SurpriseRow(Base):
-    """A surprise event raised by an action (an observation the knowledge did not predict)."""
+    """A surprise event raised by an action (an observation the knowledge did not predict).
+
+    ``revision`` is the action's; ``details`` holds ``expected`` (the predictive
+    distribution) and ``observed``; ``hypothesis`` the id of the hypothesis the
+    surprise opened or supports (migration 0003, as ``object``).
+    """
 
     __tablename__ = "surprises"
     __table_args__ = (Index(None, "scene_id", "action_id"),)
@@ -324,6 +344,33 @@ class SurpriseRow(Base):
     kind: Mapped[str | None] = mapped_column(String(40))
     score: Mapped[float | None] = mapped_column(Float)
     details: Mapped[dict[str, Any] | None] = mapped_column(NullableJSON)
+    object: Mapped[str | None] = mapped_column(String(200))
+    hypothesis: Mapped[str | None] = mapped_column(String(20))
+
+
+class HypothesisRow(Base):
+    """A hypothesis of a scene (``hid`` ``"H1"``, ...) in its current status (migration 0003).
+
+    ``revision`` is the revision of its last status change (the action's for
+    ``open`` and ``refuted``, the ``hypothesis_confirmed`` revision for
+    ``confirmed``); ``data`` is :meth:`knowledge.surprise.events.Hypothesis.to_dict`.
+    """
+
+    __tablename__ = "hypotheses"
+    __table_args__ = (UniqueConstraint("scene_id", "hid"),)
+
+    id: Mapped[int] = mapped_column(primary_key=True)
+    scene_id: Mapped[int] = _scene_fk()
+    hid: Mapped[str] = mapped_column(String(20), nullable=False)
+    object: Mapped[str] = mapped_column(String(200), nullable=False)
+    kind: Mapped[str] = mapped_column(String(40), nullable=False)
+    property: Mapped[str | None] = mapped_column(String(40))
+    from_value: Mapped[str | None] = mapped_column(String(200))
+    to_value: Mapped[str | None] = mapped_column(String(200))
+    status: Mapped[str] = mapped_column(String(20), nullable=False)
+    opened_revision: Mapped[int | None] = mapped_column(Integer)
+    revision: Mapped[int | None] = mapped_column(Integer)
+    data: Mapped[dict[str, Any]] = _json_object()
 
 
 @event.listens_for(Revision, "before_update")

@@ -17,11 +17,17 @@ to the database (:mod:`working_memory.models`):
 * **Incremental.** Only the rows an action touches are read and written, so
   the cost of an action does not grow with the number of earlier actions.
 * **Revisions** are append-only; the map as of any revision is rebuilt from
-  their change records (:mod:`knowledge.maps.revisions`).
+  their change records (:mod:`knowledge.maps.revisions`). :meth:`WorkingMemory.diff`
+  compares two of them, :meth:`WorkingMemory.revert` makes the head equal to
+  an earlier one as a new revision (``docs/revisions.md``).
+* **Surprises and hypotheses.** Each learned action's surprise events are
+  rows of their own, and every hypothesis they open is a row kept in its
+  current status (:meth:`WorkingMemory.surprises`, :meth:`WorkingMemory.hypotheses`).
 * **Idempotent replay.** A recording is identified by its content digest;
   each action of a recording has an index, and a recording's ``actions_done``
   says how far it got, so replaying it again adds nothing and an interrupted
-  replay resumes.
+  replay resumes. A live stream is a recording whose number of actions is not
+  known until :meth:`WorkingMemory.finish_recording`.
 * **Riding out a lost connection.** Every transaction (and every read) that
   fails because the database connection was lost -- a server restart, a
   network outage -- is run again from the start, a few times with exponential
@@ -45,16 +51,16 @@ from datetime import datetime, timezone
 from typing import TYPE_CHECKING, Any, TypeVar
 
 import networkx as nx
-from sqlalchemy import Engine, func, select
+from sqlalchemy import Engine, Select, func, select
 from sqlalchemy.exc import IntegrityError
 from sqlalchemy.orm import Session
 
 from atlas import Atlas, default_atlas
 from knowledge.areas.geometry import LocationArea
 from knowledge.errors import ConfigurationError, UnknownNameError
+from knowledge.formatting import plural
 from knowledge.maps.functionality_map import map_from_state, with_map_attributes
 from knowledge.maps.object_container import ObjectContainer
-from knowledge.maps.revisions import map_as_of
 from knowledge.pipeline.presets import get_preset
 from knowledge.records.action import ActionRecord
 from knowledge.records.scene import Scene
@@ -67,18 +73,37 @@ from working_memory.engine import (
     reading,
     resolve_url,
 )
+from working_memory.history import (
+    RevisionRow,
+    cause_of,
+    check_target,
+    diff_maps,
+    effective_steps,
+    fold,
+    is_empty,
+    relearn,
+    revert_changes,
+)
 from working_memory.models import (
     Action,
     AreaRow,
     EdgeRow,
+    HypothesisRow,
     Recording,
     Revision,
     SceneObject,
     Surface,
+    SurpriseRow,
     decode_trajectory,
 )
 from working_memory.models import Scene as SceneRow
-from working_memory.writer import BatchWriter, SceneRows
+from working_memory.writer import (
+    RECORD_COLUMNS,
+    BatchWriter,
+    SceneRows,
+    rewrite_scene,
+    stored_record,
+)
 
 if TYPE_CHECKING:
     from knowledge.maps.scene_knowledge import SceneKnowledge
@@ -368,7 +393,8 @@ class WorkingMemory:
             with Session(self._reader) as s:
                 row = self._scene_row(s, scene)
                 return set(s.execute(select(SceneObject.name)
-                                     .where(SceneObject.scene_id == row.id)).scalars())
+                                     .where(SceneObject.scene_id == row.id,
+                                            SceneObject.active.is_(True))).scalars())
 
         return self._retrying(read)
 
@@ -378,7 +404,8 @@ class WorkingMemory:
             with Session(self._reader) as s:
                 row = self._scene_row(s, name)
                 n_obj = s.scalar(select(func.count()).select_from(SceneObject)
-                                 .where(SceneObject.scene_id == row.id))
+                                 .where(SceneObject.scene_id == row.id,
+                                        SceneObject.active.is_(True)))
                 n_areas = s.scalar(select(func.count()).select_from(AreaRow)
                                    .where(AreaRow.scene_id == row.id, AreaRow.active.is_(True)))
                 n_rec = s.scalar(select(func.count()).select_from(Recording)
@@ -412,18 +439,37 @@ class WorkingMemory:
         return self._retrying(read)
 
     def add_recording(self, scene: str, digest: str, *, source: str, format: str,
-                      n_actions: int, t_start: float | None = None,
+                      n_actions: int | None = None, t_start: float | None = None,
                       t_end: float | None = None) -> RecordingStatus:
         """Register a recording (or return the one with the same digest).
 
-        A recording without actions is complete at once.
+        Parameters
+        ----------
+        scene, digest, source, format : str
+            ``digest``: SHA-256 (hex) of the content, or any id unique in the
+            scene for a live stream.
+        n_actions : int, optional
+            The actions the recording holds. A recording without actions is
+            complete at once. ``None``: a stream (the live monitor), learned
+            as its actions come and complete only once
+            :meth:`finish_recording` says how many there were.
+        t_start, t_end : float, optional
+            Its time span, seconds (recording clock).
+
+        Raises
+        ------
+        ConfigurationError
+            A negative ``n_actions``, or another number than when the
+            recording was first registered.
         """
+        if n_actions is not None and int(n_actions) < 0:
+            raise ConfigurationError(f"recording {source}: n_actions must be >= 0, got {n_actions}")
         return self._retrying(lambda: self._add_recording(
             scene, digest, source=source, format=format, n_actions=n_actions, t_start=t_start,
             t_end=t_end))
 
     def _add_recording(self, scene: str, digest: str, *, source: str, format: str,
-                       n_actions: int, t_start: float | None,
+                       n_actions: int | None, t_start: float | None,
                        t_end: float | None) -> RecordingStatus:
         """One try of :meth:`add_recording` (one transaction)."""
         for attempt in range(2):
@@ -434,12 +480,14 @@ class WorkingMemory:
                                                           Recording.digest == digest)).scalar_one_or_none()
                     if r is None:
                         r = Recording(scene_id=row.id, digest=digest, source=str(source),
-                                      format=format, n_actions=int(n_actions), actions_done=0,
-                                      complete=n_actions == 0, t_start=t_start, t_end=t_end,
-                                      completed_at=_now() if n_actions == 0 else None)
+                                      format=format,
+                                      n_actions=None if n_actions is None else int(n_actions),
+                                      actions_done=0, complete=n_actions == 0, t_start=t_start,
+                                      t_end=t_end, completed_at=_now() if n_actions == 0 else None)
                         s.add(r)
                         s.flush()
-                    elif r.n_actions is not None and r.n_actions != n_actions:
+                    elif n_actions is not None and r.n_actions is not None \
+                            and r.n_actions != n_actions:
                         raise ConfigurationError(
                             f"recording {source}: {n_actions} actions found now, but "
                             f"{r.n_actions} when it was first replayed into scene {scene!r} "
@@ -450,6 +498,43 @@ class WorkingMemory:
                     raise
         raise AssertionError("unreachable")
 
+    def finish_recording(self, scene: str, recording_id: int, n_actions: int) -> RecordingStatus:
+        """Say how many actions a stream (``add_recording(n_actions=None)``) held.
+
+        The recording is complete once that many of its actions are learned
+        (at once when they are). Saying the same number again changes nothing.
+
+        Raises
+        ------
+        UnknownNameError
+            No such scene, or no recording with that id in it.
+        ConfigurationError
+            ``n_actions`` is below the actions already learned, or differs
+            from the number the recording already has.
+        """
+        def work() -> RecordingStatus:
+            with Session(self.engine) as s, s.begin():
+                row = self._scene_row(s, scene, lock=True)
+                r = s.get(Recording, int(recording_id))
+                if r is None or r.scene_id != row.id:
+                    raise UnknownNameError(f"no recording with id {recording_id} in scene {scene!r}")
+                n = int(n_actions)
+                if r.n_actions is not None and r.n_actions != n:
+                    raise ConfigurationError(
+                        f"recording {r.source}: n_actions {n} given, but it holds {r.n_actions}")
+                if n < r.actions_done:
+                    raise ConfigurationError(
+                        f"recording {r.source}: n_actions {n} given, but {r.actions_done} of its "
+                        f"actions are learned already")
+                r.n_actions = n
+                if r.actions_done >= n and not r.complete:
+                    r.complete = True
+                    r.completed_at = _now()
+                s.flush()
+                return self._status(r)
+
+        return self._retrying(work)
+
     # -------------------------------------------------------------- knowledge
     def _stored_parts(self, s: Session, row: SceneRow) -> dict[str, Any]:
         """The scene's knowledge as stored: area records (id order), containers, edges, counters."""
@@ -457,7 +542,8 @@ class WorkingMemory:
         area_rows = s.execute(select(AreaRow.label, AreaRow.data).where(
             AreaRow.scene_id == row.id, AreaRow.active.is_(True))).all()
         containers = [c for (c,) in s.execute(select(SceneObject.container).where(
-            SceneObject.scene_id == row.id).order_by(SceneObject.id))]
+            SceneObject.scene_id == row.id, SceneObject.active.is_(True))
+            .order_by(SceneObject.id))]
         edges = [d for (d,) in s.execute(select(EdgeRow.data).where(
             EdgeRow.scene_id == row.id).order_by(EdgeRow.id))]
         return {"state": state, "containers": containers, "edges": edges,
@@ -480,7 +566,7 @@ class WorkingMemory:
             acceleration_state=state.get("acceleration"), containers=parts["containers"],
             edges=parts["edges"], n_actions=int(row.n_actions),
             unassigned_actions=int(state.get("unassigned_actions", 0)),
-            aliases=state.get("aliases"))
+            aliases=state.get("aliases"), surprise_state=state.get("surprise"))
 
     def _read_map(self, s: Session, row: SceneRow) -> nx.MultiDiGraph:
         """The current map read from the stored parts, without rebuilding the learner.
@@ -567,7 +653,7 @@ class WorkingMemory:
         _, prior = register_object(w.k, name, class_name, grasp, self.atlas.registration_prior)
         reason = f"{name!r} first seen" + (
             f"; priors of Atlas class {prior.class_name!r}, state {prior.state!r}" if prior else "")
-        w.add_registration(s, name, reason)
+        w.add_registration(s, name, reason, class_name, grasp)
 
     def register_objects(self, scene: Scene) -> list[str]:
         """Register the scene file's objects that the memory does not know yet.
@@ -612,7 +698,8 @@ class WorkingMemory:
         ConfigurationError, TrajectoryError
             A malformed action; nothing of the batch is written.
         StoreError
-            An action index beyond the recording's progress (a gap).
+            An action index beyond the recording's progress (a gap), or
+            beyond its number of actions.
         DatabaseUnavailableError
             The database connection was lost on every one of
             :attr:`connection_attempts` tries; nothing of the batch is written.
@@ -635,6 +722,9 @@ class WorkingMemory:
             raise StoreError(f"recording {rec.source}: action {item.index} given, but only "
                              f"{rec.actions_done} of its actions are in memory (actions must come "
                              f"in order)")
+        if rec.n_actions is not None and item.index >= rec.n_actions:
+            raise StoreError(f"recording {rec.source}: action {item.index} given, but the "
+                             f"recording holds {rec.n_actions} actions (0..{rec.n_actions - 1})")
         action = item.record
         if action.object not in w.k.containers:
             self._register(s, w, action.object, action.class_name, action.grasp)
@@ -677,14 +767,8 @@ class WorkingMemory:
                 if revision is None:
                     G = self._read_map(s, row)
                 else:
-                    if not 0 <= int(revision) <= head:
-                        raise ConfigurationError(
-                            f"scene {scene!r}: revision {revision} is outside 0..{head}")
-                    revs = s.execute(select(Revision.number, Revision.changes)
-                                     .where(Revision.scene_id == row.id,
-                                            Revision.number <= int(revision))
-                                     .order_by(Revision.number))
-                    G = map_as_of(scene, ((int(n), c) for n, c in revs))
+                    _check_revision(scene, revision, head)
+                    G = self._map_at(scene, self._revision_rows(s, row.id, revision), int(revision))
                     G.graph["revision"] = int(revision)
                 G.graph["preset"] = row.preset
                 G.graph["surfaces"] = self._surfaces(s, int(row.id))
@@ -701,19 +785,277 @@ class WorkingMemory:
                  "size": _json_floats(r.size)} for r in rows]
 
     def revisions(self, scene: str, *, since: int = 0) -> list[dict[str, Any]]:
-        """The scene's revisions after ``since``: ``number``, ``kind``, ``reason``, ``action_id``, ``changes``."""
+        """The scene's revisions after ``since``, oldest first.
+
+        Returns
+        -------
+        list of dict
+            ``number``, ``kind``, ``reason``, ``action_id``, ``changes`` and
+            ``cause`` (:func:`working_memory.history.cause_of`: the action's
+            ``object`` and ``t_start`` [s], the ``hypothesis`` confirmed, the
+            revision ``reverted_to``; ``None`` when nothing is known).
+
+        Raises
+        ------
+        UnknownNameError
+            No such scene.
+        ConfigurationError
+            A negative ``since``.
+        """
+        if int(since) < 0:
+            raise ConfigurationError(f"since must be >= 0, got {since}")
+
         def read() -> list[dict[str, Any]]:
             with Session(self._reader) as s:
                 row = self._scene_row(s, scene)
-                rows = s.execute(select(Revision).where(Revision.scene_id == row.id,
-                                                        Revision.number > since)
-                                 .order_by(Revision.number)).scalars()
+                q = _with_action(select(Revision, SceneObject.name, Action.t_start),
+                                 Revision.action_id) \
+                    .where(Revision.scene_id == row.id, Revision.number > int(since)) \
+                    .order_by(Revision.number)
                 return [{"number": r.number, "kind": r.kind, "reason": r.reason,
-                         "action_id": r.action_id, "changes": r.changes} for r in rows]
+                         "action_id": r.action_id, "changes": r.changes,
+                         "cause": cause_of(r.kind, r.changes or {},
+                                           None if name is None else (name, t_start))}
+                        for r, name, t_start in s.execute(q)]
 
         return self._retrying(read)
 
-    def iter_actions(self, scene: str, *, trajectories: bool = False) -> Iterator[dict[str, Any]]:
+    def surprises(self, scene: str, object: str | None = None) -> list[dict[str, Any]]:
+        """The surprise events the scene's actions raised, oldest first.
+
+        Parameters
+        ----------
+        scene : str
+        object : str, optional
+            Only those of this object.
+
+        Returns
+        -------
+        list of dict
+            ``object``, ``t_start`` (of the action, s), ``kind``, ``score``
+            (bits), ``expected``, ``observed``, ``hypothesis`` (id or
+            ``None``) and ``revision`` (the action's). Also the surprises of
+            actions a revert took out of the knowledge: they were observed.
+
+        Raises
+        ------
+        UnknownNameError
+            No such scene, or no such object in it.
+        """
+        def read() -> list[dict[str, Any]]:
+            with Session(self._reader) as s:
+                row = self._scene_row(s, scene)
+                q = _with_action(select(SurpriseRow, SceneObject.name, Action.t_start),
+                                 SurpriseRow.action_id) \
+                    .where(SurpriseRow.scene_id == row.id) \
+                    .order_by(SurpriseRow.revision, SurpriseRow.id)
+                if object is not None:
+                    self._object_row(s, row, object)
+                    q = q.where(SceneObject.name == object)
+                out = []
+                for e, name, t_start in s.execute(q):
+                    details = dict(e.details or {})
+                    out.append({"object": e.object or name, "t_start": t_start, "kind": e.kind,
+                                "score": e.score, "expected": details.get("expected"),
+                                "observed": details.get("observed"), "hypothesis": e.hypothesis,
+                                "revision": e.revision})
+                return out
+
+        return self._retrying(read)
+
+    def hypotheses(self, scene: str) -> list[dict[str, Any]]:
+        """The scene's hypotheses in their current status, in the order they were opened.
+
+        Returns
+        -------
+        list of dict
+            ``Hypothesis.to_json_dict()`` fields (``id``, ``object``, ``kind``,
+            ``from``, ``to``, ``status``, ``revision`` of the last status
+            change, ``property``, ``support``, ``against``) and
+            ``opened_revision``.
+
+        Raises
+        ------
+        UnknownNameError
+            No such scene.
+        """
+        from knowledge.surprise.events import Hypothesis
+
+        def read() -> list[dict[str, Any]]:
+            with Session(self._reader) as s:
+                row = self._scene_row(s, scene)
+                rows = s.execute(select(HypothesisRow).where(HypothesisRow.scene_id == row.id)
+                                 .order_by(HypothesisRow.opened_revision,
+                                           HypothesisRow.id)).scalars()
+                return [{**Hypothesis.from_dict(h.data).to_json_dict(), "status": h.status,
+                         "revision": h.revision, "opened_revision": h.opened_revision}
+                        for h in rows]
+
+        return self._retrying(read)
+
+    @staticmethod
+    def _object_row(s: Session, row: SceneRow, name: str) -> SceneObject:
+        """The object's row (also of an object a revert took out of the knowledge)."""
+        obj = s.execute(select(SceneObject).where(SceneObject.scene_id == row.id,
+                                                  SceneObject.name == name)).scalar_one_or_none()
+        if obj is None:
+            known = s.execute(select(SceneObject.name).where(SceneObject.scene_id == row.id)
+                              .order_by(SceneObject.name)).scalars().all()
+            raise UnknownNameError(f"scene {row.name!r} has no object {name!r}; known: "
+                                   f"{', '.join(known) or 'none'}")
+        return obj
+
+    # ---------------------------------------------------------------- history
+    @staticmethod
+    def _revision_rows(s: Session, scene_id: int, upto: int | None = None) -> list[RevisionRow]:
+        q = select(Revision.number, Revision.kind, Revision.action_id, Revision.changes) \
+            .where(Revision.scene_id == scene_id).order_by(Revision.number)
+        if upto is not None:
+            q = q.where(Revision.number <= int(upto))
+        return [RevisionRow(int(n), k, a, c or {}) for n, k, a, c in s.execute(q)]
+
+    @staticmethod
+    def _map_at(scene: str, revisions: Sequence[RevisionRow], number: int) -> nx.MultiDiGraph:
+        return fold(scene, ((r.number, r.changes) for r in revisions if r.number <= number))
+
+    def diff(self, scene: str, a: int, b: int) -> dict[str, Any]:
+        """What changed between the maps as of revisions ``a`` and ``b``.
+
+        Parameters
+        ----------
+        scene : str
+        a, b : int
+            Revisions in ``0 .. head`` (``a`` after ``b`` gives the change backwards).
+
+        Returns
+        -------
+        dict
+            ``scene``, ``from`` (``a``), ``to`` (``b``) and the fields of
+            :func:`working_memory.history.diff_maps`: ``actions``,
+            ``unassigned_actions``, ``objects`` (state and summary fields that
+            differ, before/after), ``areas`` (added, removed, moved: centre
+            shift in m), ``edges`` (added, removed, changed counts).
+
+        Raises
+        ------
+        UnknownNameError
+            No such scene.
+        ConfigurationError
+            A revision outside ``0 .. head``.
+        """
+        def read() -> dict[str, Any]:
+            with Session(self._reader) as s:
+                row = self._scene_row(s, scene)
+                head = int(row.revision)
+                for name, n in (("A", a), ("B", b)):
+                    _check_revision(scene, n, head, f"{name} = ")
+                revs = self._revision_rows(s, row.id, max(int(a), int(b)))
+                return {"scene": scene, "from": int(a), "to": int(b),
+                        **diff_maps(self._map_at(scene, revs, int(a)),
+                                    self._map_at(scene, revs, int(b)))}
+
+        return self._retrying(read)
+
+    def revert(self, scene: str, *, to: int) -> int:
+        """Make the scene's knowledge what it was right after revision ``to``, as a new revision.
+
+        One transaction on the locked scene. The knowledge of revision ``to``
+        is rebuilt by re-learning, in process, the registrations and actions
+        effective at ``to`` (:func:`working_memory.history.effective_steps`:
+        a revert's are those of its target) from their stored rows; the
+        scene's head rows are rewritten to it, and a ``reverted`` revision
+        records the whole map (so the map as of the new head equals the map
+        as of ``to``) and ``"reverted_to": to``. History stays append-only:
+        the revisions and the action rows after ``to`` stay (the actions are
+        no longer part of the knowledge), and a revert can itself be reverted.
+        The recordings' progress stays too: replaying a recording again adds
+        nothing, also when a revert took its actions out.
+
+        Parameters
+        ----------
+        scene : str
+        to : int
+            A revision in ``1 .. head - 1`` that ends a learning step (not the
+            action revision of a step that confirmed a hypothesis or fused
+            areas afterwards, nor a structural change before its action).
+
+        Returns
+        -------
+        int
+            The new head revision (the ``reverted`` one). When the head already
+            is a revert to ``to``, nothing is written and its number is
+            returned: a retried revert whose commit went through is not
+            repeated.
+
+        Raises
+        ------
+        UnknownNameError
+            No such scene.
+        ConfigurationError
+            ``to`` outside ``1 .. head - 1`` or in the middle of a learning step.
+        StoreError
+            Re-learning does not give the map of revision ``to`` (e.g. the
+            Atlas or the learner changed since). Nothing is written on any error.
+        """
+        def work() -> int:
+            try:
+                with Session(self.engine) as s, s.begin():
+                    return self._revert_once(s, scene, int(to))
+            finally:
+                self._cache.pop(scene, None)
+
+        return self._retrying(work)
+
+    def _revert_once(self, s: Session, scene: str, to: int) -> int:
+        """One try of :meth:`revert`, in the session's transaction."""
+        row = self._scene_row(s, scene, lock=True)
+        revs = self._revision_rows(s, row.id)
+        check_target(scene, revs, to)
+        if revs[-1].kind == "reverted" and revs[-1].changes.get("reverted_to") == to:
+            return revs[-1].number  # done already (by a try whose commit's answer was lost)
+        stored = {int(r.id): r._asdict() for r in s.execute(
+            select(Action.id, Action.revision, Action.acceleration_class, *RECORD_COLUMNS,
+                   SceneObject.name, SceneObject.class_name)
+            .join(SceneObject, Action.object_id == SceneObject.id)
+            .where(Action.scene_id == row.id))}
+        fallback = {name: (cls, grasp) for name, cls, grasp in s.execute(
+            select(SceneObject.name, SceneObject.class_name, SceneObject.grasp)
+            .where(SceneObject.scene_id == row.id))}
+        confirmed_at = {(int(r.action_id), str(r.changes.get("hypothesis"))): r.number
+                        for r in revs if r.kind == "hypothesis_confirmed" and r.action_id is not None}
+        re = relearn(scene, get_preset(row.preset), effective_steps(revs, to),
+                     {i: stored_record(d, d["name"], d["class_name"]) for i, d in stored.items()},
+                     {i: int(d["revision"]) for i, d in stored.items()},
+                     self.atlas.registration_prior, fallback, confirmed_at)
+        k = re.knowledge
+        head = SceneRows.load(s, row.id)
+        head_objects = s.execute(select(SceneObject.name).where(
+            SceneObject.scene_id == row.id, SceneObject.active.is_(True))).scalars().all()
+        changes = revert_changes(k, to, head.areas, head.edges, head_objects)
+        difference = diff_maps(self._map_at(scene, revs, to), fold(scene, [(to, changes)]))
+        if not is_empty(difference):
+            raise StoreError(
+                f"scene {scene!r}: cannot revert to revision {to}: re-learning its "
+                f"{len(re.records)} actions does not give the map of revision {to} "
+                f"({_first_difference(difference)}); was the Atlas or the learner changed since? "
+                f"Nothing was changed")
+        number = int(row.revision) + 1
+        columns = ("start_area", "end_area", "acceleration_class")
+        updates = [{"id": i, **{c: getattr(r, c) for c in columns
+                                if getattr(r, c) != stored[i][c]}}
+                   for i, r in re.records.items()
+                   if any(getattr(r, c) != stored[i][c] for c in columns)]
+        rewrite_scene(s, row, k, revision=number, active_actions=sorted(re.records),
+                      action_updates=updates, hypotheses=re.hypotheses)
+        s.add(Revision(scene_id=row.id, number=number, kind="reverted", changes=changes,
+                       reason=f"reverted to revision {to} ({plural(k.n_actions, 'action')}, "
+                              f"{plural(len(k.containers), 'object')} as then)"))
+        s.flush()
+        logger.info("scene %s: reverted to revision %d as revision %d", scene, to, number)
+        return number
+
+    def iter_actions(self, scene: str, *, trajectories: bool = False,
+                     reverted: bool = False) -> Iterator[dict[str, Any]]:
         """The scene's stored actions in the order they were learned.
 
         Parameters
@@ -723,12 +1065,16 @@ class WorkingMemory:
             Also decode each action's trajectory (key ``trajectory``, a
             :class:`Trajectory`; positions and quaternions at float32 precision,
             times exact), e.g. to re-learn with another preset.
+        reverted : bool
+            Also the actions a revert took out of the knowledge (default:
+            only those the knowledge is learned from).
 
         Yields
         ------
         dict
             The contract's action fields plus ``revision``, ``n_samples``,
-            ``recording`` (source) and ``index`` (within the recording).
+            ``recording`` (source), ``index`` (within the recording) and
+            ``active`` (part of the knowledge).
 
         Notes
         -----
@@ -741,6 +1087,8 @@ class WorkingMemory:
                  .join(SceneObject, Action.object_id == SceneObject.id)
                  .join(Recording, Action.recording_id == Recording.id)
                  .where(Action.scene_id == row.id).order_by(Action.revision))
+            if not reverted:
+                q = q.where(Action.active.is_(True))
             for a, name, cls, source in s.execute(q):
                 out = {"object": name, "class": cls, "t_start": a.t_start, "t_end": a.t_end,
                        "start_area": a.start_area, "end_area": a.end_area, "mode": a.mode,
@@ -749,8 +1097,36 @@ class WorkingMemory:
                        "acceleration_class": a.acceleration_class, "pickup_speed": a.pickup_speed,
                        "grasp": a.grasp, "start_position": a.start_position,
                        "end_position": a.end_position, "revision": a.revision,
-                       "n_samples": a.n_samples, "recording": source, "index": a.index}
+                       "n_samples": a.n_samples, "recording": source, "index": a.index,
+                       "active": bool(a.active)}
                 if trajectories:
                     t, position, orientation = decode_trajectory(a.trajectory_t, a.trajectory_pose)
                     out["trajectory"] = Trajectory(t, position, orientation, name=name)
                 yield out
+
+
+def _check_revision(scene: str, revision: int, head: int, label: str = "") -> None:
+    """Refuse a revision outside ``0 .. head`` (:class:`ConfigurationError` naming it)."""
+    if not 0 <= int(revision) <= head:
+        raise ConfigurationError(f"scene {scene!r}: revision {label}{revision} is outside 0..{head}")
+
+
+def _with_action(q: Select, action_id: Any) -> Select:
+    """``q`` joined (outer) to the action of ``action_id`` and to that action's object."""
+    return q.outerjoin(Action, action_id == Action.id) \
+        .outerjoin(SceneObject, Action.object_id == SceneObject.id)
+
+
+def _first_difference(diff: dict[str, Any]) -> str:
+    """The first difference a :func:`working_memory.history.diff_maps` result names, briefly."""
+    for name in ("actions", "unassigned_actions"):
+        if diff[name]["before"] != diff[name]["after"]:
+            return f"{name} {diff[name]['after']} instead of {diff[name]['before']}"
+    if diff["objects"]:
+        o = diff["objects"][0]
+        return f"object {o['object']!r} differs in {', '.join(o['fields']) or 'state'}"
+    for part in ("areas", "edges"):
+        for what, items in diff[part].items():
+            if items:
+                return f"{part} {what}: {len(items)}"
+    return "no difference"
