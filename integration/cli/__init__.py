@@ -10,7 +10,8 @@ shared modules):
 * :mod:`~integration.cli.errors`: what a failure prints and its exit status;
 * :mod:`~integration.cli.analysis_commands` (``analyze``, ``evaluate``,
   ``train-rotation``, ``demo``), :mod:`~integration.cli.memory_commands`
-  (``replay``, ``show``), :mod:`~integration.cli.atlas_commands`,
+  (``replay``, ``show``), :mod:`~integration.cli.history_commands`
+  (``surprises``, ``revisions``, ``diff``, ``revert``), :mod:`~integration.cli.atlas_commands`,
   :mod:`~integration.cli.db_commands`: one module per command group, each
   importing its heavy libraries where it uses them;
 * shared by the commands: :mod:`~integration.cli.output` (errors, JSON lines,
@@ -25,7 +26,13 @@ import argparse
 import logging
 from collections.abc import Callable, Sequence
 
-from integration.cli import analysis_commands, atlas_commands, db_commands, memory_commands
+from integration.cli import (
+    analysis_commands,
+    atlas_commands,
+    db_commands,
+    history_commands,
+    memory_commands,
+)
 from integration.cli.errors import run_command
 from integration.cli.output import StderrHandler
 from integration.cli.parser import build_parser
@@ -40,6 +47,10 @@ COMMANDS: dict[str, Callable[[argparse.Namespace], int]] = {
     "train-rotation": analysis_commands.train_rotation,
     "replay": memory_commands.replay,
     "show": memory_commands.show,
+    "surprises": history_commands.surprises,
+    "revisions": history_commands.revisions,
+    "diff": history_commands.diff,
+    "revert": history_commands.revert,
     "atlas": atlas_commands.atlas,
     "db": db_commands.db,
 }

@@ -50,6 +50,40 @@ def _add_db(p: argparse.ArgumentParser) -> None:
                         "else sqlite:///knowledge.db)")
 
 
+def _revision(text: str) -> int:
+    """A revision number (an integer >= 0) of the history commands."""
+    try:
+        n = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a revision number, got {text!r}") from None
+    if n < 0:
+        raise argparse.ArgumentTypeError(f"expected a revision number >= 0, got {n}")
+    return n
+
+
+def add_history_parsers(sub: argparse._SubParsersAction) -> None:
+    """The sub-commands of a scene's history: ``surprises``, ``revisions``, ``diff``, ``revert``."""
+    def scene_command(name: str, text: str) -> argparse.ArgumentParser:
+        p = sub.add_parser(name, help=text)
+        p.add_argument("scene", metavar="SCENE", help="scene name")
+        return p
+
+    surprises = scene_command("surprises", "the surprise events of a scene's actions")
+    surprises.add_argument("--object", metavar="O", help="only the surprises of object O")
+    revisions = scene_command("revisions", "a scene's revisions: number, kind, cause, reason")
+    revisions.add_argument("--since", type=_revision, default=0, metavar="N",
+                           help="only the revisions after N (default: all)")
+    diff = scene_command("diff", "what changed in a scene's map between revisions A and B")
+    diff.add_argument("a", type=_revision, metavar="A", help="the earlier revision")
+    diff.add_argument("b", type=_revision, metavar="B", help="the later revision")
+    revert = scene_command("revert", "make a scene's knowledge that of revision N again, as a new "
+                                     "revision (the history stays)")
+    revert.add_argument("--to", type=_revision, required=True, metavar="N", help="the revision")
+    for p in (surprises, revisions, diff, revert):
+        _add_db(p)
+        _add_common(p)
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of every sub-command."""
     parser = _Parser(
@@ -117,6 +151,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--revision", type=int, metavar="N", help="as of revision N (default: now)")
     _add_db(p)
     _add_common(p)
+
+    add_history_parsers(sub)
 
     p = sub.add_parser("atlas", help="the Atlas of a-priori object classes")
     asub = p.add_subparsers(dest="atlas_command", required=True, metavar="ACTION")
