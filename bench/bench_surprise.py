@@ -256,11 +256,11 @@ def report(results: list[StreamResult], labels: list[str], variants: list[str], 
                                  "per_100": round(fs.per_100, 3), "goal_per_100": goal, "meets_goal": ok,
                                  "confirmed_per_100": round(fs.confirmed_per_100, 3),
                                  "by_kind": dict(fs.by_kind), "by_object": dict(fs.by_object)})
-                if details and fs.events:
-                    for obj, t, k, s in fs.events:
+                for r in (r for r in results if details and r.variant == v and pick(r)):
+                    for obj, t, k, score in r.false[label].events:
                         out_json.append({"section": "false_event", "setting": label, "variant": v,
-                                         "streams": which, "object": obj, "t_start": round(t, 2), "kind": k,
-                                         "score": s})
+                                         "streams": which, "seed": r.seed, "change": r.kind, "object": obj,
+                                         "t_start": round(t, 2), "kind": k, "score": score})
         text.append(_table(["variant", "streams", "actions", "surprises", "per 100", "goal", "met",
                             "confirmed H per 100", "by kind", "by object"], rows))
         rows = []
@@ -328,7 +328,7 @@ def report(results: list[StreamResult], labels: list[str], variants: list[str], 
         out_json.append({"section": "run_time", "variant": v, "streams": len(mine), "actions": n,
                          **{f"{st} wall_s": round(float(tot[st][0]), 3) for st in stages},
                          **{f"{st} cpu_s": round(float(tot[st][1]), 3) for st in stages}})
-    text.append("\nRun time, summed over the streams (reading = parse the CSV, segment, measure; learning = "
+    text.append("\nRun time, summed over the streams (reading = parse the CSV (not with --no-csv), segment, measure; learning = "
                 "classify, judge, learn: the path of `knowledge analyze`; CPU = the worker's process time; "
                 f"generating {sum(r.times['generate'][0] for r in results):.0f} s and writing CSV "
                 f"{sum(r.times.get('write', (0.0, 0.0))[0] for r in results):.0f} s wall in all)\n")
