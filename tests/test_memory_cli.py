@@ -138,7 +138,7 @@ def test_db_commands_and_default_url(tmp_path, capsys, monkeypatch):
     url = f"sqlite:///{tmp_path / 'fresh.db'}"
     assert main(["db", "current", "--db", url, "--json"]) == 0
     head = head_revision()
-    assert head == "0002"  # the migrations shipped: 0001 initial, 0002 action area indexes
+    assert head == "0003"  # shipped: 0001 initial, 0002 action area indexes, 0003 surprises etc.
     assert json.loads(capsys.readouterr().out) == {"current": None, "head": head}
     assert main(["db", "upgrade", "--db", url, "--json"]) == 0
     assert json.loads(capsys.readouterr().out) == {"before": None, "after": head}
@@ -178,17 +178,16 @@ def test_a_memory_made_by_an_older_schema_is_upgraded_with_its_knowledge(db_url,
         resolve_url,
     )
 
-    engine = make_engine(resolve_url(db_url))
-    with engine.begin() as c:
-        command.upgrade(alembic_config(c), "0001")  # what an older release created
-    assert current_revision(engine) == "0001"
-    with WorkingMemory(engine=engine) as memory:  # the older release wrote some knowledge
+    with WorkingMemory(db_url) as memory:  # some knowledge...
         memory.create_scene(Scene(name="old", objects={"cup-7": ObjectSpec("cup", "handle")}))
         st = memory.add_recording("old", "c" * 64, source="x", format="synthetic", n_actions=3)
         memory.learn("old", [ObservedAction(st.id, i, *_action(i, "cup-7", False, 1.0))
                              for i in range(3)])
+        before = memory.functionality_map("old")
     engine = make_engine(resolve_url(db_url))
-    before = WorkingMemory(engine=engine).functionality_map("old")
+    with engine.begin() as c:  # ...in the schema an older release created (its columns only)
+        command.downgrade(alembic_config(c), "0001")
+    assert current_revision(engine) == "0001"
     engine.dispose()
 
     with pytest.raises(StoreError, match="knowledge db upgrade"):

@@ -252,7 +252,9 @@ def test_object_containers_per_object(logs):
         for name, c in containers.items():
             d = c.to_dict()
             assert d["class"] == scene.objects[name].class_name
-            assert d["n_actions"] == counts[name]
+            # every action counted once: in the container of its state, another state's, or
+            # held by an open hypothesis
+            assert log.analysis.knowledge.actions_of(name) == counts[name] >= d["n_actions"]
             assert d["max_acceleration"] > 0
 
 

@@ -130,7 +130,16 @@ def test_replay_builds_memory_and_replaying_again_adds_nothing(db_url, tracking_
     assert len(lines) == logs["n"]
     revisions = [line["revision"] for line in lines]
     assert revisions == sorted(revisions) and len(set(revisions)) == len(revisions)
-    assert all(line["surprises"] == [] for line in lines)
+    # the protocol's sequences change how objects are handled: what surprised is stored
+    printed = [(line["object"], s["kind"], s["hypothesis"]) for line in lines
+               for s in line["surprises"]]
+    assert printed
+    memory = WorkingMemory(db_url)
+    try:
+        stored = memory.surprises(logs["scene_name"])
+    finally:
+        memory.close()
+    assert [(s["object"], s["kind"], s["hypothesis"]) for s in stored] == printed
     assert [line["t_start"] for line in lines] == sorted(line["t_start"] for line in lines)
     for line in lines:
         assert line["start_area"] is not None and line["end_area"] is not None

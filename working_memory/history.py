@@ -89,31 +89,6 @@ class Step:
 # ------------------------------------------------------------------- the map
 
 
-def fold(scene: str, revisions: Iterable[tuple[int, Mapping[str, Any]]]) -> nx.MultiDiGraph:
-    """The map right after the last of ``revisions``: :func:`~knowledge.maps.revisions.map_as_of`.
-
-    Also understands the record of a ``reverted`` revision, in which an object
-    whose summary is ``null`` is no longer known (registered after the
-    revision reverted to): it leaves ``G.graph["objects"]``.
-    """
-    removed: set[str] = set()
-
-    def cleaned() -> Iterator[tuple[int, Mapping[str, Any]]]:
-        for number, changes in revisions:
-            objects = dict(changes.get("objects") or {})
-            gone = {name for name, summary in objects.items() if summary is None}
-            removed.difference_update(objects)
-            removed.update(gone)
-            if gone:
-                changes = {**changes, "objects": {n: v for n, v in objects.items() if v is not None}}
-            yield number, changes
-
-    G = map_as_of(scene, cleaned())
-    for name in removed:
-        G.graph["objects"].pop(name, None)
-    return G
-
-
 def _pair(before: Any, after: Any) -> dict[str, Any]:
     return {"before": before, "after": after}
 
@@ -137,7 +112,7 @@ EDGE_FIELDS = (*PROPERTIES, "pickup_speed")
 
 
 def diff_maps(before: nx.MultiDiGraph, after: nx.MultiDiGraph) -> dict[str, Any]:
-    """What changed from one map to another (both as :func:`fold` builds them).
+    """What changed from one map to another (both as :func:`~knowledge.maps.revisions.map_as_of` builds them).
 
     Parameters
     ----------
@@ -420,7 +395,7 @@ def revert_changes(k: SceneKnowledge, target: int, areas: Iterable[str], edges: 
     Returns
     -------
     dict
-        Folded after the head's revisions (:func:`fold`), gives the map of ``k``.
+        Folded after the head's revisions (:func:`~knowledge.maps.revisions.map_as_of`), gives the map of ``k``.
     """
     ids = [a.id for a in k.areas.areas_]
     mine = sorted(k.graph.edges(keys=True))

@@ -61,6 +61,7 @@ from knowledge.errors import ConfigurationError, UnknownNameError
 from knowledge.formatting import plural
 from knowledge.maps.functionality_map import map_from_state, with_map_attributes
 from knowledge.maps.object_container import ObjectContainer
+from knowledge.maps.revisions import map_as_of
 from knowledge.pipeline.presets import get_preset
 from knowledge.records.action import ActionRecord
 from knowledge.records.scene import Scene
@@ -79,7 +80,6 @@ from working_memory.history import (
     check_target,
     diff_maps,
     effective_steps,
-    fold,
     is_empty,
     relearn,
     revert_changes,
@@ -916,7 +916,7 @@ class WorkingMemory:
 
     @staticmethod
     def _map_at(scene: str, revisions: Sequence[RevisionRow], number: int) -> nx.MultiDiGraph:
-        return fold(scene, ((r.number, r.changes) for r in revisions if r.number <= number))
+        return map_as_of(scene, ((r.number, r.changes) for r in revisions if r.number <= number))
 
     def diff(self, scene: str, a: int, b: int) -> dict[str, Any]:
         """What changed between the maps as of revisions ``a`` and ``b``.
@@ -1032,7 +1032,7 @@ class WorkingMemory:
         head_objects = s.execute(select(SceneObject.name).where(
             SceneObject.scene_id == row.id, SceneObject.active.is_(True))).scalars().all()
         changes = revert_changes(k, to, head.areas, head.edges, head_objects)
-        difference = diff_maps(self._map_at(scene, revs, to), fold(scene, [(to, changes)]))
+        difference = diff_maps(self._map_at(scene, revs, to), map_as_of(scene, [(to, changes)]))
         if not is_empty(difference):
             raise StoreError(
                 f"scene {scene!r}: cannot revert to revision {to}: re-learning its "

@@ -123,6 +123,8 @@ class ObjectContainer:
     log_acceleration : tuple of 3 floats
         ``(n, mean, m2)`` of ``ln(max_acceleration / (1 m/s^2))`` over the
         actions (Welford's running moments; ``m2`` is the sum of squared deviations).
+    log_acceleration_by_mode : dict of str to tuple of 3 floats
+        The same per mode (``"lift"``, ``"push"``): a push is gentler than a lift.
     """
 
     def __init__(
@@ -161,6 +163,7 @@ class ObjectContainer:
         self.grasps: Counter = Counter()
         self.connections: dict[str, dict[str, int]] = {}
         self.log_acceleration: tuple[float, float, float] = (0.0, 0.0, 0.0)
+        self.log_acceleration_by_mode: dict[str, tuple[float, float, float]] = {}
         self._table = np.zeros((int(n_acceleration_classes), 2), dtype=int)
 
     # ---------------------------------------------------------------- updates
@@ -219,12 +222,10 @@ class ObjectContainer:
         if action.grasp is not None:
             self.grasps[action.grasp] += 1
         self._count_connection(action, rotated)
-        n, mean, m2 = self.log_acceleration
         x = math.log(max(float(acc), MIN_ACCELERATION))
-        n += 1
-        delta = x - mean
-        mean += delta / n
-        self.log_acceleration = (n, mean, m2 + delta * (x - mean))
+        self.log_acceleration = _welford(self.log_acceleration, x)
+        self.log_acceleration_by_mode[action.mode] = _welford(
+            self.log_acceleration_by_mode.get(action.mode, (0.0, 0.0, 0.0)), x)
         return self
 
     def _count_connection(self, action: ActionRecord, rotated: bool) -> None:
@@ -477,6 +478,8 @@ class ObjectContainer:
             "prior": None if self.prior is None else self.prior.to_dict(),
             "connections": {k: dict(v) for k, v in sorted(self.connections.items())},
             "log_acceleration": [float(v) for v in self.log_acceleration],
+            "log_acceleration_by_mode": {m: [float(v) for v in t] for m, t in
+                                         sorted(self.log_acceleration_by_mode.items())},
         }
 
     @classmethod
@@ -536,6 +539,9 @@ class ObjectContainer:
                 la = _log_moments(oc.acceleration_sketch.values())
             n, mean, m2 = (float(v) for v in la)
             oc.log_acceleration = (n, mean, m2)
+            oc.log_acceleration_by_mode = {
+                str(m): tuple(float(v) for v in t)  # type: ignore[misc]
+                for m, t in dict(d.get("log_acceleration_by_mode") or {}).items()}
         except KeyError as exc:
             raise ConfigurationError(f"{where}: missing field {exc.args[0]!r}") from None
         except (TypeError, ValueError) as exc:
@@ -555,6 +561,15 @@ class ObjectContainer:
     def __repr__(self) -> str:
         return (f"ObjectContainer(object={self.object!r}, class_name={self.class_name!r}, "
                 f"state={self.state!r}, n_actions={self.n_actions})")
+
+
+def _welford(moments: tuple[float, float, float], x: float) -> tuple[float, float, float]:
+    """``(n, mean, m2)`` with one more value ``x`` (Welford's update)."""
+    n, mean, m2 = moments
+    n += 1
+    delta = x - mean
+    mean += delta / n
+    return (n, mean, m2 + delta * (x - mean))
 
 
 def _log_moments(values: Iterable[float]) -> tuple[float, float, float]:

@@ -9,7 +9,8 @@ the *after-state* of everything it touched, compactly:
 "path", "rotation", "kind", "pickup_speed"} | {"source", "target", "key",
 "removed": true}], "objects": {name: summary}, "actions": n, "unassigned_actions": n}``
 
-``null`` for an area means it no longer exists. Folding the change records of
+``null`` for an area means it no longer exists; so does ``null`` for an object
+(a revert to a revision before its registration). Folding the change records of
 revisions ``1..N`` in order over an empty map (:func:`map_as_of`) gives the
 Functionality Map as it was right after revision ``N``; for the head revision
 that equals the live map (the Working Memory's tests check it).
@@ -28,7 +29,7 @@ from knowledge.maps.object_container import ObjectContainer
 
 #: Revision kinds.
 REVISION_KINDS = ("scene_created", "object_registered", "area_created", "area_fused",
-                  "area_split", "action")
+                  "area_split", "action", "hypothesis_confirmed", "reverted")
 
 
 
@@ -88,7 +89,10 @@ def apply_changes(G: nx.MultiDiGraph, changes: Mapping[str, Any]) -> None:
             G.add_edge(s, t, k, **data)
     objects = G.graph.setdefault("objects", {})
     for name, summary in dict(changes.get("objects", {})).items():
-        objects[name] = dict(summary)
+        if summary is None:  # no longer in the scene (a revert to before its registration)
+            objects.pop(name, None)
+        else:
+            objects[name] = dict(summary)
     for name in ("actions", "unassigned_actions"):
         if name in changes:
             G.graph[name] = int(changes[name])

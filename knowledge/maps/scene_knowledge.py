@@ -269,7 +269,7 @@ class SceneKnowledge:
                                                            class_name=action.class_name).objects_changed
         judgement = None
         if self.preset.surprise.enabled:  # what was expected, before anything is learned
-            container = self.containers[action.object]
+            container = self.hypotheses.expectation(self.containers[action.object])
             judgement = judge_action(action, container if container.n_actions or container.prior
                                      else None, self.areas, self.current_area, self.preset.surprise)
 

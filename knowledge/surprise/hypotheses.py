@@ -97,10 +97,14 @@ class Resolution:
 
 
 def _record_to_dict(r: ActionRecord) -> dict[str, Any]:
-    d = r.to_json_dict()
-    d.pop("surprises", None)
-    d.pop("hypotheses", None)
-    return d
+    """A held action, exactly (no rounding: a reloaded tracker must learn what this one would)."""
+    return {"object": r.object, "class": r.class_name, "t_start": float(r.t_start),
+            "t_end": float(r.t_end), "start_area": r.start_area, "end_area": r.end_area,
+            "mode": r.mode, "path": r.path, "rotation": bool(r.rotation),
+            "max_acceleration": float(r.max_acceleration),
+            "acceleration_class": r.acceleration_class, "pickup_speed": float(r.pickup_speed),
+            "grasp": r.grasp, "start_position": [float(v) for v in r.start_position],
+            "end_position": [float(v) for v in r.end_position], "revision": r.revision}
 
 
 def _record_from_dict(d: Mapping[str, Any]) -> ActionRecord:
@@ -156,6 +160,20 @@ class HypothesisTracker:
         self.kept: dict[str, dict[str, ObjectContainer]] = {}
 
     # ------------------------------------------------------------- observing
+    def expectation(self, container: ObjectContainer) -> ObjectContainer:
+        """What the object's next action is judged against: its container plus the actions held.
+
+        Held actions happened: the second ordinary visit of a place must not
+        look like a first one. Returns ``container`` itself when nothing is held.
+        """
+        held = self.held.get(container.object)
+        if not held:
+            return container
+        view = ObjectContainer.from_dict(container.to_dict())
+        for r in held:
+            view.add(r)
+        return view
+
     def observe(self, record: ActionRecord, judgement: ActionJudgement,
                 containers: dict[str, ObjectContainer],
                 area_of: Callable[[str | None], str | None]) -> Resolution:
@@ -315,19 +333,25 @@ class HypothesisTracker:
             old_state = old.state
             word = "target" if h.property == "target" else h.property
             new_state = f"{old.state.split(', ')[0]}, {word} {h.to}"
+        if old_state in kept:  # that state's knowledge is kept already: keep this one by its own name
+            old_state = old.state
         old.state = old_state
         kept[old_state] = old
         new = kept.pop(new_state, None)
-        if new is None:
+        if new is None and h.kind != "state_change":
+            # places and ways of moving stay: the new regime starts from the old knowledge
+            new = ObjectContainer.from_dict(old.to_dict())
+            new.state = new_state
+        elif new is None:
             new = ObjectContainer(obj, old.class_name, n_acceleration_classes=old.n_acceleration_classes,
                                   rotation_threshold=old.rotation_threshold,
                                   acceleration_quantile=old.acceleration_quantile)
             if old.prior is not None:
                 states = old.prior.states()
-                base = states.get(new_state, old.prior if h.kind != "state_change" else None)
-                if base is not None:
-                    others = tuple(s for name, s in states.items() if name != base.state)
-                    new.prior = replace(base, alternatives=others)
+                if new_state in states:
+                    others = tuple(s for name, s in states.items() if name != new_state)
+                    new.prior = replace(states[new_state], alternatives=others)
+            new.connections = {k: dict(v) for k, v in old.connections.items()}  # where it goes
             new.state = new_state
         containers[obj] = new
         return True

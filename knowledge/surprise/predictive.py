@@ -10,15 +10,15 @@ reaches its threshold (:class:`SurpriseParams`) is a surprise event.
 Every prediction is a posterior predictive: counts plus pseudo-counts, so thin
 evidence gives wide predictions and no surprise.
 
-* **Where it goes.** A Chinese-restaurant process over the object's places:
-  the end is a place in no known area with probability
-  ``alpha / (n + alpha + beta)`` (``n`` actions of the object in its current
-  state, ``alpha = new_place_weight``, ``beta = known_place_weight``); otherwise it is a known area ``a`` with the
-  Dirichlet predictive of the connections from the start area ``s``,
-  ``(c_sa + beta q_a) / (c_s + beta)``, whose base ``q`` is where the object
-  ends from any start (add ``known_place_smoothing`` for every known area).
-  The start is scored the same way (``unknown_area`` for a start in no known
-  area).
+* **Where it goes.** Two Dirichlet levels: the object's targets from any
+  start are a Dirichlet process over the ``K`` known areas and "a place in no
+  known area" (concentration ``alpha = new_place_weight``, base uniform over
+  the ``K + 1``), and its targets from the start area ``s`` are a Dirichlet
+  with that as their prior (weight ``beta = known_place_weight``):
+  ``P(a | s) = (c_sa + beta (n_a + alpha/(K+1)) / (n + alpha)) / (c_s + beta)``.
+  A known area the object has not used is as probable as a new place. The
+  start is scored by ``alpha / (n + alpha + beta)`` (``unknown_area`` for a
+  start in no known area).
 * **Mode, path, rotation.** Beta-Bernoulli predictives. The Atlas states of the
   object's class give the pseudo-counts: each state ``k`` is a Beta prior of
   weight ``w`` (the class's ``prior_weight``) with mean ``pi_k``
@@ -60,6 +60,10 @@ if TYPE_CHECKING:
 
 #: Probabilities in ``expected`` are rounded to this many digits.
 DIGITS = 4
+#: Which surprise of one action names its hypothesis: the cause before its effects
+#: (a push is also gentler; a new place is also an unexpected target).
+PRIORITY = ("unknown_area", "mode_change", "rotation_change", "unexpected_target",
+            "acceleration_change", "path_change")
 #: At most this many areas are listed in a target's ``expected`` (the rest is ``"other"``).
 MAX_LISTED_AREAS = 5
 
@@ -79,8 +83,6 @@ class SurpriseParams:
     known_place_weight : float
         ``beta``: weight of the object's overall targets as the prior of the
         targets from one start area.
-    known_place_smoothing : float
-        Pseudo-count of every known area in the object's overall targets.
     edge_weight : float
         Weight of the object-level predictive as the prior of a connection's
         mode and path.
@@ -101,14 +103,13 @@ class SurpriseParams:
 
     enabled: bool = True
     unknown_area_bits: float = 3.0
-    target_bits: float = 6.0
-    mode_bits: float = 5.0
+    target_bits: float = 7.0
+    mode_bits: float = 6.0
     path_bits: float = 7.0
     rotation_bits: float = 5.0
-    acceleration_bits: float = 8.0
+    acceleration_bits: float = 6.0
     new_place_weight: float = 1.0
-    known_place_weight: float = 1.0
-    known_place_smoothing: float = 0.1
+    known_place_weight: float = 2.0
     edge_weight: float = 2.0
     allowed_rotation_rate: float = 0.5
     forbidden_rotation_rate: float = 0.03
@@ -121,7 +122,7 @@ class SurpriseParams:
     def __post_init__(self):
         for name in ("unknown_area_bits", "target_bits", "mode_bits", "path_bits",
                      "rotation_bits", "acceleration_bits", "new_place_weight",
-                     "known_place_weight", "known_place_smoothing", "edge_weight",
+                     "known_place_weight", "edge_weight",
                      "acceleration_prior_scale", "acceleration_prior_dof"):
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) \
@@ -196,7 +197,7 @@ class ActionJudgement:
     def surprises(self, params: SurpriseParams) -> list[PropertyScore]:
         """The scores that reach their threshold, most surprising first."""
         out = [s for s in self.scores.values() if s.score >= params.threshold(s.kind)]
-        return sorted(out, key=lambda s: (s.kind != "unknown_area", -s.score, s.kind))
+        return sorted(out, key=lambda s: (PRIORITY.index(s.kind), -s.score))
 
     def events(self, params: SurpriseParams) -> list[SurpriseEvent]:
         """:meth:`surprises` as events (without hypotheses)."""
@@ -278,32 +279,38 @@ def _mixture_rate(k: int, n: int, weights: Mapping[str, float], states: Mapping[
 def _target_distribution(container: ObjectContainer, start: str | None, known: list[str],
                          area_of: Callable[[str], str | None],
                          params: SurpriseParams) -> tuple[dict[str, float], float]:
-    """Predictive of the end area: ``({area: p}, p_new)`` (probabilities sum to 1)."""
+    """Predictive of the end area: ``({area: p}, p_new)`` (probabilities sum to 1).
+
+    Two levels: the object's targets from any start are a Dirichlet process
+    over the known areas and "a new place" (concentration ``alpha``, the base
+    uniform over the ``K`` known areas and a new one); the targets from
+    ``start`` are a Dirichlet with that as their prior (weight ``beta``). A
+    known area the object has not used is then as probable as a new place.
+    """
     if not known:
         return {}, 1.0
-    p_new = _new_place(container, params)
-    counts = container.connection_counts(area_of)
-    overall = dict.fromkeys(known, params.known_place_smoothing)
+    alpha, beta = params.new_place_weight, params.known_place_weight
+    base = alpha / (len(known) + 1)
+    overall = dict.fromkeys(known, 0.0)
     from_start = dict.fromkeys(known, 0.0)
-    for (s, t), c in counts.items():
+    for (s, t), c in container.connection_counts(area_of).items():
         if t in overall:
             overall[t] += c["count"]
             if s == start:
                 from_start[t] += c["count"]
-    total = sum(overall.values())
-    beta = params.known_place_weight
+    n = sum(overall.values())
     c_s = sum(from_start.values())
-    dist = {a: (1 - p_new) * (from_start[a] + beta * overall[a] / total) / (c_s + beta)
+    dist = {a: (from_start[a] + beta * (overall[a] + base) / (n + alpha)) / (c_s + beta)
             for a in known}
+    p_new = beta * base / (n + alpha) / (c_s + beta)
     return dist, p_new
 
 
-def _new_place(container: ObjectContainer, params: SurpriseParams) -> float:
-    """Probability that an end of the object's next action is in no known area.
+def _new_start(container: ObjectContainer, params: SurpriseParams) -> float:
+    """Probability that the object's next action starts in no known area.
 
     ``alpha / (n + alpha + beta)``: ``n`` actions of the object in this state,
-    ``alpha = new_place_weight``, ``beta = known_place_weight`` (the known
-    areas' share before any evidence).
+    ``alpha = new_place_weight``, ``beta = known_place_weight``.
     """
     alpha = params.new_place_weight
     return alpha / (int(container.n_actions) + alpha + params.known_place_weight)
@@ -347,17 +354,29 @@ class StudentT:
         return self.loc + self.scale * 0.5 * (lo + hi)
 
 
-def acceleration_predictive(container: ObjectContainer, params: SurpriseParams) -> StudentT:
+def acceleration_predictive(container: ObjectContainer, params: SurpriseParams,
+                            mode: str | None = None) -> StudentT:
     """Normal-Inverse-Gamma posterior predictive of the next ``ln(max_acceleration)``.
 
     Prior: ``kappa_0 = 1``, ``2 alpha_0 = acceleration_prior_dof``, prior scale
     ``acceleration_prior_scale``, centred on the evidence's mean (on
     ``ln(prior.max_acceleration / 2)`` before any evidence, else ``ln 2``).
+
+    Parameters
+    ----------
+    mode : {"lift", "push"}, optional
+        Predict an action of this mode from the actions of that mode (a push
+        is gentler than a lift); the prior is centred on all the actions' mean.
     """
     n, mean, m2 = container.log_acceleration
+    if mode is not None:
+        n_all, mean_all = n, mean
+        n, mean, m2 = container.log_acceleration_by_mode.get(mode, (0.0, 0.0, 0.0))
+        if n == 0 and n_all > 0:
+            mean = mean_all
     kappa0, a0 = 1.0, 0.5 * params.acceleration_prior_dof
     b0 = a0 * params.acceleration_prior_scale ** 2
-    if n > 0:
+    if n > 0 or (mode is not None and container.log_acceleration[0] > 0):
         mu0 = mean
     elif container.prior is not None:
         mu0 = math.log(container.prior.max_acceleration / 2.0)
@@ -413,7 +432,7 @@ def judge_action(action: ActionRecord, container: ObjectContainer | None,
 
     # where: the start, then the end given the start
     if start is None:
-        p = _new_place(container, params)
+        p = _new_start(container, params)
         scores["start"] = PropertyScore("unknown_area", _bits(p), {"known": _round(1 - p),
                                                                    "new": _round(p)}, None)
     dist, p_new = _target_distribution(container, start, known, area_of, params)
@@ -454,7 +473,7 @@ def judge_action(action: ActionRecord, container: ObjectContainer | None,
         {"true": _round(p_rot), "false": _round(1 - p_rot)}, rotated)
 
     # peak acceleration
-    t = acceleration_predictive(container, params)
+    t = acceleration_predictive(container, params, action.mode)
     acc = float(action.max_acceleration)
     tail, direction = t.tail(math.log(max(acc, MIN_ACCELERATION)))
     expected: dict[str, Any] = {"median": round(math.exp(t.loc), 3)}
