@@ -10,7 +10,8 @@ shared modules):
 * :mod:`~integration.cli.errors`: what a failure prints and its exit status;
 * :mod:`~integration.cli.analysis_commands` (``analyze``, ``evaluate``,
   ``train-rotation``, ``demo``), :mod:`~integration.cli.memory_commands`
-  (``replay``, ``show``), :mod:`~integration.cli.history_commands`
+  (``replay``, ``show``), :mod:`~integration.cli.monitor_command` (``monitor``),
+  :mod:`~integration.cli.history_commands`
   (``surprises``, ``revisions``, ``diff``, ``revert``), :mod:`~integration.cli.atlas_commands`,
   :mod:`~integration.cli.db_commands`: one module per command group, each
   importing its heavy libraries where it uses them;
@@ -32,6 +33,7 @@ from integration.cli import (
     db_commands,
     history_commands,
     memory_commands,
+    monitor_command,
 )
 from integration.cli.errors import run_command
 from integration.cli.output import StderrHandler
@@ -47,6 +49,7 @@ COMMANDS: dict[str, Callable[[argparse.Namespace], int]] = {
     "train-rotation": analysis_commands.train_rotation,
     "replay": memory_commands.replay,
     "show": memory_commands.show,
+    "monitor": monitor_command.monitor,
     "surprises": history_commands.surprises,
     "revisions": history_commands.revisions,
     "diff": history_commands.diff,

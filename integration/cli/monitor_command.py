@@ -36,44 +36,6 @@ _COLUMNS = (("object", 12), ("t_start [s]", 11), ("t_end [s]", 10), ("from", 6),
             ("acc_class", 9), ("revision", 8), ("surprises", 0))
 
 
-def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParser:
-    """Add the ``monitor`` sub-command to the ``knowledge`` parser's sub-parsers.
-
-    Parameters
-    ----------
-    subparsers
-        What ``ArgumentParser.add_subparsers`` returned.
-
-    Returns
-    -------
-    argparse.ArgumentParser
-        The sub-command's parser.
-    """
-    p = subparsers.add_parser("monitor", help="learn a live observation log as it arrives "
-                                              "(standard input or a file that grows)")
-    p.add_argument("source", nargs="?", metavar="SOURCE",
-                   help="'-': read the CSV log from standard input")
-    p.add_argument("--follow", metavar="FILE", help="follow FILE as it grows (tail -f)")
-    p.add_argument("--scene", metavar="FILE", required=True, help="scene file (YAML)")
-    p.add_argument("--preset", default=None,
-                   help="default (the paper presets classify in batch and are refused; default: "
-                        "the scene's own, else default)")
-    p.add_argument("--rotation-model", metavar="FILE", help="rotation model JSON (default: packaged)")
-    p.add_argument("--strict", action="store_true",
-                   help="end at the first bad row (what was complete is learned)")
-    p.add_argument("--poll", type=float, default=0.1, metavar="S",
-                   help="--follow: seconds between looks at a file that has not grown (default 0.1)")
-    p.add_argument("--idle-exit", type=float, default=None, metavar="S",
-                   help="--follow: end as at the end of a stream once the file has not grown for "
-                        "S seconds (default: follow until Ctrl-C)")
-    p.add_argument("--db", metavar="URL", default=None,
-                   help="SQLAlchemy URL of the Working Memory (default: $KNOWLEDGE_DB, "
-                        "else sqlite:///knowledge.db)")
-    p.add_argument("--json", action="store_true", help="machine output: one JSON object per line")
-    p.add_argument("-v", "--verbose", action="count", default=0, help="log more (repeatable)")
-    return p
-
-
 def action_line(record: ActionRecord) -> str:
     """One learned action as a text line, in the columns of ``replay``'s table."""
     cells = (record.object, f"{record.t_start:.2f}", f"{record.t_end:.2f}",

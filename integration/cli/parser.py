@@ -154,6 +154,26 @@ def build_parser() -> argparse.ArgumentParser:
 
     add_history_parsers(sub)
 
+    p = sub.add_parser("monitor", help="learn a live observation log as it arrives "
+                                       "(standard input or a file that grows)")
+    p.add_argument("source", nargs="?", metavar="SOURCE",
+                   help="'-': read the CSV log from standard input")
+    p.add_argument("--follow", metavar="FILE", help="follow FILE as it grows (tail -f)")
+    p.add_argument("--scene", metavar="FILE", required=True, help="scene file (YAML)")
+    p.add_argument("--preset", default=None,
+                   help="default (the paper presets classify in batch and are refused; default: "
+                        "the scene's own, else default)")
+    p.add_argument("--rotation-model", metavar="FILE", help="rotation model JSON (default: packaged)")
+    p.add_argument("--strict", action="store_true",
+                   help="end at the first bad row (what was complete is learned)")
+    p.add_argument("--poll", type=float, default=0.1, metavar="S",
+                   help="--follow: seconds between looks at a file that has not grown (default 0.1)")
+    p.add_argument("--idle-exit", type=float, default=None, metavar="S",
+                   help="--follow: end as at the end of a stream once the file has not grown for "
+                        "S seconds (default: follow until Ctrl-C)")
+    _add_db(p)
+    _add_common(p)
+
     p = sub.add_parser("atlas", help="the Atlas of a-priori object classes")
     asub = p.add_subparsers(dest="atlas_command", required=True, metavar="ACTION")
     q = asub.add_parser("check", help="validate Atlas class files (default: the installed Atlas)")
