@@ -250,7 +250,8 @@ def demo(args: argparse.Namespace) -> int:
     for p in pictures:
         print(f"wrote {p}")
     print(f"\nTry: knowledge show {scene.name} --db {url}   |   knowledge show {scene.name} "
-          f"--revision 10 --db {url}")
+          f"--revision 10 --db {url}\n     knowledge surprises {scene.name} --db {url}   |   "
+          f"knowledge revisions {scene.name} --since 50 --db {url}")
     return 0
 
 
