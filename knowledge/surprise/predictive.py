@@ -35,7 +35,8 @@ evidence gives wide predictions and no surprise.
 * **Peak acceleration.** A Normal-Inverse-Gamma model of
   ``ln(max_acceleration)``: its Student-t predictive has ``2 + n`` degrees of
   freedom and a scale that shrinks with evidence; the score is the surprisal
-  of the tail beyond the observed value (upper or lower).
+  of the upper tail beyond the observed value (a gentler action than expected
+  scores at most 1 bit: no hazard, no surprise).
 
 The thresholds were chosen on generated streams of seeds 100-104 and are
 reported on seeds 200-209 (``bench/bench_surprise.py``).
@@ -104,10 +105,10 @@ class SurpriseParams:
     enabled: bool = True
     unknown_area_bits: float = 3.0
     target_bits: float = 7.0
-    mode_bits: float = 6.0
+    mode_bits: float = 7.0
     path_bits: float = 7.0
     rotation_bits: float = 5.0
-    acceleration_bits: float = 6.0
+    acceleration_bits: float = 7.0
     new_place_weight: float = 1.0
     known_place_weight: float = 2.0
     edge_weight: float = 2.0
@@ -476,6 +477,8 @@ def judge_action(action: ActionRecord, container: ObjectContainer | None,
     t = acceleration_predictive(container, params, action.mode)
     acc = float(action.max_acceleration)
     tail, direction = t.tail(math.log(max(acc, MIN_ACCELERATION)))
+    if direction == "slower":  # gentler than expected is no hazard and no news: never a surprise
+        tail = max(tail, 0.5)
     expected: dict[str, Any] = {"median": round(math.exp(t.loc), 3)}
     if _bits(tail) >= params.acceleration_bits:  # the quantiles cost: only for a surprise
         expected = {"p05": round(math.exp(t.quantile(0.05)), 3), **expected,
