@@ -38,8 +38,8 @@ evidence gives wide predictions and no surprise.
   of the upper tail beyond the observed value (a gentler action than expected
   scores at most 1 bit: no hazard, no surprise).
 
-The thresholds were chosen on generated streams of seeds 100-104 and are
-reported on seeds 200-209 (``bench/bench_surprise.py``).
+The thresholds were chosen on generated streams of seeds 100-104 (and one look
+at 200-209) and are reported on seeds 300-309 (``bench/bench_surprise.py``).
 """
 
 from __future__ import annotations
