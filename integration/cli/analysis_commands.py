@@ -241,8 +241,8 @@ def demo(args: argparse.Namespace) -> int:
           f"{plural(info['areas'], 'Location Area')}, {plural(info['objects'], 'object')}, "
           f"revision {info['revision']}.")
     lines = [a.record.to_json_dict() for a in summary.learned]
-    print(f"The protocol changes how the objects are handled between its sequences (pushed, "
-          f"then tilted): {surprise_summary(lines)}.")
+    print(f"The protocol changes how the objects are handled between its sequences (the "
+          f"later ones tilt them): {surprise_summary(lines)}.")
     print_surprises(lines)
     print()
     print_knowledge(G, acceleration)
