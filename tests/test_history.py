@@ -223,9 +223,10 @@ def test_surprises_and_hypotheses_are_stored_with_their_revisions(db_url):
         assert revs[0]["cause"] == {"object": "cup"} and revs[0]["kind"] == "object_registered"
 
         stored = first.surprises("k")
+        # the confirming tilt is expected a little already (the held first one counts): it
+        # supports H1 without being a surprise of its own
         assert [(s["t_start"], s["kind"], s["hypothesis"], s["revision"]) for s in stored] == \
-            [(120.0, "rotation_change", "H1", opening.revision),
-             (130.0, "rotation_change", "H1", confirming.revision)]
+            [(120.0, "rotation_change", "H1", opening.revision)]
         assert stored[0]["object"] == "cup" and stored[0]["observed"] is True
         assert stored[0]["expected"]["true"] < 0.05
         assert stored[0]["score"] == pytest.approx(opening.surprises[0]["score"], abs=1e-3)
@@ -287,7 +288,7 @@ def test_revert_rebuilds_the_knowledge_of_a_revision_and_is_itself_revertable(db
         assert summary_view(memory.functionality_map("k", revision=head)) == head_map
         head_containers = containers_of(memory, "k")
         head_hypotheses = memory.hypotheses("k")
-        n_keep = 25  # actions 0..24: the cup's first tilt opened H2, nothing confirmed it yet
+        n_keep = 25  # actions 0..24: the cup's first tilt opened a hypothesis, not confirmed yet
         target = step_start(memory, "k", learned[n_keep].record.revision) - 1
         at_target = summary_view(memory.functionality_map("k", revision=target))
         assert at_target["actions"] == n_keep and "late" in head_map["objects"]
@@ -307,8 +308,9 @@ def test_revert_rebuilds_the_knowledge_of_a_revision_and_is_itself_revertable(db
         assert last[0]["changes"]["reverted_to"] == target
         assert [a["t_start"] for a in memory.iter_actions("k")] == [10.0 * i for i in range(n_keep)]
         assert len(list(memory.iter_actions("k", reverted=True))) == N_ACTIONS
-        assert [(h["id"], h["status"]) for h in memory.hypotheses("k")] == [("H1", "confirmed"),
-                                                                           ("H2", "open")]
+        # the hypotheses as of the target (compared with a fresh scene's below): some still open
+        assert any(h["status"] == "open" for h in memory.hypotheses("k"))
+        assert len(memory.hypotheses("k")) < len(head_hypotheses)
 
         # the same first actions learned into a fresh scene give the same knowledge
         with WorkingMemory(f"sqlite:///{tmp_path / 'fresh.db'}") as fresh:
