@@ -43,9 +43,10 @@ actions.
 **A confirmed hypothesis** switches the object's container: the old one is
 kept under its state's name (the state that explained it), the new state
 starts from the container kept for it earlier (a cup filled again returns to
-its filled knowledge, not to zero) or from that state's Atlas prior. A
-function or handling change makes a state named after the change
-(``"filled, target LA5"``, ``"empty, rotation tilted"``) with the same prior.
+its filled knowledge, not to zero) or from that state's Atlas prior (with the
+object's connections: places do not change with a state). A function or
+handling change goes on with the same container, renamed after the change
+(``"filled, target LA5"``, ``"empty, mode push"``).
 """
 
 from __future__ import annotations
@@ -323,36 +324,36 @@ class HypothesisTracker:
 
     # --------------------------------------------------------- confirmation
     def _confirm(self, h: Hypothesis, containers: dict[str, ObjectContainer]) -> bool:
-        """Switch the object's container for a confirmed hypothesis; returns True."""
+        """Switch the object's container for a confirmed hypothesis; returns True.
+
+        A state change keeps the old container (under the state that explained
+        it) and goes on with the new state's: kept from earlier, else a new one
+        from that state's Atlas prior that knows the object's connections
+        (places and ways of moving do not change with the state). A function or
+        handling change goes on with the same container under a new name.
+        """
         obj = h.object
         old = containers[obj]
-        kept = self.kept.setdefault(obj, {})
-        if h.kind == "state_change":
-            old_state, new_state = h.from_, h.to
-        else:
-            old_state = old.state
+        if h.kind != "state_change":
             word = "target" if h.property == "target" else h.property
-            new_state = f"{old.state.split(', ')[0]}, {word} {h.to}"
-        if old_state in kept:  # that state's knowledge is kept already: keep this one by its own name
-            old_state = old.state
+            old.state = f"{old.state.split(', ')[0]}, {word} {h.to}"
+            return True
+        kept = self.kept.setdefault(obj, {})
+        old_state = h.from_ if h.from_ not in kept else old.state  # never overwrite kept knowledge
         old.state = old_state
         kept[old_state] = old
-        new = kept.pop(new_state, None)
-        if new is None and h.kind != "state_change":
-            # places and ways of moving stay: the new regime starts from the old knowledge
-            new = ObjectContainer.from_dict(old.to_dict())
-            new.state = new_state
-        elif new is None:
+        new = kept.pop(h.to, None)
+        if new is None:
             new = ObjectContainer(obj, old.class_name, n_acceleration_classes=old.n_acceleration_classes,
                                   rotation_threshold=old.rotation_threshold,
                                   acceleration_quantile=old.acceleration_quantile)
             if old.prior is not None:
                 states = old.prior.states()
-                if new_state in states:
-                    others = tuple(s for name, s in states.items() if name != new_state)
-                    new.prior = replace(states[new_state], alternatives=others)
-            new.connections = {k: dict(v) for k, v in old.connections.items()}  # where it goes
-            new.state = new_state
+                if h.to in states:
+                    others = tuple(s for name, s in states.items() if name != h.to)
+                    new.prior = replace(states[h.to], alternatives=others)
+            new.connections = {k: dict(v) for k, v in old.connections.items()}
+            new.state = h.to
         containers[obj] = new
         return True
 
