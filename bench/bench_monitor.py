@@ -12,13 +12,14 @@ into a fresh SQLite Working Memory. Printed:
 1. per method, the latency of each action in stream seconds: the newest sample
    time read when it was known complete (later samples can no longer change
    it) and when its line was printed (learned: by then no other object can
-   still produce an action that starts earlier -- replay's learning order, so an
-   action waits for an earlier-starting one of another object still in
-   progress), minus its ``t_end`` (release); median, 90th percentile, maximum
-   and the share within 1 s, beside the method's release horizon
-   (:func:`~integration.monitor.release_horizon`, the least a monitor can wait
-   to know later samples cannot change the action; for motion the shorter wait
-   of an object seen still is given too);
+   still produce a not yet complete action that ends earlier -- the learning
+   order, by release), minus its ``t_end`` (release); median, 90th
+   percentile, maximum and the share within 1 s of each, beside the method's
+   release horizon (:func:`~integration.monitor.release_horizon`, the least a
+   monitor can wait to know later samples cannot change the action; for motion
+   the shorter wait of an object seen still is given too); and how many
+   actions waited for the learning order (printed more than a round after
+   they were complete) and the longest such wait;
 2. the processing cost: wall-clock seconds per stream second (real time is
    1.0), and as a ratio against a baseline measured in the same run on the same
    lines: only reading them (the monitor's own :class:`StreamReader`, which
@@ -84,8 +85,11 @@ def _baseline(lines: list[bytes], round_s: float) -> float:
 
 
 def _monitor(lines: list[bytes], scene, folder: Path, model) -> dict:
+    """Feed the lines one by one; per action learned while the stream went on: its latencies."""
     preset = get_preset("default")
     latencies: list[float] = []
+    complete: list[float] = []  # per action learned, paired with latencies
+    known: dict[tuple[str, float], float] = {}  # (object, t_end) -> stream time when complete
     db_s = [0.0]
     rounds: list[tuple[float, float]] = []
     with WorkingMemory(f"sqlite:///{folder / 'bench.db'}", atlas=default_atlas()) as memory:
@@ -100,12 +104,16 @@ def _monitor(lines: list[bytes], scene, folder: Path, model) -> dict:
 
         memory.learn = timed_learn
         mon = Monitor(scene, preset, model, memory, source="bench")
-        mon.on_learned = lambda a: latencies.append(mon.stream_time - a.record.t_end)
-        complete: list[float] = []
+        def printed(a):
+            r = a.record
+            latencies.append(mon.stream_time - r.t_end)
+            complete.append(known[(r.object, round(r.t_end, 6))] - r.t_end)
+
+        mon.on_learned = printed
         measure = mon._measure
 
         def timed_measure(segments):
-            complete.extend(mon.stream_time - s.t_end for s in segments)
+            known.update({(s.object, round(s.t_end, 6)): mon.stream_time for s in segments})
             measure(segments)
 
         mon._measure = timed_measure
@@ -120,11 +128,18 @@ def _monitor(lines: list[bytes], scene, folder: Path, model) -> dict:
         start = time.perf_counter()
         for line in lines:
             mon.feed(line)
-        n_live, n_complete = len(latencies), len(complete)
-        mon.finish()
+        n_live = len(latencies)
+        summary = mon.finish()
         wall = time.perf_counter() - start
-    return {"latencies": latencies[:n_live], "complete": complete[:n_complete], "at_end": len(latencies) - n_live, "wall": wall,
-            "db": db_s[0], "rounds": rounds}
+    return {"latencies": latencies[:n_live], "complete": complete[:n_live],
+            "at_end": len(latencies) - n_live, "wall": wall, "db": db_s[0], "rounds": rounds,
+            "out_of_order": summary.out_of_order, "diverged": summary.diverged}
+
+
+def _spread(values: np.ndarray) -> str:
+    """Median, 90th percentile, maximum and the share within 1 s, as table cells."""
+    return (f"{np.median(values):>7.2f} {np.percentile(values, 90):>6.2f} {values.max():>6.2f} "
+            f"{np.mean(values <= 1.0):>5.0%}")
 
 
 def main(argv=None) -> int:
@@ -138,10 +153,12 @@ def main(argv=None) -> int:
     round_s = MonitorParams().round_s
     print(f"continuous log, 3 objects, 50 Hz, {args.seconds:g} s, seed {args.seed}; "
           f"lines fed one by one; segmentation every {round_s:g} s of stream time\n")
-    print(f"{'':8} {'':>7} {'':>8} {'complete after [s]':>19}  {'printed after [s]':>26}")
-    print(f"{'method':8} {'actions':>7} {'horizon':>8} {'median':>7} {'max':>6} {'<=1 s':>5}  "
-          f"{'median':>7} {'p90':>6} {'max':>6} {'<=1 s':>5} {'x real time':>11} {'x parse':>8} "
-          f"{'parse x rt':>10} {'db share':>8} {'worst round':>18}")
+    print(f"{'':8} {'':>7} {'':>8} {'complete after [s]':>26}  {'printed after [s]':>26}  "
+          f"{'order wait':>12}")
+    print(f"{'method':8} {'actions':>7} {'horizon':>8} {'median':>7} {'p90':>6} {'max':>6} "
+          f"{'<=1 s':>5}  {'median':>7} {'p90':>6} {'max':>6} {'<=1 s':>5}  {'n':>3} {'max':>8} "
+          f"{'x real time':>11} {'x parse':>8} {'parse x rt':>10} {'db share':>8} "
+          f"{'worst round':>18}")
     for method in METHODS:
         with tempfile.TemporaryDirectory() as tmp:
             folder = Path(tmp)
@@ -154,18 +171,24 @@ def main(argv=None) -> int:
             horizon = f"{_early_motion_horizon(preset):.1f}-{release_horizon(method, preset):.1f}"
         worst = max(run["rounds"], key=lambda r: r[0])
         done = np.array(run["complete"])
-        print(f"{method:8} {len(lat):>7} {horizon:>8} {np.median(done):>7.2f} {done.max():>6.2f} "
-              f"{np.mean(done <= 1.0):>5.0%}  {np.median(lat):>7.2f} "
-              f"{np.percentile(lat, 90):>6.2f} {lat.max():>6.2f} {np.mean(lat <= 1.0):>5.0%} "
+        waited = lat - done
+        slow = waited > round_s + 1e-9
+        print(f"{method:8} {len(lat):>7} {horizon:>8} {_spread(done)}  {_spread(lat)}  "
+              f"{int(slow.sum()):>3} {waited.max():>6.2f} s "
               f"{run['wall'] / args.seconds:>11.3f} {run['wall'] / base:>8.1f} "
               f"{base / args.seconds:>10.4f} "
               f"{run['db'] / run['wall']:>8.0%} {worst[0] * 1e3:>7.1f} ms/{worst[1]:.2f} s")
         if run["at_end"]:
             print(f"         ({run['at_end']} more learned at the end of the stream)")
+        if run["out_of_order"] or run["diverged"]:
+            print(f"         (out of the learning order: {run['out_of_order']}; "
+                  f"extended after learned: {run['diverged']})")
     print("\nlatency: stream seconds from an action's release (t_end) to the newest sample read when "
           "it was known complete (later samples cannot change it) and when it was printed (learned: "
-          "also no other object can still produce an action that starts earlier, replay's learning "
-          "order); horizon: the least wait that rules out later changes.")
+          "also no other object can still produce a not yet complete action that ends earlier, the "
+          "learning order by release); horizon: the least wait that rules out later changes; order "
+          f"wait: actions printed more than a round ({round_s:g} s) after they were complete, and "
+          "the longest wait from complete to printed.")
     return 0
 
 

@@ -27,9 +27,10 @@ How it works
    (:func:`release_horizon`: the grasp flag's bridging gap, the smoothing and
    rest windows of the segmentation, the rest the measurement looks at after
    the release); it is then measured and classified.
-3. A complete action is learned once no other object can still produce an
-   action that starts earlier (:meth:`Monitor._earliest_start`), so the
-   learning order is replay's: by start time, then object.
+3. A complete action is learned once no other object can still produce a
+   not yet complete action that ends earlier (:meth:`Monitor._earliest_release`),
+   so the learning order is replay's: by release time, then object
+   (:func:`~knowledge.pipeline.learning.learning_order`).
 4. Each body's buffer is trimmed to its window.
 5. At the end of the stream what is left is segmented and learned as replay
    would from the whole log.
@@ -80,6 +81,7 @@ from knowledge.records.scene import Scene
 from knowledge.records.segment import Segment
 from knowledge.rotation.classifier import RotationClassifier
 from knowledge.segmentation import segment_recording
+from knowledge.segmentation.motion import _motion_bouts
 from knowledge.segmentation.runs import bridge_runs, true_runs
 from knowledge.segmentation.smoothing import Smoothed, speeds
 from knowledge.trajectories.recording import Recording, TrackedBody
@@ -174,14 +176,28 @@ def _early_motion_horizon(preset: Preset) -> float:
                _after_rest_s(preset))
 
 
-def _reach_back_s(method: str, preset: Preset) -> float:
-    """How far before the point where a body's samples are final an unseen action may start, seconds."""
+def _release_reach_s(method: str, preset: Preset) -> float:
+    """How far before the newest final sample the release of an action not seen yet may lie, seconds.
+
+    An action of an object that the current segmentation does not show with
+    its final release ends after ``available - _release_reach_s``
+    (``available``: :meth:`Monitor._available`):
+
+    * ``"grasped"``: a run of the flag whose last set sample lies at least
+      ``max_flag_gap_s`` before the newest sample cannot be bridged to a later
+      one, and its tests are final half a smoothing window after it (the
+      excursion): it is seen as it will be. A release is a set sample, so one
+      not seen yet is a sample of a run still open or a later one;
+    * ``"hands"``, ``"motion"``: the release horizon (:func:`release_horizon`):
+      an action released that long before the newest sample is seen as it
+      will be, the premise of every complete action. For motion
+      :meth:`Monitor._motion_release_bound` proves a later bound from the
+      object's own speed.
+    """
     p = preset.segmentation
-    if method == "motion":  # the rise and the rest level of a motion seen only in part
-        return 2.0 * p.smooth_window_s + p.rest_window_s + 1.0
-    if method == "hands":  # a hold starts up to max_idle_hold_s before the first motion
-        return p.smooth_window_s + p.max_idle_hold_s + p.hold_window_s + 1.0
-    return 0.0
+    if method == "grasped":
+        return max(p.max_flag_gap_s, 0.5 * p.smooth_window_s)
+    return release_horizon(method, preset)
 
 
 @dataclass(frozen=True)
@@ -636,6 +652,10 @@ class MonitorSummary:
     diverged : int
         Actions learned as complete that later samples extended (replay would
         learn one longer action; see :meth:`Monitor._new_segments`).
+    out_of_order : int
+        Actions learned after one that the learning order puts after them
+        (an action of another object turned out to end earlier than
+        :meth:`Monitor._earliest_release` allowed; warned about each time).
     finished : bool
         The stream ended and the recording was closed with its number of actions.
     revision : int
@@ -648,6 +668,7 @@ class MonitorSummary:
     rows: int = 0
     bad_rows: int = 0
     diverged: int = 0
+    out_of_order: int = 0
     finished: bool = False
     revision: int = 0
 
@@ -715,6 +736,7 @@ class Monitor:
         self._objects: dict[str, _ObjectState] = {}
         self._complete: list[_Complete] = []
         self._index = 0  # the next action's index in the recording
+        self._last_key: tuple = (-math.inf, "")  # learning order of the last action learned
         self._last_round = -math.inf
         self._hands_seen = False
         memory.create_scene(scene, preset.name)
@@ -767,11 +789,16 @@ class Monitor:
         return self._summarise()
 
     def interrupt(self) -> MonitorSummary:
-        """Ctrl-C: learn the actions that are complete (in learning order); the recording stays open."""
+        """Ctrl-C: learn the complete actions the learning order allows; the recording stays open.
+
+        A complete action still waiting for an action of another object that
+        may end earlier is not learned: what is stored stays the beginning of
+        what ``replay`` learns, so a monitor started again on the same file
+        resumes at the right action.
+        """
         if self.reader.error is None:
             self._add(self.reader.rows())
         self._round(final=False)
-        self._learn_ready(final=True)
         return self._summarise()
 
     def _summarise(self) -> MonitorSummary:
@@ -817,17 +844,17 @@ class Monitor:
             per_object.setdefault(s.object, []).append(s)
         method = method or "motion"
         done: list[Segment] = []
-        pending: dict[str, float] = {}
+        waiting: dict[str, list[Segment]] = {}
         for name, segs in per_object.items():
-            fresh, waiting = self._new_segments(name, segs, method, final)
+            fresh, still_open = self._new_segments(name, segs, method, final)
             done += fresh
-            if waiting is not None:
-                pending[name] = waiting
+            if still_open:
+                waiting[name] = still_open
         if done:
             self._measure(done)
-        self._learn_ready(final=final, pending=pending, method=method)
+        self._learn_ready(final=final, waiting=waiting, method=method)
         if not final:
-            self._trim(method, pending)
+            self._trim(method, {name: segs[0].t_start for name, segs in waiting.items()})
 
     def _available(self, name: str, method: str) -> float:
         """Up to what time the samples of an object (and the hands) are final, seconds.
@@ -868,8 +895,8 @@ class Monitor:
         return bool((speeds(sm.velocity)[final] <= p.rest_speed_mps).any())
 
     def _new_segments(self, name: str, segs: list[Segment], method: str,
-                      final: bool) -> tuple[list[Segment], float | None]:
-        """The object's segments that became complete now, and the start of the first still open.
+                      final: bool) -> tuple[list[Segment], list[Segment]]:
+        """The object's segments that became complete now, and those after them not complete yet.
 
         Segments ending at or before the object's last complete action were
         learned already. One that starts before that action ends and ends
@@ -880,7 +907,7 @@ class Monitor:
         state = self._objects.setdefault(name, _ObjectState())
         available = math.inf if final else self._available(name, method)
         fresh: list[Segment] = []
-        for s in segs:
+        for i, s in enumerate(segs):
             if s.t_end <= state.done_end:
                 continue
             if s.t_start <= state.done_end:
@@ -893,10 +920,10 @@ class Monitor:
                         "one longer action", self.source, name, state.done_end, s.t_end)
                 continue
             if not self._is_final(s, method, available):
-                return fresh, s.t_start
+                return fresh, segs[i:]
             fresh.append(s)
             state.done_start, state.done_end = s.t_start, s.t_end
-        return fresh, None
+        return fresh, []
 
     def _measure(self, segments: list[Segment]) -> None:
         """Measure and classify complete segments as replay does; queue them for learning."""
@@ -906,43 +933,149 @@ class Monitor:
             self._complete.append(_Complete(learning_order(r, 0, 0)[:2], r, f.segment.trajectory))
         self._complete.sort(key=lambda c: c.key)
 
-    def _earliest_start(self, name: str, method: str, pending: dict[str, float]) -> float:
-        """The earliest time an action of ``name`` not complete yet may start, seconds.
+    def _earliest_release(self, name: str, method: str, waiting: list[Segment], *,
+                          refine: bool = False) -> float:
+        """A lower bound of the release of every action of ``name`` not complete yet, seconds.
 
-        The start of its open segment, else of a grasp flag still set (or set
-        within the bridging gap), else how far back an action not seen yet may
-        reach from where the object's samples are final
-        (:func:`_reach_back_s`); never before the end of its last complete action.
+        Every such action ends at or after the bound. The monitor learns a
+        complete action of another object only if it comes before the bound
+        in the learning order (:func:`learning_order`: an earlier release, or
+        the same with a name sorted first), so no action still to come can
+        precede it. The bound is the lesser of
+
+        * the release of the first segment seen that is not complete
+          (``waiting[0]``), and
+        * ``available - _release_reach_s`` (``available``: :meth:`_available`,
+          up to where the object's samples and the hands' are final;
+          :func:`_release_reach_s`),
+
+        and never before the release of the object's last complete action:
+
+        * ``"grasped"``: a run of the flag ends at its last set sample; later
+          samples only bridge it to the next run (a later release) or drop it
+          (the object's next action ends later still). A run that ended
+          ``_release_reach_s`` before ``available`` is final, and every other
+          action ends at a set sample after that;
+        * ``"hands"``, ``"motion"``: an action released ``release_horizon``
+          before ``available`` is seen as it will be -- the premise on which
+          every complete action is learned -- so an action not complete is a
+          segment seen now, released at or after ``waiting[0]``, or is
+          released after ``available - release_horizon``. ``refine``
+          (motion): also :meth:`_motion_release_bound`, a later bound from the
+          object's own speeds.
+
+        An object whose samples are all final (:meth:`_available` ``inf``)
+        has nothing open: its next action ends after the newest sample of the
+        stream (rows come in time order).
         """
-        if name in pending:
-            return pending[name]
         state = self._objects.get(name, _ObjectState())
         available = self._available(name, method)
         if available == math.inf:
             return max(self.reader.newest_t, state.done_end)
-        earliest = available - _reach_back_s(method, self.preset)
-        body = self._buffers[name].body()
-        if method == "grasped" and body.grasped is not None and body.grasped.any():
-            starts, stops = true_runs(body.grasped)
-            starts, stops = bridge_runs(starts, stops, body.trajectory.t,
-                                        self.preset.segmentation.max_flag_gap_s)
-            t = body.trajectory.t
-            if t[stops[-1] - 1] >= available - self.preset.segmentation.max_flag_gap_s:
-                earliest = min(earliest, float(t[starts[-1]]))
-        return max(earliest, state.done_end)
+        seen = waiting[0].t_end if waiting else math.inf
+        horizon = available - _release_reach_s(method, self.preset)
+        bound = min(seen, horizon)
+        if refine and method == "motion":
+            bound = max(bound, self._motion_release_bound(name, available, waiting, horizon))
+        return max(bound, state.done_end)
 
-    def _learn_ready(self, *, final: bool, pending: dict[str, float] | None = None,
+    def _motion_release_bound(self, name: str, available: float, waiting: list[Segment],
+                              horizon: float) -> float:
+        """A lower bound of the release of every motion action of ``name`` not complete yet, seconds.
+
+        From the motion bouts of the segmentation (``_motion_bouts``: runs of
+        smoothed speed above ``speed_off_mps`` that reach ``speed_on_mps``):
+        an action holds at least one bout and is released at or after the last
+        sample of its last bout (the extension to rest and the merge across
+        short rests only move a release later). The speeds of the first
+        ``k`` samples are final (those at least a smoothing window before the
+        newest sample; none of a last piece shorter than two windows, whose
+        speeds are all one value), so a bout that ends (its first sample at or
+        below ``speed_off_mps``, or a piece boundary) among them is seen as it
+        will be, and every other bout of the final segmentation ends at or
+        after sample ``k - 1``. So an action is released
+
+        * at or after ``t[k - 1]`` when its last bout is not closed yet;
+        * else at or after the last sample of that bout, a closed bout seen
+          now after the object's last complete action; and, as
+          :meth:`_earliest_release` argues, after ``horizon`` unless it is the
+          segment seen now around the bout, released at its ``t_end``.
+
+        A closed bout is no action's last one when the next bout is one
+        whatever comes (it starts among the final samples and a final speed
+        of it exceeds ``speed_on_mps``) and starts, in the same piece, less
+        than ``min_rest_s`` after its last sample: the extended bouts are then
+        less than ``min_rest_s`` apart and merged.
+
+        Returns the least over the closed bouts and ``t[k - 1]``; ``-inf``
+        with fewer than two samples.
+        """
+        p = self.preset.segmentation
+        body = self._buffers[name].body()
+        t = body.trajectory.t
+        n = len(t)
+        if n < 2:
+            return -math.inf
+        w = p.smooth_window_s
+        sm = Smoothed(t, body.trajectory.position, w, p.max_dropout_s)
+        tv, breaks = sm.virtual_t, sm.breaks
+        last_piece = int(breaks[-1]) if breaks.size else 0
+        if tv.searchsorted(tv[last_piece] + w, side="left") > \
+                tv.searchsorted(tv[n - 1] - w, side="right") - 1:
+            k = last_piece  # a short last piece: one velocity for all of it, not final
+        else:
+            k = int(t.searchsorted(available - w, side="right"))
+        if k < 1:
+            return -math.inf
+        bound = float(t[k - 1])
+        done_end = self._objects.get(name, _ObjectState()).done_end
+        speed = speeds(sm.velocity)
+        starts, stops = _motion_bouts(speed, breaks, p)
+        piece = breaks.searchsorted(starts, side="right")
+        break_set = set(breaks.tolist())
+        for i, (b0, b1) in enumerate(zip(starts.tolist(), stops.tolist(), strict=True)):
+            last = float(t[b1 - 1])
+            if last <= done_end:
+                continue  # a bout of a complete action
+            if not (b1 < k or (b1 == k and b1 in break_set)):
+                break  # not closed: released after t[k - 1]; so are the later bouts
+            if i + 1 < len(starts) and piece[i + 1] == piece[i] and starts[i + 1] < k \
+                    and t[starts[i + 1]] - last < p.min_rest_s - 1e-6 \
+                    and speed[starts[i + 1]:min(stops[i + 1], k)].max() > p.speed_on_mps:
+                # the next bout is one whatever comes (a final speed above speed_on_mps) and
+                # starts within min_rest_s of this one: they are merged, this is no last bout
+                continue
+            first = float(t[b0])
+            seg = next((g for g in waiting if g.t_start <= first and last <= g.t_end), None)
+            bound = min(bound, max(last, min(seg.t_end, horizon) if seg is not None else horizon))
+        return bound
+
+    def _learn_ready(self, *, final: bool, waiting: dict[str, list[Segment]] | None = None,
                      method: str | None = None) -> None:
-        """Learn the complete actions that no other object's action can precede any more."""
-        bounds: list[tuple[float, str]] = []
+        """Learn the complete actions that no other object's action can precede any more.
+
+        ``final``: all of them (the end of the stream). Else the bound of an
+        object (:meth:`_earliest_release`) is refined only when it holds an
+        action back.
+        """
+        waiting = waiting or {}
+        bounds: dict[str, tuple[float, bool]] = {}  # name -> (bound, refined)
         if not final:
             for name in self._buffers:
                 if self.scene.is_object(name):
-                    bounds.append((self._earliest_start(name, method, pending or {}), name))
+                    bounds[name] = (self._earliest_release(name, method, waiting.get(name, [])),
+                                    False)
         while self._complete:
             c = self._complete[0]
-            if any(c.key >= b for b in bounds if b[1] != c.key[1]):
-                return
+            for name, (bound, refined) in bounds.items():
+                if name == c.key[1] or c.key < (bound, name):
+                    continue
+                if not refined:
+                    bound = self._earliest_release(name, method, waiting.get(name, []),
+                                                   refine=True)
+                    bounds[name] = (bound, True)
+                if c.key >= (bound, name):
+                    return
             self._learn(c)
             self._complete.pop(0)
 
@@ -963,6 +1096,13 @@ class Monitor:
         """Learn one action in its own transaction."""
         from working_memory.store import ObservedAction
 
+        if c.key < self._last_key:  # a bound of _earliest_release did not hold
+            self.summary.out_of_order += 1
+            logger.warning(
+                "%s: the action of %r released at t=%.3f s is learned after the one of %r released "
+                "at t=%.3f s; replaying the whole log would learn them the other way round",
+                self.source, c.key[1], c.key[0], self._last_key[1], self._last_key[0])
+        self._last_key = max(self._last_key, c.key)
         item = ObservedAction(self._recording_id(), self._index, c.record, c.trajectory)
         for learned in self.memory.learn(self.scene.name, [item]):
             if learned.skipped:

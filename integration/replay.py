@@ -9,7 +9,7 @@ Steps:
    before anything is written, so a bad recording fails the replay with a clear
    error and the store untouched.
 3. Each recording is registered with its number of actions; its actions get
-   indices in time order.
+   indices in the learning order (by release time, then object).
 4. The actions of all recordings are fed in the one learning order
    (:func:`knowledge.pipeline.learning.learning_order`), ``batch_size`` per
    transaction (1 by default: one action, one transaction). An action the
@@ -84,7 +84,7 @@ def content_digest(path: str | Path) -> str:
 
 @dataclass
 class PlannedRecording:
-    """A recording to replay: its identity and its classified actions in time order."""
+    """A recording to replay: its identity and its classified actions in learning order."""
 
     source: str
     digest: str
@@ -134,7 +134,9 @@ def measure_recordings(paths: Sequence[str], scene: Scene, preset: Preset,
     planned : list of PlannedRecording
         Without actions yet (``recording_id`` unset).
     features : list of list of ActionFeatures
-        Per planned recording, its actions in time order.
+        Per planned recording, its actions in learning order (by release
+        time ``t_end``, then object; see
+        :func:`~knowledge.pipeline.learning.learning_order`).
     complete : list of str
         Paths skipped because their content is completely in memory already.
 
@@ -166,7 +168,9 @@ def measure_recordings(paths: Sequence[str], scene: Scene, preset: Preset,
                                         max(times) if times else None))
         segments = segment_recording(rec, scene, preset.segmentation)
         feats = extract_features_batch(segments, preset, scene)
-        feats.sort(key=lambda f: (f.segment.t_start, f.object))
+        # indices in the learning order: by release, then object (the store takes a
+        # recording's actions in index order)
+        feats.sort(key=lambda f: (f.segment.t_end, f.object))
         features.append(feats)
     return planned, features, complete
 
@@ -182,7 +186,7 @@ def plan_recordings(paths: Sequence[str], scene: Scene, preset: Preset,
     Returns
     -------
     planned : list of PlannedRecording
-        With ``actions`` in time order (``recording_id`` still unset).
+        With ``actions`` in learning order (``recording_id`` still unset).
     complete : list of str
         Paths skipped because their content is completely in memory already.
 
@@ -243,7 +247,7 @@ def replay(paths: Sequence[str], scene: Scene, preset: Preset, rotation_model: R
            memory: WorkingMemory, *, strict: bool = False, batch_size: int = 1,
            on_learned: Callable[[LearnedAction], None] | None = None,
            on_progress: Callable[[int, int], None] | None = None) -> ReplaySummary:
-    """Feed the actions of recordings into a scene's memory in time order.
+    """Feed the actions of recordings into a scene's memory in the one learning order.
 
     Parameters
     ----------

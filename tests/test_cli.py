@@ -172,7 +172,8 @@ def test_analyze_json_finds_the_true_actions(capsys, data, grasped):
         for s in a["surprises"]:  # ...but it learns in process, and is surprised alike
             assert s["kind"] in SURPRISE_KINDS
             assert s["score"] >= get_preset("default").surprise.threshold(s["kind"]) - 1e-3
-    assert [a["t_start"] for a in actions] == sorted(a["t_start"] for a in actions)
+    order = [(a["t_end"], a["object"]) for a in actions]  # the learning order: by release
+    assert order == sorted(order)
     match(actions, data["truth"], by_motion=not grasped)
     # the generator's log holds pushes and lifts; both must show up
     assert {a["mode"] for a in actions} == {gt.mode for gt in data["truth"]}

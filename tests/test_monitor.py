@@ -4,8 +4,11 @@ Generated multi-object logs (grasp flag, tracked hands, motion only) go
 through the monitor from a stream -- an in-memory text stream, a pipe into a
 subprocess, a file appended to while it is followed -- into one SQLite memory,
 and through ``replay`` into another; the action lines, Object Containers and
-Functionality Maps are compared. Also: a stream cut mid-action, bad lines, a
-refused batch preset, Ctrl-C and a killed monitor.
+Functionality Maps are compared. Scripted logs put a short action of one
+object inside a long action of another and let actions of different objects
+overlap: both learn by release, and the monitor learns the short one while
+the long one goes on. Also: a stream cut mid-action, bad lines, a refused
+batch preset, Ctrl-C and a killed monitor.
 """
 
 from __future__ import annotations
@@ -31,13 +34,24 @@ from integration.cli import monitor_command
 from integration.cli.errors import run_command
 from integration.cli.parser import build_parser
 from integration.demonstrations import continuous_log, continuous_log_scene
-from integration.monitor import Monitor, StreamReader, follow_chunks, read_chunks, run_monitor
+from integration.demonstrations.continuous import CONTINUOUS_PLACES
+from integration.monitor import (
+    Monitor,
+    MonitorParams,
+    StreamReader,
+    follow_chunks,
+    read_chunks,
+    release_horizon,
+    run_monitor,
+)
 from integration.readers.csv_log import read_csv_log, write_csv_log
 from integration.replay import replay
 from integration.scene_file import scene_to_dict
 from knowledge.errors import RecordingError
 from knowledge.pipeline.presets import get_preset
 from knowledge.rotation.classifier import RotationClassifier
+from knowledge.trajectories.recording import Recording, TrackedBody
+from knowledge.trajectories.trajectory import Trajectory
 from working_memory.store import WorkingMemory
 
 REPO = Path(__file__).resolve().parents[1]
@@ -56,6 +70,78 @@ def _log(tmp: Path, how: str, seed: int = 4, duration_s: float = 90.0):
     path = tmp / f"log-{how}-{seed}.csv"
     write_csv_log(path, rec)
     return path, continuous_log_scene(3, with_hands=how == "hands"), truth
+
+
+#: A scripted log's actions: (object, hand, grasp, release, from place, to place), s. Each
+#: object once holds a long action (8 s) with a short one (1.6 s) of another object inside it
+#: and a third overlapping its end; the last two are released at the same time.
+SCRIPT = (
+    ("cup-1", "HandLeft", 2.0, 10.0, "table-left", "table-center"),
+    ("milk-2", "HandRight", 4.0, 5.6, "table-front", "table-right"),
+    ("spoon-3", "HandRight", 8.0, 12.0, "shelf", "table-front"),
+    ("milk-2", "HandLeft", 15.0, 23.0, "table-right", "table-left"),
+    ("spoon-3", "HandRight", 17.0, 18.6, "table-front", "shelf"),
+    ("cup-1", "HandRight", 21.0, 25.0, "table-center", "table-right"),
+    ("spoon-3", "HandLeft", 28.0, 36.0, "shelf", "table-center"),
+    ("cup-1", "HandRight", 30.0, 31.6, "table-right", "table-front"),
+    ("milk-2", "HandRight", 34.0, 38.0, "table-left", "table-right"),
+    ("milk-2", "HandRight", 41.0, 44.0, "table-right", "table-front"),
+    ("cup-1", "HandLeft", 41.5, 44.0, "table-front", "shelf"),
+)
+
+
+def _min_jerk(u: np.ndarray) -> np.ndarray:
+    u = np.clip(u, 0.0, 1.0)
+    return u ** 3 * (10.0 - 15.0 * u + 6.0 * u * u)
+
+
+def _scripted_log(path: Path, how: str, rate_hz: float = 50.0, duration_s: float = 48.0):
+    """The actions of :data:`SCRIPT` as a log segmented by ``how``, and its scene.
+
+    Each object is carried (a min-jerk transport lifted 12 cm, from 0.3 s
+    after the grasp to 0.3 s before the release) by a hand that reaches for it
+    in 0.8 s, holds it at a fixed offset and withdraws in 0.8 s; 0.5 mm
+    tracker noise, frame times with 1 ms jitter (a tracker's clock: window
+    edges do not fall exactly on sample times, see docs/monitor.md).
+    ``grasped``: the flag is set from grasp to release; ``hands``: the hands
+    are tracked; ``motion``: neither.
+    """
+    rng = np.random.default_rng(11)
+    t = np.arange(round(duration_s * rate_hz)) / rate_hz
+    n = len(t)
+    jitter = np.clip(rng.normal(0.0, 1e-3, n), -3e-3, 3e-3)
+    slot = {"cup-1": (0.02, 0.0, 0.05), "milk-2": (0.0, 0.03, 0.05), "spoon-3": (-0.02, -0.02, 0.05)}
+    pos = {name: np.tile(CONTINUOUS_PLACES[next(a[4] for a in SCRIPT if a[0] == name)] + slot[name],
+                         (n, 1)) for name in slot}
+    held = {name: np.zeros(n, dtype=bool) for name in slot}
+    rest = {"HandLeft": np.array([-0.3, -0.6, 0.9]), "HandRight": np.array([0.3, -0.6, 0.9])}
+    hands = {h: np.tile(p, (n, 1)) for h, p in rest.items()}
+    grip = np.array([0.0, -0.12, 0.06])
+    for name, hand, grasp, release, a, b in SCRIPT:
+        p0, p1 = CONTINUOUS_PLACES[a] + slot[name], CONTINUOUS_PLACES[b] + slot[name]
+        u = _min_jerk((t - grasp - 0.3) / (release - grasp - 0.6))
+        moving = t >= grasp + 0.3
+        pos[name][moving] = (p0 + u[:, None] * (p1 - p0))[moving]
+        pos[name][moving, 2] += 0.12 * np.sin(np.pi * u[moving])
+        during = (t >= grasp) & (t <= release)
+        held[name] |= during
+        reach = (t >= grasp - 0.8) & (t < grasp)
+        hands[hand][reach] = rest[hand] + _min_jerk((t[reach] - grasp + 0.8) / 0.8)[:, None] \
+            * (p0 + grip - rest[hand])
+        hands[hand][during] = pos[name][during] + grip
+        back = (t > release) & (t <= release + 0.8)
+        hands[hand][back] = p1 + grip + _min_jerk((t[back] - release) / 0.8)[:, None] \
+            * (rest[hand] - p1 - grip)
+    q = np.tile([0.0, 0.0, 0.0, 1.0], (n, 1))
+    t = t + jitter
+    bodies = {name: TrackedBody(name, Trajectory(t, p + rng.normal(0.0, 5e-4, (n, 3)), q, name=name),
+                                held[name] if how == "grasped" else None)
+              for name, p in pos.items()}
+    if how == "hands":
+        bodies.update({h: TrackedBody(h, Trajectory(t, p + rng.normal(0.0, 5e-4, (n, 3)), q, name=h))
+                       for h, p in hands.items()})
+    write_csv_log(path, Recording(str(path), bodies))
+    return path, continuous_log_scene(3, with_hands=how == "hands")
 
 
 def _replayed(path: Path, scene, model, url: str):
@@ -128,6 +214,35 @@ def test_monitor_learns_what_replay_learns(tmp_path, model, how):
     assert status.complete and status.n_actions == status.actions_done == len(expected)
     # learned while the stream went on, not all at its end
     assert sum(t < stream_times[-1] for t in stream_times) >= len(got) // 2
+
+
+@pytest.mark.parametrize("how", ["grasped", "hands", "motion"])
+def test_overlapping_and_nested_actions_are_learned_by_release(tmp_path, model, how):
+    path, scene = _scripted_log(tmp_path / f"nested-{how}.csv", how)
+    expected, G_replay = _replayed(path, scene, model, f"sqlite:///{tmp_path / 'r.db'}")
+    assert len(expected) == len(SCRIPT)  # every scripted action found, none merged
+    # replay learns by release (then object): the short action inside a long one first
+    order = [(d["t_end"], d["object"]) for d in expected]
+    assert order == sorted(order)
+    if how == "grasped":  # the flag's times: the two last releases tie, the name decides
+        assert [d["object"] for d in expected[-2:]] == ["cup-1", "milk-2"]
+        assert expected[-1]["t_end"] == expected[-2]["t_end"]
+    lines = iter(path.read_bytes().splitlines(keepends=True))  # as a live bridge writes them
+    got, G_monitor, summary, status, stream_times = _monitored(
+        lines, scene, model, f"sqlite:///{tmp_path / 'm.db'}", source=str(path))
+    assert got == expected
+    _same_knowledge(G_replay, G_monitor)
+    assert summary.diverged == summary.out_of_order == 0
+    assert status.complete and status.actions_done == len(expected)
+    # a short action inside a long one of another object is learned while the long one goes
+    # on: within the wait for its own release, not after the long one ends
+    wait = release_horizon(how, PRESET) + 2 * MonitorParams().round_s
+    nested = [(i, b) for i, a in enumerate(got) for b in got
+              if b["object"] != a["object"] and b["t_start"] < a["t_start"]
+              and a["t_end"] + wait < b["t_end"]]
+    assert len(nested) >= 3
+    for i, long in nested:
+        assert stream_times[i] <= got[i]["t_end"] + wait < long["t_end"], (got[i], long)
 
 
 def test_chunks_cut_anywhere_and_crlf_give_the_same_actions(tmp_path, model):

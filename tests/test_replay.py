@@ -140,7 +140,8 @@ def test_replay_builds_memory_and_replaying_again_adds_nothing(db_url, tracking_
     finally:
         memory.close()
     assert [(s["object"], s["kind"], s["hypothesis"]) for s in stored] == printed
-    assert [line["t_start"] for line in lines] == sorted(line["t_start"] for line in lines)
+    order = [(line["t_end"], line["object"]) for line in lines]  # the learning order
+    assert order == sorted(order)
     for line in lines:
         assert line["start_area"] is not None and line["end_area"] is not None
         assert line["acceleration_class"] in (1, 2, 3)
@@ -323,6 +324,7 @@ def test_interrupted_replay_resumes(tracking_logs, reference, tmp_path, capsys):
     """Half of the actions learned (by the Python API), then the CLI finishes the job."""
     from integration.replay import plan_recordings
     from integration.scene_file import load_scene as _load_scene
+    from knowledge.pipeline.learning import learning_order
     from knowledge.pipeline.presets import get_preset
     from knowledge.rotation.classifier import RotationClassifier
 
@@ -337,7 +339,7 @@ def test_interrupted_replay_resumes(tracking_logs, reference, tmp_path, capsys):
         st = memory.add_recording(scene.name, pr.digest, source=pr.source, format="csv",
                                   n_actions=len(pr.actions))
         todo += [ObservedAction(st.id, a.index, a.record, a.trajectory) for a in pr.actions]
-    todo.sort(key=lambda a: (a.record.t_start, a.record.object, a.recording_id, a.index))
+    todo.sort(key=lambda a: learning_order(a.record, a.recording_id, a.index))
     k = len(todo) // 2
     memory.learn(scene.name, todo[:k])
     memory.close()

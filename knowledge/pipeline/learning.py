@@ -10,9 +10,10 @@ goes through the same three steps:
    ``paper-*`` preset the rotation features are normalised per object over the
    actions classified together (the paper's method, Section II-C-1b);
    ``default`` decides each action on its own.
-2. **Order** them: :func:`learning_order`, by start time, then object, then the
-   order in which the recordings were given, then the action's index in its
-   recording.
+2. **Order** them: :func:`learning_order`, by release time (``t_end``), then
+   object, then the order in which the recordings were given, then the
+   action's index in its recording: an action is learned once it is complete,
+   as a robot watching live can learn it (the monitor learns in this order too).
 3. **Learn** them one by one with :meth:`SceneKnowledge.learn
    <knowledge.maps.scene_knowledge.SceneKnowledge.learn>`: Location Areas
    (online clustering: created, moved, fused, split), the acceleration class,
@@ -63,7 +64,15 @@ PriorLookup = Callable[[str | None, str | None], HandlingPrior | None]
 
 
 def learning_order(record: ActionRecord, recording: int, index: int) -> tuple[Any, ...]:
-    """Sort key of an action in the one learning order.
+    """Sort key of an action in the one learning order: by release, then object.
+
+    An action is learned when it is complete -- at its release (``t_end``) --
+    which is what a robot watching the scene live can do: the live monitor
+    (:mod:`integration.monitor`) learns an action once no other object can
+    still produce a not yet complete action that ends earlier, and ``replay``,
+    ``analyze`` and ``evaluate`` learn the same recordings in the same order.
+    One object's actions do not overlap, so per object this is also the order
+    of their grasps.
 
     Parameters
     ----------
@@ -72,14 +81,15 @@ def learning_order(record: ActionRecord, recording: int, index: int) -> tuple[An
         Position (or store id, assigned in the same order) of the action's
         recording among the recordings read together.
     index : int
-        The action's index in its recording (time order).
+        The action's index in its recording (assigned in this order: by
+        ``t_end``, then object).
 
     Returns
     -------
     tuple
-        ``(t_start, object, recording, index)``.
+        ``(t_end, object, recording, index)``.
     """
-    return (record.t_start, record.object, recording, index)
+    return (record.t_end, record.object, recording, index)
 
 
 def register_object(knowledge: SceneKnowledge, name: str, class_name: str | None,
