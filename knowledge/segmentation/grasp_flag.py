@@ -46,7 +46,8 @@ def segment_by_grasp_flag(body: TrackedBody,
         return []
     starts, stops = bridge_runs(starts, stops, traj.t, p.max_flag_gap_s)
     t_rel_s, excursions_m = run_excursions(traj.t, traj.position, starts, stops,
-                                           p.smooth_window_s, p.max_dropout_s)
+                                           p.smooth_window_s, p.max_dropout_s,
+                                           at_least=p.min_excursion_m)
     return [Segment(body.name, traj, s, e, "grasped")
             for s, e, x in zip(starts.tolist(), stops.tolist(), excursions_m.tolist(), strict=True)
             if passes_action_tests(body.name, t_rel_s, s, e, x, p)]

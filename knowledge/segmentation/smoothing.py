@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["Smoothed", "run_excursions", "speeds", "window_bounds"]
+__all__ = ["Smoothed", "run_excursions", "sample_windows", "speeds", "window_bounds"]
 
 
 def window_bounds(tv: np.ndarray, centres: np.ndarray, half_s: float) -> tuple[np.ndarray, np.ndarray]:
@@ -43,6 +43,72 @@ def window_bounds(tv: np.ndarray, centres: np.ndarray, half_s: float) -> tuple[n
     return lo, hi
 
 
+def sample_windows(tv: np.ndarray, rows: np.ndarray | None,
+                   half_s: float) -> tuple[np.ndarray, np.ndarray]:
+    """The samples within ``half_s`` of samples ``rows``: ``lo`` (first) .. ``hi`` (one past the last).
+
+    Parameters
+    ----------
+    tv : ndarray, shape (T,)
+        Strictly increasing times, seconds.
+    rows : ndarray of int, shape (N,), or None
+        Sample indices (``None``: every sample).
+    half_s : float
+        Seconds, >= 0.
+
+    Returns
+    -------
+    lo, hi : ndarray of int, shape (N,)
+        Exactly ``tv.searchsorted(tv[rows] - half_s, "left")`` and
+        ``tv.searchsorted(tv[rows] + half_s, "right")``: each bound is guessed
+        ``half_s / step`` samples from its row (``step`` a typical time step),
+        moved by a sample where the two comparisons that define it fail, and
+        searched where they still fail (dropouts, uneven clocks). On a regular
+        clock that is a few passes over the rows instead of a binary search each.
+    """
+    n = tv.shape[0]
+    key = tv if rows is None else tv[rows]
+    if n < 16:
+        return tv.searchsorted(key - half_s, side="left"), tv.searchsorted(key + half_s, side="right")
+    r = np.arange(n) if rows is None else rows
+    probe = np.linspace(0, n - 2, 16).astype(np.intp)
+    step = float(np.median(tv[probe + 1] - tv[probe]))
+    m = int(half_s / step) if step > 0 else 0
+    # tv between -inf and +inf: index i of the answer compares tv[i - 1] and tv[i]
+    padded = np.empty(n + 2)
+    padded[0], padded[-1] = -np.inf, np.inf
+    padded[1:-1] = tv
+    lo = r - m
+    np.maximum(lo, 0, out=lo)
+    hi = r + (m + 1)
+    np.minimum(hi, n, out=hi)
+    return _settle(padded, key - half_s, lo, np.less), _settle(padded, key + half_s, hi, np.less_equal)
+
+
+def _settle(padded: np.ndarray, v: np.ndarray, i: np.ndarray, before: np.ufunc) -> np.ndarray:
+    """``tv.searchsorted(v, side)`` (shape (N,)) from guesses ``i`` (int in ``0 .. T``, shape (N,)), in place.
+
+    ``padded`` is ``tv`` (T,) between -inf and +inf; ``before`` is ``np.less``
+    for ``side="left"``, ``np.less_equal`` for ``"right"``. The answer is the
+    one index ``i`` with ``before(padded[i], v)`` and not ``before(padded[i + 1], v)``.
+    """
+    low = before(padded[i + 1], v)  # the answer is after i
+    high = before(padded[i], v)
+    np.logical_not(high, out=high)  # ... or before it
+    miss = np.flatnonzero(low | high)
+    if not miss.size:
+        return i
+    j = i[miss]
+    j += low[miss]
+    j -= high[miss]
+    vm = v[miss]
+    bad = ~before(padded[j], vm) | before(padded[j + 1], vm)
+    if bad.any():
+        j[bad] = padded[1:-1].searchsorted(vm[bad], side="left" if before is np.less else "right")
+    i[miss] = j
+    return i
+
+
 def _virtual_clock(t: np.ndarray, window_s: float,
                    max_dropout_s: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Clocks of the moving-average windows of :class:`Smoothed`.
@@ -70,7 +136,8 @@ def _virtual_clock(t: np.ndarray, window_s: float,
 
 
 def run_excursions(t: np.ndarray, x: np.ndarray, starts: np.ndarray, stops: np.ndarray,
-                   window_s: float, max_dropout_s: float) -> tuple[np.ndarray, np.ndarray]:
+                   window_s: float, max_dropout_s: float,
+                   at_least: float | None = None) -> tuple[np.ndarray, np.ndarray]:
     """Largest distance from its first sample of the smoothed positions over each run.
 
     The positions are those of :class:`Smoothed`, computed only for the runs'
@@ -86,31 +153,68 @@ def run_excursions(t: np.ndarray, x: np.ndarray, starts: np.ndarray, stops: np.n
         Runs ``[start, stop)``, in order, not overlapping.
     window_s, max_dropout_s : float
         As for :class:`Smoothed`, seconds.
+    at_least : float, optional
+        Only whether each excursion reaches this matters (same unit as ``x``):
+        runs whose smoothed positions at every :data:`_EXCURSION_STRIDE`-th
+        sample already reach it report that maximum (at least ``at_least``, at
+        most the excursion); the others are measured at every sample.
 
     Returns
     -------
     tr : ndarray, shape (T,)
         Sample times minus the first, seconds.
     excursions : ndarray, shape (R,)
-        ``max |p(t) - p(start)|`` per run, same unit as ``x``.
+        ``max |p(t) - p(start)|`` per run, same unit as ``x`` (see ``at_least``).
     """
     tr, tv, _ = _virtual_clock(t, window_s, max_dropout_s)
     lengths = stops - starts
-    first = np.cumsum(lengths) - lengths  # where each run starts among the rows below
-    rows = np.arange(int(lengths.sum())) + np.repeat(starts - first, lengths)
-    key = tv[rows]
-    half = 0.5 * window_s
-    lo = tv.searchsorted(key - half, side="left")
-    hi = tv.searchsorted(key + half, side="right")
-    top = int(hi[-1])
-    csum = np.empty((top + 1, x.shape[1]))
-    csum[0] = 0.0
-    x[:top].cumsum(axis=0, out=csum[1:])
+    csum = _PrefixSums(x)
+    if at_least is None:
+        return tr, _excursions(tv, csum, starts, lengths, 1, window_s)
+    out = _excursions(tv, csum, starts, lengths, _EXCURSION_STRIDE, window_s)
+    unsure = np.flatnonzero(out < at_least)
+    if unsure.size:
+        out[unsure] = _excursions(tv, csum, starts[unsure], lengths[unsure], 1, window_s)
+    return tr, out
+
+
+#: :func:`run_excursions` with ``at_least`` first looks at every so many samples of each run.
+_EXCURSION_STRIDE = 8
+
+
+class _PrefixSums:
+    """Cumulative sums of the rows of ``x`` (T, D), led by a 0, computed up to the rows asked for."""
+
+    def __init__(self, x: np.ndarray):
+        self.x = x
+        self.csum = np.zeros((1, x.shape[1]))
+
+    def upto(self, top: int) -> np.ndarray:
+        """The sums of the first ``0 .. top`` rows, shape (>= top + 1, D)."""
+        if self.csum.shape[0] <= top:
+            csum = np.empty((top + 1, self.x.shape[1]))
+            csum[0] = 0.0
+            self.x[:top].cumsum(axis=0, out=csum[1:])
+            self.csum = csum
+        return self.csum
+
+
+def _excursions(tv: np.ndarray, prefix: _PrefixSums, starts: np.ndarray, lengths: np.ndarray,
+                stride: int, window_s: float) -> np.ndarray:
+    """``max |p(t) - p(start)|`` over every ``stride``-th sample of each run (R,), from its first."""
+    counts = (lengths - 1) // stride + 1
+    first = np.cumsum(counts) - counts  # where each run starts among the rows below
+    rows = np.arange(int(counts.sum())) - np.repeat(first, counts)
+    if stride > 1:
+        rows *= stride
+    rows += np.repeat(starts, counts)
+    lo, hi = sample_windows(tv, rows, 0.5 * window_s)
+    csum = prefix.upto(int(hi[-1]))
     ps = csum.take(hi, axis=0)
     ps -= csum.take(lo, axis=0)
     ps /= (hi - lo)[:, None]
-    ps -= np.repeat(ps[first], lengths, axis=0)
-    return tr, np.sqrt(np.maximum.reduceat(np.einsum("ij,ij->i", ps, ps), first))
+    ps -= np.repeat(ps[first], counts, axis=0)
+    return np.sqrt(np.maximum.reduceat(np.einsum("ij,ij->i", ps, ps), first))
 
 
 class Smoothed:
@@ -164,8 +268,7 @@ class Smoothed:
         if fast_bounds:
             lo, hi = window_bounds(tv, tv, half)
         else:
-            lo = tv.searchsorted(tv - half, side="left")
-            hi = tv.searchsorted(tv + half, side="right")
+            lo, hi = sample_windows(tv, None, half)
         # Window means from one cumulative sum over [t, x] (times relative to the
         # first sample keep the sums precise for absolute clock stamps).
         csum = np.zeros((n + 1, 1 + x.shape[1]))
