@@ -62,6 +62,8 @@ _ARGMIN_MAX_K = 8
 #: Unit roundoff of float32: an n-term float32 dot product is off by at most
 #: ``gamma_n = n u / (1 - n u)`` times the sum of its terms' magnitudes.
 _FLOAT32_UNIT_ROUNDOFF = 2.0 ** -24
+#: Log-likelihoods of single-symbol sequences kept per model (by symbol and length).
+_UNIFORM_CACHE_SIZE = 4096
 #: JSON keys of the two models.
 _MODEL_KEYS = {False: "no_rotation", True: "rotation"}
 _PARAM_NAMES = ("startprob", "transmat", "emissionprob")
@@ -424,6 +426,8 @@ class RotationClassifier(ClassifierMixin, Estimator):
         s = self._trans.shape[1]
         self._step_padded = np.concatenate(
             [self._step, np.broadcast_to(np.eye(s), (len(m), 1, s, s))], axis=1)  # (2, K + 1, S, S)
+        # (symbol, length) -> log-likelihoods (M,) of that symbol repeated (see _forward_many)
+        self._uniform_cache: dict[tuple[int, int], np.ndarray] = {}
 
     def assign_symbols(self, sequence: np.ndarray) -> np.ndarray:
         """Codebook symbols of one feature sequence by k-NN majority vote.
@@ -666,46 +670,110 @@ class RotationClassifier(ClassifierMixin, Estimator):
     def _forward_many(self, symbols: np.ndarray, bounds: list[int]) -> np.ndarray:
         """:meth:`_forward` of the sequences ``symbols[bounds[i]:bounds[i + 1]]``, shape (n, M).
 
+        A sequence of one repeated symbol (an action upright throughout repeats
+        the upright symbol) has a log-likelihood that depends only on that
+        symbol and its length: it is computed once and kept
+        (:data:`_UNIFORM_CACHE_SIZE` of them per model). The others go through
+        :meth:`_forward_groups`.
+        """
+        n = len(bounds) - 1
+        out = np.empty((n, len(self._start)))
+        if n == 0:
+            return out
+        starts = np.asarray(bounds[:-1], dtype=np.intp)
+        first = symbols[starts]
+        # uniform: no symbol differs from its sequence's first (one reduceat over the changes)
+        changes = np.empty(len(symbols), dtype=np.intp)
+        changes[0] = 0
+        np.not_equal(symbols[1:], symbols[:-1], out=changes[1:])
+        changes[starts] = 0
+        uniform = ~np.add.reduceat(changes, starts).astype(bool)
+        cache = self.__dict__.setdefault("_uniform_cache", {})
+        todo: list[int] = []
+        fill: list[tuple[int, tuple[int, int]]] = []
+        pending: dict[tuple[int, int], int] = {}
+        for i, (u, sym) in enumerate(zip(uniform.tolist(), first.tolist(), strict=True)):
+            if not u:
+                todo.append(i)
+                continue
+            key = (sym, bounds[i + 1] - bounds[i])
+            row = cache.get(key)
+            if row is not None:
+                out[i] = row
+                continue
+            if key not in pending:
+                pending[key] = i
+                todo.append(i)
+            fill.append((i, key))
+        if todo:
+            out[todo] = self._forward_groups(symbols, bounds, todo)
+        if pending:
+            if len(cache) + len(pending) > _UNIFORM_CACHE_SIZE:
+                cache.clear()
+            for key, i in pending.items():
+                cache[key] = out[i].copy()
+            for i, key in fill:
+                out[i] = cache[key]
+        return out
+
+    def _forward_groups(self, symbols: np.ndarray, bounds: list[int], which: list[int]) -> np.ndarray:
+        """:meth:`_forward` of the sequences ``which`` (indices into ``bounds``), shape (len(which), M).
+
         Sequences whose product trees have the same size are evaluated together,
         one tree of stacked matrix products for all of them (padded with the
         identity step); the arithmetic of each sequence is the one of
-        :meth:`_forward_tree` with ``every=3``. When a group needs the
-        every-level recomputation, its sequences get :meth:`_forward` one by one.
+        :meth:`_forward_tree` with ``every=3``, whatever else is in the batch.
+        Each distinct node of a tree level (the same pair of children: an
+        upright stretch repeats one symbol) is multiplied out once; a product
+        depends only on its factors, so this changes no result. When a group
+        needs the every-level recomputation, its sequences get :meth:`_forward`
+        one by one.
         """
         start, emis = self._start, self._emis
         pad = emis.shape[2]  # index of the identity step in self._step_padded
-        lengths = [b - a for a, b in zip(bounds[:-1], bounds[1:], strict=True)]
+        lengths = [bounds[i + 1] - bounds[i] for i in which]
         sizes = [0 if n < 2 else 1 << (n - 2).bit_length() for n in lengths]
-        out = np.empty((len(lengths), len(start)))
+        out = np.empty((len(which), len(start)))
         with np.errstate(divide="ignore", invalid="ignore", under="ignore"):
             for size in sorted(set(sizes)):
-                members = [i for i, z in enumerate(sizes) if z == size]
-                alpha = start[:, None, :] * self._emis_by_symbol[:, symbols[[bounds[i] for i in members]]]
+                members = [r for r, z in enumerate(sizes) if z == size]
+                seqs = [which[r] for r in members]
+                alpha = start[:, None, :] * self._emis_by_symbol[:, symbols[[bounds[i] for i in seqs]]]
                 scale = alpha.sum(axis=2)  # (M, B)
                 alpha /= scale[:, :, None]
                 log_scale = np.log(scale)
                 smallest = float(scale.min())
                 if size:
                     idx = np.full((len(members), size), pad, dtype=np.intp)
-                    for row, i in enumerate(members):
-                        idx[row, :lengths[i] - 1] = symbols[bounds[i] + 1:bounds[i + 1]]
-                    mats = np.take(self._step_padded, idx, axis=1)  # (M, B, size, S, S)
+                    for row, (r, i) in enumerate(zip(members, seqs, strict=True)):
+                        idx[row, :lengths[r] - 1] = symbols[bounds[i] + 1:bounds[i + 1]]
+                    # node j of a level is table[:, ids[b, j]]: the distinct products only
+                    table, ids = self._step_padded, idx  # (M, U, S, S), (B, n)
                     level = 0
-                    while mats.shape[2] > 1:
-                        mats = mats[:, :, 0::2] @ mats[:, :, 1::2]
+                    while ids.shape[1] > 1:
+                        pairs = ids[:, 0::2] * table.shape[1]
+                        pairs += ids[:, 1::2]
+                        seen = np.zeros(table.shape[1] ** 2, dtype=bool)
+                        seen[pairs] = True
+                        distinct = np.flatnonzero(seen)  # the pairs present, numbered in order
+                        number = np.empty(len(seen), dtype=np.intp)
+                        number[distinct] = np.arange(len(distinct))
+                        left, right = np.divmod(distinct, table.shape[1])
+                        table = np.take(table, left, axis=1) @ np.take(table, right, axis=1)
+                        ids = number[pairs]
                         level += 1
-                        if level % 3 == 0 or mats.shape[2] == 1:
-                            total = mats.sum(axis=(3, 4))  # (M, B, n)
+                        if level % 3 == 0 or ids.shape[1] == 1:
+                            total = table.sum(axis=(2, 3))  # (M, U)
                             smallest = min(smallest, float(total.min()))
-                            mats /= total[:, :, :, None, None]
-                            log_scale += np.log(total).sum(axis=2)
-                    alpha = (alpha[:, :, None, :] @ mats[:, :, 0])[:, :, 0]
+                            table /= total[:, :, None, None]
+                            log_scale += np.take(np.log(total), ids, axis=1).sum(axis=2)  # (M, B, n), as before
+                    alpha = (alpha[:, :, None, :] @ np.take(table, ids[:, 0], axis=1))[:, :, 0]
                     log_scale += np.log(alpha.sum(axis=2))
                 if smallest > _TINY_TOTAL and np.isfinite(log_scale).all():
                     out[members] = log_scale.T
                 else:
-                    for i in members:
-                        out[i] = self._forward(start, emis, self._step, symbols[bounds[i]:bounds[i + 1]])
+                    for r, i in zip(members, seqs, strict=True):
+                        out[r] = self._forward(start, emis, self._step, symbols[bounds[i]:bounds[i + 1]])
         return out
 
     def log_likelihoods(self, sequences: Sequence[np.ndarray]) -> np.ndarray:
