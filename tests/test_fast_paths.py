@@ -16,10 +16,12 @@ from integration.demonstrations import (
 from integration.experiment import demonstration_segment, protocol_scene
 from knowledge.features.orientation import gravity_tilt_features
 from knowledge.features.path_shape import PathResult
+from knowledge.features.preprocessing import moving_average
 from knowledge.features.ragged import (
     RaggedTrajectories,
     Ranges,
     frozen_instance,
+    moving_average_columns,
     offsets_of,
     range_median,
     range_order_statistics,
@@ -35,7 +37,7 @@ from knowledge.records.scene import ObjectSpec, Scene, Surface
 from knowledge.records.segment import Segment
 from knowledge.rotation.classifier import RotationClassifier
 from knowledge.segmentation import SegmentationParams, segment_recording
-from knowledge.segmentation.smoothing import Smoothed, run_excursions
+from knowledge.segmentation.smoothing import Smoothed, run_excursions, sample_windows
 from knowledge.statistics import median, quantile_nearest
 from knowledge.trajectories import quaternion as quat
 from knowledge.trajectories.trajectory import Trajectory
@@ -99,6 +101,21 @@ def test_batched_forward_equals_one_sequence_at_a_time(packaged):
     np.testing.assert_array_equal(batched, single)
 
 
+def test_forward_of_repeated_symbols_is_kept_and_equals_the_forward_pass(packaged):
+    # Sequences of one repeated symbol (upright actions) are computed once per length.
+    rng = np.random.default_rng(3)
+    lengths = [1, 2, 3, 9, 33, 33, 64, 65, 9, 130]
+    seqs = [np.full(n, packaged._zero_symbol) for n in lengths]
+    seqs += [np.full(n, s) for n, s in zip((5, 5, 40), rng.integers(0, packaged.n_symbols_, 3), strict=True)]
+    seqs.insert(4, rng.integers(0, packaged.n_symbols_, 33))  # a mixed one among them
+    bounds = np.cumsum([0] + [len(s) for s in seqs]).tolist()
+    single = np.array([packaged._forward(packaged._start, packaged._emis, packaged._step, s) for s in seqs])
+    packaged._uniform_cache.clear()
+    for _ in range(2):  # computed, then read back
+        np.testing.assert_array_equal(packaged._forward_many(np.concatenate(seqs), bounds), single)
+    assert (packaged._zero_symbol, 33) in packaged._uniform_cache
+
+
 def test_log_likelihoods_of_a_batch_equal_those_one_by_one(packaged):
     rng = np.random.default_rng(2)
     w = packaged.train_windows_
@@ -151,6 +168,11 @@ def test_run_excursions_equal_those_of_the_smoothed_positions():
     for (s, e), got in zip(zip(starts, stops, strict=True), exc, strict=True):
         d = sm.position[s:e] - sm.position[s]
         assert got == float(np.sqrt(np.einsum("ij,ij->i", d, d).max()))
+    for at_least in (0.0, 0.05, float(np.median(exc)), 10.0):
+        _, bound = run_excursions(t, x, starts, stops, p.smooth_window_s, p.max_dropout_s, at_least=at_least)
+        np.testing.assert_array_equal(bound >= at_least, exc >= at_least)
+        assert (bound <= exc).all()
+        np.testing.assert_array_equal(bound[exc < at_least], exc[exc < at_least])
 
 
 @pytest.mark.parametrize("wobble_deg, upright", [(5.0, True), (30.0, False)])
@@ -343,3 +365,46 @@ def test_frozen_instance_equals_the_constructed_dataclass():
     p = frozen_instance(PathResult, path="arbitrary", components=np.ones((1, 3)),
                         arbitrary_windows=np.array([True]), reversal_ratio=2.0, extents=np.zeros(3))
     assert p.path == "arbitrary" and p.reversal_ratio == 2.0
+
+
+def test_moving_average_columns_equal_moving_average_bit_for_bit():
+    rng = np.random.default_rng(8)
+    for lengths in (np.array([1, 2, 3, 4, 5, 14, 15, 16, 40, 300, 7, 2]),  # short: box means
+                    np.array([15, 16, 200, 345, 712, 99, 17, 400])):  # long: slices
+        offsets = offsets_of(lengths)
+        x = np.cumsum(rng.normal(0, 0.01, (3, offsets[-1])), axis=1) + 0.8
+        for windows in (np.full(len(lengths), 15), np.full(len(lengths), 2), rng.integers(0, 20, len(lengths)),
+                        np.ones(len(lengths), int)):
+            got = moving_average_columns(x, offsets, windows)
+            for k, (a, b) in enumerate(zip(offsets[:-1], offsets[1:], strict=True)):
+                np.testing.assert_array_equal(got[:, a:b], moving_average(x[:, a:b].T, int(windows[k])).T)
+
+
+@pytest.mark.parametrize("clock", ["regular", "jittered", "dropouts", "uneven"])
+def test_sample_windows_are_the_searchsorted_bounds(clock):
+    rng = np.random.default_rng(9)
+    steps = {"regular": np.full(3000, 0.02), "jittered": 0.02 + rng.uniform(-0.008, 0.008, 3000),
+             "dropouts": np.where(rng.random(3000) < 0.01, 0.9, 0.02),
+             "uneven": rng.exponential(0.02, 3000) + 1e-6}[clock]
+    tv = np.cumsum(steps)
+    rows = np.sort(rng.choice(3000, 1700, replace=False))
+    for half in (0.0, 0.01, 0.15, 0.2, 3.0):
+        for r in (rows, None):
+            key = tv if r is None else tv[r]
+            lo, hi = sample_windows(tv, r, half)
+            np.testing.assert_array_equal(lo, tv.searchsorted(key - half, side="left"))
+            np.testing.assert_array_equal(hi, tv.searchsorted(key + half, side="right"))
+
+
+def test_reference_cosines_are_body_gravity_dot_reference():
+    from knowledge.features.orientation import _body_gravity, _dot_columns, _reference_cosines
+    rng = np.random.default_rng(10)
+    q = rng.normal(size=(4, 500))
+    q /= np.linalg.norm(q, axis=0)
+    lengths = np.array([100, 1, 250, 149])
+    g_ref = rng.normal(size=(4, 3))
+    g_ref /= np.linalg.norm(g_ref, axis=1)[:, None]
+    for g in ([0, 0, -1.0], [0.6, 0, -0.8], [0.3, -0.5, 0.81], [1.0, 0, 0]):
+        g = np.asarray(g) / np.linalg.norm(g)
+        np.testing.assert_allclose(_reference_cosines(q, g, g_ref, lengths),
+                                   _dot_columns(_body_gravity(q, g), g_ref, lengths), rtol=0, atol=1e-14)

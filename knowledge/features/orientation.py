@@ -523,27 +523,26 @@ def gravity_tilt_features_batch(
     g_ref = np.empty((n, 3))
     mine = np.flatnonzero(np.diff(ref_offsets) > 0)
     if mine.size:
-        rest = ref_q / np.sqrt(np.add.reduce(ref_q * ref_q, axis=1, keepdims=True))
-        sums = range_reduce(np.add, np.ascontiguousarray(inverse_rotate(rest, g).T),
+        sums = range_reduce(np.add, _rest_gravity(ref_q, g),
                             Ranges(ref_offsets[mine], ref_offsets[mine + 1])).T
         sums /= np.diff(ref_offsets)[mine][:, None]
         g_ref[mine] = sums / np.sqrt(np.add.reduce(sums * sums, axis=1))[:, None]
     for i in np.flatnonzero(np.diff(ref_offsets) == 0).tolist():
         g_ref[i] = _rotation_matrix(samples.orientation[offsets[i]]).T @ g
-    g_body = _body_gravity(samples.orientation_columns, g)
     lengths = samples.lengths
     flat = ~batched
     if 0 < deadband_rad < 0.5 * math.pi:
         # As gravity_tilt_features: no sample beyond the deadband (with a margin
         # for rounding) means upright throughout, every feature 0.
-        cos = _dot_columns(g_body, g_ref, lengths)
+        cos = _reference_cosines(samples.orientation_columns, g, g_ref, lengths)
         flat |= range_reduce(np.minimum, cos, samples.ranges) >= math.cos(deadband_rad) + UPRIGHT_MARGIN
     tilted = np.flatnonzero(~flat)
     if not tilted.size:
         return out, window_offsets
     cols, sub = ragged.select_index(offsets, tilted)
     sub_lengths = np.diff(sub)
-    g_body = ragged.moving_average_columns(g_body[:, cols], sub, smoothing[tilted])
+    g_body = _body_gravity(samples.orientation_columns.take(cols, axis=1), g)
+    g_body = ragged.moving_average_columns(g_body, sub, smoothing[tilted])
     cos = _dot_columns(g_body, g_ref[tilted], sub_lengths)
     g_body *= g_body
     cos /= np.sqrt(np.add.reduce(g_body, axis=0))  # |g_body|, as np.linalg.norm
@@ -564,6 +563,37 @@ def gravity_tilt_features_batch(
     return out, window_offsets
 
 
+def _rest_gravity(rest: np.ndarray, g: np.ndarray) -> np.ndarray:
+    """``inverse_rotate(rest / |rest|, g).T`` of rest quaternions (R, 4), xyzw: shape (3, R).
+
+    The same arithmetic as :func:`knowledge.trajectories.quaternion.inverse_rotate`
+    on the normalised rows (``v + w t + u x t`` with ``t = 2 u x v`` and ``u``
+    the conjugate's vector part), one component at a time on columns instead
+    of on permuted copies of the rows.
+    """
+    q = rest.T
+    sq = q[0] * q[0]
+    for c in (1, 2, 3):
+        sq += q[c] * q[c]  # as np.add.reduce over a row of four, left to right
+    q = q / np.sqrt(sq)
+    u = -q[:3]
+    w = q[3]
+    g0, g1, g2 = (float(v) for v in g)
+    t = np.empty_like(u)
+    np.subtract(u[1] * g2, u[2] * g1, out=t[0])
+    np.subtract(u[2] * g0, u[0] * g2, out=t[1])
+    np.subtract(u[0] * g1, u[1] * g0, out=t[2])
+    t *= 2.0
+    out = w * t
+    out[0] += g0
+    out[1] += g1
+    out[2] += g2
+    out[0] += u[1] * t[2] - u[2] * t[1]
+    out[1] += u[2] * t[0] - u[0] * t[2]
+    out[2] += u[0] * t[1] - u[1] * t[0]
+    return out
+
+
 def _body_gravity(q: np.ndarray, g: np.ndarray) -> np.ndarray:
     """Gravity in the body frame, ``R(q)^T g``, of quaternion columns (4, N): shape (3, N).
 
@@ -574,6 +604,38 @@ def _body_gravity(q: np.ndarray, g: np.ndarray) -> np.ndarray:
     a = (forms.T @ q).reshape(3, 4, -1)  # a[k, j] = sum_i F_k[i, j] q_i
     a *= q
     return np.add.reduce(a, axis=1)
+
+
+def _reference_cosines(q: np.ndarray, g: np.ndarray, g_ref: np.ndarray, lengths: np.ndarray) -> np.ndarray:
+    """``g_b(t) . g_ref[i]`` for the samples t of range i: cosines of the tilt from the reference, shape (N,).
+
+    ``g_b = R(q)^T g`` is gravity in the body frame (:func:`_body_gravity`), so the
+    cosine is ``sum_k g_k (R(q) g_ref)_k``: only the rows of ``R(q)`` where ``g``
+    is not 0 (one for gravity along an axis), from the quaternion columns ``q``
+    (4, N) directly. Equal to ``_dot_columns(_body_gravity(q, g), g_ref, lengths)``
+    to rounding for unit quaternions (the upright test has a margin for it), at
+    a third of its cost.
+    """
+    x, y, z, w = q
+    h = [np.repeat(g_ref[:, j], lengths) for j in range(3)]
+    out = np.zeros(q.shape[1])
+    for k in np.flatnonzero(g).tolist():
+        # row k of R(q): diagonal 1 - 2 (a^2 + b^2), off-diagonal 2 (ab -+ w c)
+        a, b, c = ((y, z, x), (z, x, y), (x, y, z))[k]  # the other two axes, in order, and k's own
+        diag = a * a
+        diag += b * b
+        diag *= -2.0
+        diag += 1.0
+        nxt = a * c  # R[k, k + 1] / 2: (x y - w z) for k = 0, (y z - w x) for k = 1, (z x - w y) for k = 2
+        nxt -= w * b
+        prv = b * c  # R[k, k - 1] / 2: (x z + w y) for k = 0, (y x + w z) for k = 1, (z y + w x) for k = 2
+        prv += w * a
+        row = diag * h[k]
+        row += 2.0 * nxt * h[(k + 1) % 3]
+        row += 2.0 * prv * h[(k + 2) % 3]
+        row *= g[k]
+        out += row
+    return out
 
 
 def _dot_columns(v: np.ndarray, per_range: np.ndarray, lengths: np.ndarray) -> np.ndarray:

@@ -97,8 +97,9 @@ from knowledge.errors import ConfigurationError
 from knowledge.features.preprocessing import moving_average
 from knowledge.features.ragged import (
     Ranges,
+    box_means,
     frozen_instance,
-    length_groups,
+    range_cumsums,
     range_reduce,
     select_index,
 )
@@ -622,8 +623,9 @@ def wander_batch(raw: np.ndarray, smoothed: np.ndarray, orientation: np.ndarray 
     dt = np.where(periods > 0, periods, 1.0)
     step = np.maximum(1, np.rint(params.wander_step_s / dt)).astype(np.intp)
     grid, grid_offsets = _grid(offsets, step)
-    at = smoothed[:, grid]
-    off = raw[:, grid] - at  # raw about smoothed, at the grid
+    at = smoothed.take(grid, axis=1)
+    off = raw.take(grid, axis=1)
+    off -= at  # raw about smoothed, at the grid
     wander, parts = _wander(at, grid_offsets, params.min_chord_m)
     noise = _rms(off, grid_offsets)
     excess = wander - params.wander_noise_factor * noise
@@ -632,10 +634,10 @@ def wander_batch(raw: np.ndarray, smoothed: np.ndarray, orientation: np.ndarray 
     if orientation is not None and params.pivot_max_m > 0 and need.size:
         # Only the actions in ``need``, end to end: samples ``full`` of the batch.
         full, sub_offsets = select_index(offsets, need)
-        rot = _rotation_rows(orientation[:, full])  # (9, M)
-        pos = raw[:, full]
+        rot = _rotation_rows(orientation.take(full, axis=1))  # (9, M)
+        pos = raw.take(full, axis=1)
         pos -= np.repeat(raw[:, offsets[need]], lengths[need], axis=1)  # from each action's start
-        csum = _range_cumsums(np.concatenate([pos, rot]), sub_offsets)
+        csum = range_cumsums(np.concatenate([pos, rot]), sub_offsets)
         r = _pivot_offsets(csum, sub_offsets, dt[need], params)
         moved = np.flatnonzero(r.any(axis=1))
         if moved.size:
@@ -647,13 +649,15 @@ def wander_batch(raw: np.ndarray, smoothed: np.ndarray, orientation: np.ndarray 
             window = np.ones(moved.size, dtype=np.intp)
             if params.smoothing_s > 0:
                 window = np.maximum(1, np.rint(params.smoothing_s / dt[which])).astype(np.intp)
-            mean_rot = _box_means(csum[3:], local, np.repeat(sub_offsets[moved], counts),
-                                  np.repeat(sub_offsets[moved + 1], counts), np.repeat(window, counts),
-                                  np.repeat(moved, counts))
+            mean_rot = box_means(csum[3:], local, np.repeat(sub_offsets[moved], counts),
+                                 np.repeat(sub_offsets[moved + 1], counts), np.repeat(window, counts),
+                                 np.repeat(moved, counts))
             r_cols = np.repeat(r[moved], counts, axis=0).T  # (3, G)
             # p - R r at the grid, smoothed and raw about smoothed
-            c_at = at[:, sub_grid] - _apply(mean_rot, r_cols)
-            c_off = off[:, sub_grid] - _apply(rot[:, local] - mean_rot, r_cols)
+            c_at = at.take(sub_grid, axis=1)
+            c_at -= _apply(mean_rot, r_cols)
+            c_off = off.take(sub_grid, axis=1)
+            c_off -= _apply(rot.take(local, axis=1) - mean_rot, r_cols)
             w1, p1 = _wander(c_at, g_offsets, params.min_chord_m)
             n1 = _rms(c_off, g_offsets)
             e1 = w1 - params.wander_noise_factor * n1
@@ -726,69 +730,13 @@ def _apply(rot: np.ndarray, r: np.ndarray) -> np.ndarray:
     return out
 
 
-def _range_cumsums(values: np.ndarray, offsets: np.ndarray) -> np.ndarray:
-    """Each range's cumulative sums, led by a 0, end to end, shape (D, N + n).
-
-    Range ``i``'s sums of its first ``0 .. L_i`` samples are columns
-    ``offsets[i] + i .. offsets[i + 1] + i``. Each is accumulated on its own (a
-    row of a padded matrix), in the order of the range alone: the same whatever
-    else is in the batch.
-    """
-    d = values.shape[0]
-    lengths = np.diff(offsets)
-    n = len(lengths)
-    out = np.zeros((d, values.shape[1] + n))
-    for group in length_groups(lengths):
-        m = lengths[group]
-        width = int(m.max()) if m.size else 0
-        if width == 0:
-            continue
-        col = np.arange(width)
-        inside = col[None, :] < m[:, None]
-        src = offsets[group][:, None] + np.minimum(col[None, :], np.maximum(m - 1, 0)[:, None])
-        mat = np.zeros((d, len(group), width + 1))
-        mat[:, :, 1:] = values[:, src]
-        np.cumsum(mat, axis=2, out=mat)
-        dest = (offsets[group] + group)[:, None] + 1 + col[None, :]
-        out[:, dest[inside]] = mat[:, :, 1:][:, inside]
-    return out
-
-
-def _box_means(csum: np.ndarray, index: np.ndarray, start: np.ndarray, stop: np.ndarray,
-               window: np.ndarray, owner: np.ndarray) -> np.ndarray:
-    """Moving averages (as :func:`~knowledge.features.preprocessing.moving_average`) at some samples.
-
-    Parameters
-    ----------
-    csum : ndarray, shape (D, M + n)
-        :func:`_range_cumsums` of the samples.
-    index : ndarray of int, shape (G,)
-        The samples.
-    start, stop : ndarray of int, shape (G,)
-        The range ``[start, stop)`` each sample is in.
-    window : ndarray of int, shape (G,)
-        Window per sample, samples: centred, shrunk at the range's ends.
-    owner : ndarray of int, shape (G,)
-        The number of that range.
-
-    Returns
-    -------
-    ndarray, shape (D, G)
-    """
-    w = np.minimum(window, stop - start)
-    before = (w - 1) // 2
-    lo = np.maximum(start, index - before)
-    hi = np.minimum(stop, index + (w - 1 - before) + 1)
-    return (csum[:, hi + owner] - csum[:, lo + owner]) / (hi - lo)
-
-
 def _pivot_offsets(csum: np.ndarray, offsets: np.ndarray, dt: np.ndarray, params: PathParams) -> np.ndarray:
     """Body-frame offset ``r`` per action minimising the second differences of ``p - R r``.
 
     Parameters
     ----------
     csum : ndarray, shape (12, M + n)
-        :func:`_range_cumsums` of the positions (rows 0-2, metres, from each
+        :func:`~knowledge.features.ragged.range_cumsums` of the positions (rows 0-2, metres, from each
         action's first) and rotation matrices (rows 3-11, row-major) of the
         actions end to end.
     offsets : ndarray of int, shape (n + 1,)
@@ -828,9 +776,10 @@ def _pivot_offsets(csum: np.ndarray, offsets: np.ndarray, dt: np.ndarray, params
     lo = j - np.repeat(before[some], counts[some]) + owner
     hi = j + np.repeat(after[some], counts[some]) + 1 + owner
     # w * (second difference of the moving averages), from six columns of the sums
-    d2 = csum[:, hi + k] - csum[:, lo + k]
-    d2 -= 2.0 * (csum[:, hi] - csum[:, lo])
-    d2 += csum[:, hi - k] - csum[:, lo - k]
+    d2 = csum.take(hi + k, axis=1)
+    d2 -= csum.take(lo + k, axis=1)
+    d2 -= 2.0 * (csum.take(hi, axis=1) - csum.take(lo, axis=1))
+    d2 += csum.take(hi - k, axis=1) - csum.take(lo - k, axis=1)
     dp, dr = d2[:3], d2[3:]
     products = np.empty((9, d2.shape[1]))
     for m, (a, b) in enumerate(_UPPER):  # sum_i R''[i, a] R''[i, b]

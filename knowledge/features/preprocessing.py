@@ -253,8 +253,11 @@ def drop_repeated_batch(samples: RaggedTrajectories, min_step_m: float = 0.0) ->
     if len(p) < 2:
         return samples
     # The last sample of an action is not compared with the next action's first.
-    repeated = _repeated(p, q, samples.orientation_columns[3], samples.position_columns[0], min_step_m,
-                         cut=samples.offsets[1:-1] - 1)
+    # candidates from one coordinate each: strided views of the rows (the columns, if at hand)
+    cols = samples.__dict__
+    qw = cols["orientation_columns"][3] if "orientation_columns" in cols else q[:, 3]
+    px = cols["position_columns"][0] if "position_columns" in cols else p[:, 0]
+    repeated = _repeated(p, q, qw, px, min_step_m, cut=samples.offsets[1:-1] - 1)
     if not repeated.size:
         return samples
     keep = np.ones(len(p), dtype=bool)

@@ -107,9 +107,21 @@ def select_index(offsets: np.ndarray, which: np.ndarray) -> tuple[np.ndarray, np
     sub_offsets : ndarray of int, shape (len(which) + 1,)
         Where each selected range starts in ``index``.
     """
-    lengths = offsets[1:][which] - offsets[:-1][which]
+    return range_index(Ranges(offsets[:-1][which], offsets[1:][which]))
+
+
+def range_index(ranges: Ranges) -> tuple[np.ndarray, np.ndarray]:
+    """The samples of ``ranges`` (any order, may overlap or be empty), range after range.
+
+    Returns
+    -------
+    index : ndarray of int, shape (M,)
+    sub_offsets : ndarray of int, shape (n + 1,)
+        Where each range starts in ``index``.
+    """
+    lengths = ranges.stops - ranges.starts
     sub = offsets_of(lengths)
-    return np.repeat(offsets[:-1][which] - sub[:-1], lengths) + np.arange(sub[-1]), sub
+    return np.repeat(ranges.starts - sub[:-1], lengths) + np.arange(sub[-1]), sub
 
 
 def range_reduce(ufunc: np.ufunc, values: np.ndarray, ranges: Ranges) -> np.ndarray:
@@ -182,8 +194,8 @@ def range_order_statistics(values: np.ndarray, ranges: Ranges, low: np.ndarray,
                            high: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
     """The ``low[i]``-th and ``high[i]``-th smallest of ``values[..., start:stop]`` per range.
 
-    Exact: the values selected are elements of ``values``, as ``np.partition``
-    of each range would select them.
+    Exact: the values selected are elements of ``values``, those a sort (or
+    ``np.partition``) of each range puts at these ranks.
 
     Parameters
     ----------
@@ -194,7 +206,7 @@ def range_order_statistics(values: np.ndarray, ranges: Ranges, low: np.ndarray,
     low : ndarray of int, shape (n,)
         0-based ranks, ``0 <= low < length``.
     high : ndarray of int, shape (n,), optional
-        ``low`` or ``low + 1`` (< length); default ``low``.
+        Ranks ``< length``; default ``low``.
 
     Returns
     -------
@@ -202,10 +214,10 @@ def range_order_statistics(values: np.ndarray, ranges: Ranges, low: np.ndarray,
 
     Notes
     -----
-    Row ``i`` of one padded matrix holds ``K - low[i]`` cells of ``-inf``, the
-    range's values, then ``+inf``, with ``K = max(low)``: every row's wanted
-    order statistic is then at column ``K``, and one ``np.partition`` at columns
-    ``K`` (and ``K + 1``) selects them all.
+    Row ``i`` of one matrix holds the range's values followed by ``+inf`` up to
+    the longest range; one ``np.sort`` along the rows orders every range, and
+    the ranks are read from it. (numpy's vectorised sort of short rows costs
+    less than ``np.partition`` of them, and one sort serves both ranks.)
     """
     rows2d = values.reshape(-1, values.shape[-1])
     d, n = rows2d.shape[0], len(ranges)
@@ -214,34 +226,23 @@ def range_order_statistics(values: np.ndarray, ranges: Ranges, low: np.ndarray,
         return empty, empty
     low = np.asarray(low, dtype=np.intp)
     high = low if high is None else np.asarray(high, dtype=np.intp)
-    k = int(low.max())
-    lead = (k - low).tolist()
-    starts, lengths = ranges.starts.tolist(), ranges.lengths.tolist()
-    width = max(a + b for a, b in zip(lead, lengths, strict=True))
-    if sum(lengths) >= _SLICE_FILL_LENGTH * n:
+    lengths = ranges.lengths
+    width = int(lengths.max())
+    if int(lengths.sum()) >= _SLICE_FILL_LENGTH * n:
         # Long ranges: one slice copy each.
-        mat = np.full((n, d, width), np.inf)
-        for i, (a, s, m) in enumerate(zip(lead, starts, lengths, strict=True)):
-            row = mat[i]
-            row[:, :a] = -np.inf
-            row[:, a:a + m] = rows2d[:, s:s + m]
-        mat = mat.reshape(n * d, width)
+        mat = np.full((d, n, width), np.inf)
+        for i, (s, m) in enumerate(zip(ranges.starts.tolist(), lengths.tolist(), strict=True)):
+            mat[:, i, :m] = rows2d[:, s:s + m]
     else:
-        # Many short ranges: windows of a padded copy, then the cells outside each range.
-        src = np.empty((d, rows2d.shape[1] + 2 * width))
-        src[:, width:-width] = rows2d
-        view = np.lib.stride_tricks.sliding_window_view(src, width, axis=1)
-        lead_a, stop_a = np.asarray(lead), np.asarray(lead) + ranges.lengths
-        mat = view[:, ranges.starts - lead_a + width].transpose(1, 0, 2).reshape(n * d, width)
+        # Many short ranges: one gather, then +inf past each range's end.
         col = np.arange(width)
-        mat[col < np.repeat(lead_a, d)[:, None]] = -np.inf
-        mat[col >= np.repeat(stop_a, d)[:, None]] = np.inf
-    two = bool((high != low).any())
-    mat.partition([k, k + 1] if two else k, axis=1)
-    at_low = mat[:, k].reshape(n, d).T
-    at_high = at_low
-    if two:
-        at_high = np.where(high > low, mat[:, k + 1].reshape(n, d).T, at_low)
+        index = np.minimum(ranges.starts[:, None] + col, rows2d.shape[1] - 1)  # (n, width)
+        mat = rows2d[:, index]  # (d, n, width)
+        mat[:, col >= lengths[:, None]] = np.inf
+    mat.sort(axis=2)
+    rows = np.arange(n)
+    at_low = mat[:, rows, low]  # (d, n)
+    at_high = at_low if high is low else mat[:, rows, high]
     shape = values.shape[:-1] + (n,)
     return at_low.reshape(shape), at_high.reshape(shape)
 
@@ -284,8 +285,68 @@ def range_quantile_nearest(values: np.ndarray, ranges: Ranges, q: float) -> np.n
     return _grouped(lambda v, r, lo: range_order_statistics(v, r, lo)[0], values, ranges, rank)
 
 
-#: :func:`moving_average_columns` pads more tightly: its cumulative sums cost per cell.
-_SMOOTH_PAD_FACTOR = 1.2
+def range_cumsums(values: np.ndarray, offsets: np.ndarray) -> np.ndarray:
+    """Each range's cumulative sums, led by a 0, end to end, shape (D, N + n).
+
+    Parameters
+    ----------
+    values : ndarray, shape (D, N)
+        Per-sample vectors as columns, ranges stored end to end.
+    offsets : ndarray of int, shape (n + 1,)
+
+    Returns
+    -------
+    ndarray, shape (D, N + n)
+        Range ``i``'s sums of its first ``0 .. L_i`` samples are columns
+        ``offsets[i] + i .. offsets[i + 1] + i``. Each is accumulated on its own
+        (one ``cumsum`` of the range's columns, written in place), in the order
+        of the range alone: the same whatever else is in the batch, and the
+        prefix sums of :func:`knowledge.features.preprocessing.moving_average`.
+    """
+    bounds = offsets.tolist()
+    out = np.zeros((values.shape[0], values.shape[1] + len(bounds) - 1))
+    accumulate = np.add.accumulate
+    for i, (a, b) in enumerate(zip(bounds[:-1], bounds[1:], strict=True)):
+        if b > a:
+            accumulate(values[:, a:b], axis=1, out=out[:, a + i + 1:b + i + 1])
+    return out
+
+
+def box_means(csum: np.ndarray, index: np.ndarray, start: np.ndarray, stop: np.ndarray,
+              window: np.ndarray | int, owner: np.ndarray) -> np.ndarray:
+    """Moving averages (as :func:`~knowledge.features.preprocessing.moving_average`) at some samples.
+
+    Parameters
+    ----------
+    csum : ndarray, shape (D, N + n)
+        :func:`range_cumsums` of the samples.
+    index : ndarray of int, shape (G,)
+        The samples.
+    start, stop : ndarray of int, shape (G,)
+        The range ``[start, stop)`` each sample is in.
+    window : int or ndarray of int, shape (G,)
+        Window per sample, samples (at least 1): centred, shrunk at the range's ends.
+    owner : ndarray of int, shape (G,)
+        The number of that range.
+
+    Returns
+    -------
+    ndarray, shape (D, G)
+        The same numbers as ``moving_average`` of the range for a window of 2
+        or more: the same differences of the same prefix sums over the same
+        counts.
+    """
+    w = np.minimum(window, stop - start)
+    before = (w - 1) // 2
+    lo = np.maximum(start, index - before)
+    hi = np.minimum(stop, index + (w - 1 - before) + 1)
+    lo += owner
+    hi += owner
+    out = csum.take(hi, axis=1)
+    out -= csum.take(lo, axis=1)
+    hi -= lo
+    out /= hi
+    return out
 
 
 def moving_average_columns(values: np.ndarray, offsets: np.ndarray, windows: np.ndarray) -> np.ndarray:
@@ -307,55 +368,73 @@ def moving_average_columns(values: np.ndarray, offsets: np.ndarray, windows: np.
     Notes
     -----
     Each range's cumulative sum is accumulated on its own, in the order of the
-    per-range code (rows of a padded matrix, with ranges of similar lengths and
-    the same window together), and the same differences of it are divided by
-    the same counts.
+    per-range code (:func:`range_cumsums`), and the same differences of it are
+    divided by the same counts (:func:`box_means`, every sample at once).
     """
     values = np.asarray(values, dtype=float)
-    out = values.copy()
     lengths = np.diff(offsets)
     windows = np.minimum(np.asarray(windows, dtype=np.intp), lengths)
-    todo = np.flatnonzero((windows > 1) & (lengths >= 2))
-    for w in np.unique(windows[todo]).tolist():
-        same = todo[windows[todo] == w]
-        for group in length_groups(lengths[same], _SMOOTH_PAD_FACTOR):
-            _moving_average_group(values, offsets, same[group], w, out)
+    todo = (windows > 1) & (lengths >= 2)
+    if not todo.any():
+        return values.copy()
+    if todo.all():
+        rows, sub, sub_values, out = None, offsets, values, None
+    else:
+        which = np.flatnonzero(todo)
+        rows, sub = select_index(offsets, which)
+        sub_values, out = values.take(rows, axis=1), values.copy()
+        lengths, windows = lengths[which], windows[which]
+    csum = range_cumsums(sub_values, sub)
+    n = len(lengths)
+    if (windows == windows[0]).all() and sub[-1] >= _SLICE_FILL_LENGTH * n:
+        smoothed = _moving_average_uniform(csum, sub, int(windows[0]))
+    else:
+        owner = np.repeat(np.arange(n), lengths)
+        smoothed = box_means(csum, np.arange(sub[-1]), np.repeat(sub[:-1], lengths),
+                             np.repeat(sub[1:], lengths), np.repeat(windows, lengths), owner)
+    if rows is None:
+        return smoothed
+    out[:, rows] = smoothed
     return out
 
 
-def _moving_average_group(values: np.ndarray, offsets: np.ndarray, segs: np.ndarray, w: int,
-                          out: np.ndarray) -> None:
-    """:func:`moving_average_columns` of ranges ``segs`` (at least ``w`` samples each) into ``out``.
+def _moving_average_uniform(csum: np.ndarray, offsets: np.ndarray, w: int) -> np.ndarray:
+    """:func:`moving_average_columns` of ranges of at least ``w >= 2`` samples, all with window ``w``.
 
-    One slice copy per range in and out (memory copies; a gather or scatter of
-    every sample costs more here), the arithmetic on the padded matrix at once.
+    The window sums of every range are one difference of the whole
+    :func:`range_cumsums` array ``csum`` (D, N + n) with itself shifted by
+    ``w``, read for every sample with one ``take``; each range's first ``a``
+    and last ``b`` samples (shrunk windows) are one small gather each. The
+    arithmetic of :func:`~knowledge.features.preprocessing.moving_average`.
     """
-    d = values.shape[0]
-    first = offsets[segs].tolist()
-    n = (offsets[segs + 1] - offsets[segs]).tolist()
-    width = max(n) + 1
-    # Row s * d + c: 0, then the cumulative sums of range s, column c (0 + x0 == x0).
-    csum = np.zeros((len(segs) * d, width))
-    for k, (a, m) in enumerate(zip(first, n, strict=True)):
-        csum[k * d:(k + 1) * d, 1:m + 1] = values[:, a:a + m]
-    np.cumsum(csum, axis=1, out=csum)
-    before = (w - 1) // 2  # samples before the centre (moving_average's a)
-    after = w - 1 - before  # and after it (b)
-    # Sample j, a <= j < m - b: csum[j + b + 1] - csum[j - a], over w.
-    middle = csum[:, w:] - csum[:, :width - w]
-    middle /= w
-    # The first a samples: csum[b + 1 + j] over b + 1 + j (fewer samples before).
-    head = csum[:, after + 1:w] / np.arange(after + 1, w, dtype=float)
-    tail_counts = np.arange(w - 1, before, -1, dtype=float)  # a + b .. a + 1
-    for k, (a, m) in enumerate(zip(first, n, strict=True)):
-        rows = slice(k * d, (k + 1) * d)
-        dest = out[:, a:a + m]
-        dest[:, :before] = head[rows]
-        dest[:, before:m - after] = middle[rows, :m - w + 1]
-        if after:
-            # The last b samples: csum[m] - csum[j - a] over the a + m - j samples left.
-            np.subtract(csum[rows, m:m + 1], csum[rows, m - w + 1:m - before], out=dest[:, m - after:])
-            dest[:, m - after:] /= tail_counts
+    d = csum.shape[0]
+    lengths = np.diff(offsets)
+    n = len(lengths)
+    a = (w - 1) // 2  # samples before the centre
+    b = w - 1 - a  # and after it
+    sums = csum[:, w:] - csum[:, :-w]  # column c: the sum of the w samples after prefix c
+    sums /= w
+    # sample j of range i (local index l) is centred on column offsets[i] + i + l - a
+    src = np.arange(offsets[-1]) - a
+    src += np.repeat(np.arange(n), lengths)
+    np.clip(src, 0, sums.shape[1] - 1, out=src)  # the shrunk windows are overwritten below
+    out = sums.take(src, axis=1)
+    first = offsets[:-1]
+    base = first + np.arange(n)  # column of each range's leading 0 in csum
+    if a:
+        # sample k < a of a range: prefix b + 1 + k over b + 1 + k samples
+        k = np.arange(a)
+        head = csum.take((base + b + 1)[:, None] + k, axis=1)  # (d, n, a)
+        head /= np.arange(b + 1, a + b + 1, dtype=float)
+        out[:, (first[:, None] + k).ravel()] = head.reshape(d, -1)
+    if b:
+        # sample m - b + k of a range of m: prefix m minus prefix m - b - a + k, over a + b - k
+        k = np.arange(b)
+        last = base + lengths  # column of each range's whole sum
+        tail = csum.take(last, axis=1)[:, :, None] - csum.take((last - b - a)[:, None] + k, axis=1)
+        tail /= np.arange(a + b, a, -1, dtype=float)
+        out[:, ((offsets[1:] - b)[:, None] + k).ravel()] = tail.reshape(d, -1)
+    return out
 
 
 @dataclass(frozen=True)

@@ -36,6 +36,7 @@ from knowledge.features.ragged import (
     Ranges,
     frozen_instance,
     offsets_of,
+    range_index,
     range_median,
 )
 from knowledge.features.support import (
@@ -318,7 +319,14 @@ class _BatchRests:
         return b
 
     def gather(self, attr: str, which: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
-        """Rows ``segments[which[k]].body.<attr>[a[k]:b[k]]`` end to end, shape (R, D)."""
+        """Rows ``segments[which[k]].body.<attr>[a[k]:b[k]]`` end to end, shape (R, D).
+
+        One ``take`` of the body's rows when all segments share a body, else a
+        slice per range.
+        """
+        if len(self.bodies) == 1:
+            rows, _ = range_index(Ranges(a, b))
+            return getattr(self.bodies[0][0], attr).take(rows, axis=0)
         segs = self.segments
         parts = [getattr(segs[i].body, attr)[x:y]
                  for i, x, y in zip(which.tolist(), a.tolist(), b.tolist(), strict=True)]
