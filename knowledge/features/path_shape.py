@@ -774,12 +774,19 @@ def _pivot_offsets(csum: np.ndarray, offsets: np.ndarray, dt: np.ndarray, params
     k = np.repeat(lag[some], counts[some])
     owner = np.repeat(some, counts[some])  # columns of range i in csum are shifted by i
     lo = j - np.repeat(before[some], counts[some]) + owner
-    hi = j + np.repeat(after[some], counts[some]) + 1 + owner
     # w * (second difference of the moving averages), from six columns of the sums
-    d2 = csum.take(hi + k, axis=1)
-    d2 -= csum.take(lo + k, axis=1)
-    d2 -= 2.0 * (csum.take(hi, axis=1) - csum.take(lo, axis=1))
-    d2 += csum.take(hi - k, axis=1) - csum.take(lo - k, axis=1)
+    if (w == w[0]).all():
+        # one window: the window sums csum[lo + w] - csum[lo] of every column at once
+        sums_w = csum[:, w[0]:] - csum[:, :-w[0]]
+        d2 = sums_w.take(lo + k, axis=1)
+        d2 -= 2.0 * sums_w.take(lo, axis=1)
+        d2 += sums_w.take(lo - k, axis=1)
+    else:
+        hi = j + np.repeat(after[some], counts[some]) + 1 + owner
+        d2 = csum.take(hi + k, axis=1)
+        d2 -= csum.take(lo + k, axis=1)
+        d2 -= 2.0 * (csum.take(hi, axis=1) - csum.take(lo, axis=1))
+        d2 += csum.take(hi - k, axis=1) - csum.take(lo - k, axis=1)
     dp, dr = d2[:3], d2[3:]
     products = np.empty((9, d2.shape[1]))
     for m, (a, b) in enumerate(_UPPER):  # sum_i R''[i, a] R''[i, b]
