@@ -157,11 +157,26 @@ def test_replay_builds_memory_and_replaying_again_adds_nothing(db_url, tracking_
     for e in data["edges"]:
         assert e["count"] == sum(e["mode"].values()) == sum(e["path"].values()) \
             == sum(e["rotation"].values())
-    for name, o in g["objects"].items():
+    for o in g["objects"].values():
         assert {"class", "state", "max_acceleration", "allow_rotation",
                 "acceleration_classes"} <= set(o)
         assert o["class"] is not None
-        assert o["n_actions"] == logs["per_object"][name]
+    # An object's container counts the actions of its current state; a confirmed state
+    # change (the protocol empties the cups) starts a new container, the old one is kept.
+    memory = WorkingMemory(db_url)
+    try:
+        k = memory.knowledge(logs["scene_name"])
+        confirmed = {h["object"] for h in memory.hypotheses(logs["scene_name"])
+                     if h["status"] == "confirmed" and h["kind"] == "state_change"}
+    finally:
+        memory.close()
+    assert confirmed  # the protocol's tilted sequences empty at least one object
+    for name, o in g["objects"].items():
+        assert k.actions_of(name) == logs["per_object"][name]
+        if name in confirmed:
+            assert 0 < o["n_actions"] < logs["per_object"][name]
+        else:
+            assert o["n_actions"] == logs["per_object"][name]
 
     # Again: recognised by content, nothing added, one line per recording skipped.
     code, lines, err = run(["replay", *logs["paths"], "--scene", logs["scene"], "--db", db_url,
