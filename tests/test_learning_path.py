@@ -152,3 +152,32 @@ def test_in_process_learner_equals_the_store_through_splits_and_fusions(db_url, 
     assert _nodes(G_store) == _nodes(learner.knowledge.functionality_map())
     assert _edges(G_store) == _edges(learner.knowledge.functionality_map())
     assert stored_areas == [(r.start_area, r.end_area) for r in learner.history.records()]
+
+
+def test_a_learner_goes_on_learning_into_the_knowledge_it_is_given():
+    """SceneLearner(knowledge=k) learns into k (a seeded knowledge, e.g. transferred) and
+    registers only the scene's objects k does not know yet."""
+    from integration.demonstrations import continuous_log, continuous_log_scene
+    from knowledge.pipeline.analysis import classify_actions
+    from knowledge.pipeline.extraction import extract_features_batch
+    from knowledge.pipeline.learning import SceneLearner
+    from knowledge.pipeline.presets import get_preset
+    from knowledge.rotation.classifier import RotationClassifier
+    from knowledge.segmentation import segment_recording
+
+    preset = get_preset("default")
+    scene = continuous_log_scene(2)
+    recording, _ = continuous_log(seed=3, n_objects=2, duration_s=60.0)
+    feats = sorted(extract_features_batch(segment_recording(recording, scene, preset.segmentation),
+                                          preset, scene), key=lambda f: (f.segment.t_end, f.object))
+    records = classify_actions(feats, preset, RotationClassifier.load_packaged("default"))
+    assert len(records) >= 4
+    first = SceneLearner(scene, preset)
+    first.learn_all(records[:2])
+    k = first.knowledge
+    before = {n: c.n_actions for n, c in k.containers.items()}
+    second = SceneLearner(scene, preset, knowledge=k)
+    assert second.knowledge is k and {n: c.n_actions for n, c in k.containers.items()} == before
+    second.learn_all(records[2:])
+    assert k.n_actions == len(records)
+    assert sum(k.actions_of(n) for n in k.containers) == len(records)

@@ -160,18 +160,24 @@ class SceneLearner:
         Location Area and acceleration-class parameters.
     priors : callable, optional
         :data:`PriorLookup`; ``None``: no priors (containers hold evidence only).
+    knowledge : SceneKnowledge, optional
+        Knowledge to go on learning into (e.g. one seeded by a transfer from a
+        similar scene); ``None``: start from nothing. The scene's objects that
+        it does not know yet are registered.
 
     Attributes
     ----------
     knowledge : SceneKnowledge
     history : ActionHistory
+        The actions learned by this learner (a split looks back on them only).
     """
 
-    def __init__(self, scene: Scene, preset: Any, *, priors: PriorLookup | None = None):
+    def __init__(self, scene: Scene, preset: Any, *, priors: PriorLookup | None = None,
+                 knowledge: SceneKnowledge | None = None):
         self.scene = scene
         self.preset = preset
         self.priors = priors
-        self.knowledge = SceneKnowledge(scene.name, preset)
+        self.knowledge = knowledge if knowledge is not None else SceneKnowledge(scene.name, preset)
         self.history = ActionHistory()
         self.register_objects(scene.objects)
 
