@@ -65,6 +65,25 @@ class UnknownNameError(KnowledgeError, KeyError):
         return str(self.args[0]) if self.args else ""
 
 
+class TransferRefusedError(KnowledgeError, ValueError):
+    """A scene's layout matches the source's too poorly to transfer knowledge to it.
+
+    Parameters
+    ----------
+    message : str
+        Names the match score and the threshold.
+    score : float, optional
+        The layout match score, in [0, 1].
+    threshold : float, optional
+        The threshold it fell below (``TransferParams.min_match_score``).
+    """
+
+    def __init__(self, message: str, *, score: float | None = None, threshold: float | None = None):
+        super().__init__(message)
+        self.score = score
+        self.threshold = threshold
+
+
 _NOT_FITTED_DOC = """A learned component was used before ``fit``.
 
     Also a :class:`sklearn.exceptions.NotFittedError`, so code written for

@@ -40,6 +40,16 @@ evidence takes over as actions accumulate:
 
 Without a prior every figure is the evidence alone (``acceleration_limit`` is
 ``max_acceleration_robust``).
+
+**Provenance.** :attr:`ObjectContainer.provenance` says where the container's
+evidence started from (one of :data:`PROVENANCES`): ``"observed"`` (nothing
+but what this scene observed), ``"atlas"`` (an Atlas prior was set before any
+action; :meth:`~ObjectContainer.set_prior` sets it), ``"transferred"`` (seeded
+from a similar scene's knowledge, :mod:`knowledge.transfer`) or ``"class"``
+(seeded from what the memory knows of the class elsewhere). It does not
+change as observations accumulate; :attr:`ObjectContainer.transferred_actions`
+says how many of ``n_actions`` are pseudo-observations carried over (the
+rest were observed here).
 """
 
 from __future__ import annotations
@@ -68,6 +78,8 @@ MIN_ACCELERATION = 1e-2
 #: Per-action maximal accelerations kept exactly (exact quantiles) before the
 #: sketch relies on its log bins alone.
 EXACT_ACCELERATIONS = 128
+#: Where an Object Container's evidence started from (module docstring).
+PROVENANCES = ("observed", "atlas", "transferred", "class")
 
 
 def connection_key(start: str, end: str) -> str:
@@ -125,6 +137,11 @@ class ObjectContainer:
         actions (Welford's running moments; ``m2`` is the sum of squared deviations).
     log_acceleration_by_mode : dict of str to tuple of 3 floats
         The same per mode (``"lift"``, ``"push"``): a push is gentler than a lift.
+    provenance : str
+        Where the evidence started from, one of :data:`PROVENANCES` (module docstring).
+    transferred_actions : int
+        How many of ``n_actions`` are pseudo-observations carried over from
+        another scene (0 unless ``provenance`` is ``"transferred"`` or ``"class"``).
     """
 
     def __init__(
@@ -164,6 +181,8 @@ class ObjectContainer:
         self.connections: dict[str, dict[str, int]] = {}
         self.log_acceleration: tuple[float, float, float] = (0.0, 0.0, 0.0)
         self.log_acceleration_by_mode: dict[str, tuple[float, float, float]] = {}
+        self.provenance = "observed"
+        self.transferred_actions = 0
         self._table = np.zeros((int(n_acceleration_classes), 2), dtype=int)
 
     # ---------------------------------------------------------------- updates
@@ -292,6 +311,8 @@ class ObjectContainer:
                 f"ObjectContainer {self.object!r}: the prior is for state {prior.state!r}, "
                 f"but the container is for state {self.state!r}")
         self.prior = prior
+        if self.provenance == "observed" and self.n_actions == 0:
+            self.provenance = "atlas"
         if self.class_name is None:
             self.class_name = prior.class_name
         if self.state == "default":
@@ -462,7 +483,8 @@ class ObjectContainer:
         ``unclassified_acceleration``, ``grasps``, ``grasp``,
         ``acceleration_sketch`` (:meth:`LogHistogram.to_dict` of the per-action
         maxima), ``prior`` (:meth:`HandlingPrior.to_dict` or ``None``),
-        ``acceleration_limit`` and ``evidence``.
+        ``acceleration_limit``, ``evidence``, ``provenance`` and
+        ``transferred_actions`` (module docstring).
         """
         return {
             "object": self.object,
@@ -480,6 +502,8 @@ class ObjectContainer:
             "log_acceleration": [float(v) for v in self.log_acceleration],
             "log_acceleration_by_mode": {m: [float(v) for v in t] for m, t in
                                          sorted(self.log_acceleration_by_mode.items())},
+            "provenance": self.provenance,
+            "transferred_actions": int(self.transferred_actions),
         }
 
     @classmethod
@@ -542,6 +566,15 @@ class ObjectContainer:
             oc.log_acceleration_by_mode = {
                 str(m): tuple(float(v) for v in t)  # type: ignore[misc]
                 for m, t in dict(d.get("log_acceleration_by_mode") or {}).items()}
+            # records written before provenance was kept: an Atlas prior, else observed
+            oc.provenance = str(d.get("provenance") or ("atlas" if oc.prior is not None else "observed"))
+            if oc.provenance not in PROVENANCES:
+                raise ValueError(f"field 'provenance' must be one of {', '.join(PROVENANCES)}, "
+                                 f"got {oc.provenance!r}")
+            oc.transferred_actions = int(d.get("transferred_actions") or 0)
+            if not 0 <= oc.transferred_actions <= oc.n_actions:
+                raise ValueError(f"field 'transferred_actions' must be in 0..n_actions "
+                                 f"({oc.n_actions}), got {oc.transferred_actions}")
         except KeyError as exc:
             raise ConfigurationError(f"{where}: missing field {exc.args[0]!r}") from None
         except (TypeError, ValueError) as exc:

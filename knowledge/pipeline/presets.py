@@ -28,7 +28,6 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field, replace
 
-from knowledge.surprise.predictive import SurpriseParams
 from knowledge.errors import ConfigurationError, UnknownNameError
 from knowledge.features.acceleration import AccelerationParams
 from knowledge.features.path_shape import PathParams
@@ -36,6 +35,8 @@ from knowledge.features.pickup import PickupParams
 from knowledge.features.preprocessing import PreprocessingParams
 from knowledge.features.support import SupportParams
 from knowledge.segmentation import SegmentationParams
+from knowledge.surprise.predictive import SurpriseParams
+from knowledge.transfer.params import TransferParams
 
 
 @dataclass(frozen=True)
@@ -170,6 +171,8 @@ class Preset:
     location_areas: LocationAreaParams = field(default_factory=LocationAreaParams)
     #: What the knowledge expects of an action and when it is surprised (:mod:`knowledge.surprise`).
     surprise: SurpriseParams = field(default_factory=SurpriseParams)
+    #: How a similar scene's knowledge is matched and carried over (:mod:`knowledge.transfer`).
+    transfer: TransferParams = field(default_factory=TransferParams)
     #: Name of the packaged rotation model used when nothing is trained in the run.
     rotation_model: str = "default"
 
