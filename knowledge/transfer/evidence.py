@@ -28,7 +28,6 @@ variance with ``n'`` observations.
 
 from __future__ import annotations
 
-import copy
 import math
 from collections import Counter
 from collections.abc import Callable, Iterable, Mapping, Sequence
@@ -38,7 +37,7 @@ import numpy as np
 
 from knowledge.acceleration_classes.sketch import LogHistogram
 from knowledge.errors import ConfigurationError
-from knowledge.maps.functionality_map import PROPERTIES, _merge_edge_data, relevance_of
+from knowledge.maps.functionality_map import PROPERTIES, _merge_edge_data
 from knowledge.maps.handling_prior import HandlingPrior
 from knowledge.maps.object_container import ROTATION, ObjectContainer, connection_key
 
@@ -67,19 +66,25 @@ def apportion(counts: Sequence[float], total: int) -> list[int]:
         Zero where ``counts`` is zero; ties of the remainder go to the larger
         count, then to the earlier position.
     """
-    c = np.asarray(counts, dtype=float).reshape(-1)
-    if total < 0 or (c < 0).any():
+    c = [float(v) for v in counts]
+    if total < 0 or any(v < 0 for v in c):
         raise ConfigurationError(f"apportion: expected counts >= 0 and a total >= 0, got {c} and {total}")
-    s = float(c.sum())
+    s = sum(c)
     if total == 0 or s <= 0:
         return [0] * len(c)
-    quota = c * (total / s)
-    out = np.floor(quota).astype(int)
-    rest = total - int(out.sum())
-    order = sorted(range(len(c)), key=lambda i: (-(quota[i] - out[i]), -c[i], i))
-    for i in order[:rest]:
-        out[i] += 1
-    return [int(v) for v in out]
+    if total == s and all(v == int(v) for v in c):  # nothing to share out
+        return [int(v) for v in c]
+    if total == 1:  # the largest count, the earliest of equal ones
+        top = max(range(len(c)), key=lambda i: (c[i], -i))
+        return [int(i == top) for i in range(len(c))]
+    quota = [v * total / s for v in c]
+    out = [int(math.floor(q)) for q in quota]
+    rest = total - sum(out)
+    if rest > 0:
+        order = sorted(range(len(c)), key=lambda i: (-(quota[i] - out[i]), -c[i], i))
+        for i in order[:rest]:
+            out[i] += 1
+    return out
 
 
 def ranked_round(values: Sequence[int], discount: float) -> list[int]:
@@ -140,11 +145,18 @@ def scaled_moments(m: Moments, n_new: float) -> Moments:
 
 # ------------------------------------------------------------------- edges
 def pool_edges(edges: Iterable[Mapping[str, Any]]) -> dict[str, Any]:
-    """One edge record holding the counts and pick-up statistics of all of ``edges`` (copied)."""
+    """The counts and pick-up statistics of all of ``edges`` in one record (the inputs unchanged).
+
+    Returns
+    -------
+    dict
+        ``count``, each property's value counts and ``pickup_speed`` (no ends, no relevance).
+    """
     out: dict[str, Any] | None = None
     for e in edges:
         if out is None:
-            out = copy.deepcopy(dict(e))
+            out = {"count": int(e["count"]), **{p: dict(e[p]) for p in PROPERTIES},
+                   "pickup_speed": dict(e["pickup_speed"])}
         else:
             _merge_edge_data(out, e)
     if out is None:
@@ -152,39 +164,84 @@ def pool_edges(edges: Iterable[Mapping[str, Any]]) -> dict[str, Any]:
     return out
 
 
-def discounted_edge(edge: Mapping[str, Any], count: int, *, source: str, target: str, object: str,
-                    grasp: str | None) -> dict[str, Any]:
-    """An edge record with ``count`` pseudo-actions in the source edge's proportions.
+def apportion_rows(counts: np.ndarray, totals: np.ndarray) -> np.ndarray:
+    """:func:`apportion` of every row of ``counts`` to its total at once (the same rule and ties).
 
     Parameters
     ----------
-    edge : mapping
-        Edge attributes (:mod:`knowledge.maps.functionality_map`), source counts.
-    count : int
-        The discounted count (>= 1).
-    source, target, object, grasp
-        The new edge's ends (target area ids), object and grasp.
+    counts : ndarray, shape (E, g)
+        Non-negative, each row with a positive sum.
+    totals : ndarray of int, shape (E,)
 
     Returns
     -------
-    dict
-        Every property's values apportioned to ``count``; ``relevance``
-        recomputed; the pick-up speed statistics keep mean, spread and range
-        with ``n = count``.
+    ndarray of int, shape (E, g)
     """
-    out: dict[str, Any] = {"source": source, "target": target, "object": object, "grasp": grasp,
-                           "count": int(count)}
+    c = np.asarray(counts, dtype=float)
+    t = np.asarray(totals, dtype=float)[:, None]
+    quota = c * t / c.sum(axis=1, keepdims=True)
+    out = np.floor(quota)
+    rest = (t[:, 0] - out.sum(axis=1)).astype(int)
+    idx = np.broadcast_to(np.arange(c.shape[1]), c.shape)
+    order = np.lexsort((idx, -c, -(quota - out)), axis=-1)  # remainder, then count, then position
+    rank = np.empty_like(order)
+    np.put_along_axis(rank, order, np.broadcast_to(np.arange(c.shape[1]), c.shape), axis=-1)
+    return (out + (rank < rest[:, None])).astype(int)
+
+
+def discounted_edges(edges: Sequence[Mapping[str, Any]], counts: Sequence[int]) -> list[dict[str, Any]]:
+    """Edge records of ``counts[k]`` pseudo-actions each in edge ``k``'s proportions (no ends yet).
+
+    Parameters
+    ----------
+    edges : sequence of mapping
+        Pooled edge records (:func:`pool_edges`): ``count``, the properties'
+        value counts, ``pickup_speed``.
+    counts : sequence of int
+        The discounted counts (>= 1).
+
+    Returns
+    -------
+    list of dict
+        ``count``, every property's values apportioned to it
+        (:func:`apportion_rows`), ``relevance``, and the pick-up speed
+        statistics with the same mean, spread and range and ``n = count``.
+        Give each its ends, object and grasp with :func:`edge_record`.
+    """
+    if not edges:
+        return []
+    total = np.asarray(counts, dtype=int)
+    parts = {}
     for prop, values in PROPERTIES.items():
-        parts = apportion([float(edge[prop].get(v, 0)) for v in values], int(count))
-        out[prop] = dict(zip(values, parts, strict=True))
-    out["relevance"] = relevance_of(out)
-    ps = dict(edge["pickup_speed"])
-    n = int(ps.get("n", 0))
-    if n > 0:
-        k = min(int(count), n)
-        ps = {"n": k, "mean": float(ps["mean"]), "std": float(ps["std"]), "min": ps["min"],
-              "max": ps["max"], "m2": float(ps["m2"]) * k / n}
-    out["pickup_speed"] = ps
+        c = np.array([[float(e[prop].get(v, 0)) for v in values] for e in edges])
+        parts[prop] = apportion_rows(c, total).tolist()
+    out = []
+    for k, e in enumerate(edges):
+        n = int(total[k])
+        rec: dict[str, Any] = {"count": n}
+        for prop, values in PROPERTIES.items():
+            rec[prop] = dict(zip(values, parts[prop][k], strict=True))
+        rec["relevance"] = {prop: {v: x / n for v, x in rec[prop].items()} for prop in PROPERTIES}
+        ps = e["pickup_speed"]
+        m = int(ps.get("n", 0))
+        if m > 0:
+            j = min(n, m)
+            ps = {"n": j, "mean": float(ps["mean"]), "std": float(ps["std"]), "min": ps["min"],
+                  "max": ps["max"], "m2": float(ps["m2"]) * j / m}
+        rec["pickup_speed"] = dict(ps)
+        out.append(rec)
+    return out
+
+
+def edge_record(template: Mapping[str, Any], *, source: str, target: str, object: str,
+                grasp: str | None) -> dict[str, Any]:
+    """A map edge record from a :func:`discounted_edges` template (its nested counts copied)."""
+    out: dict[str, Any] = {"source": source, "target": target, "object": object, "grasp": grasp,
+                           "count": template["count"]}
+    for prop in PROPERTIES:
+        out[prop] = dict(template[prop])
+    out["relevance"] = {p: dict(v) for p, v in template["relevance"].items()}
+    out["pickup_speed"] = dict(template["pickup_speed"])
     return out
 
 
@@ -312,7 +369,10 @@ def discounted_container(pooled: ObjectContainer, discount: float, *, prior: Han
     out.transferred_actions = n2
     # the per-action maxima: n2 evenly spaced quantiles (one: the largest)
     sk = pooled.acceleration_sketch
-    values = [float(sk.max)] if n2 == 1 else sk.quantiles(np.linspace(0.0, 1.0, n2)).tolist()
+    if n2 == 1:
+        values = [float(sk.max)]
+    else:  # the sketch's values (exact while it keeps them), their quantiles at once
+        values = np.quantile(np.asarray(sk.values(), dtype=float), np.linspace(0.0, 1.0, n2)).tolist()
     out.acceleration_sketch = LogHistogram(sk.relative_error, sk.low, sk.high,
                                            exact_capacity=sk.exact_capacity).add_many(values)
     out.log_acceleration = scaled_moments(pooled.log_acceleration, n2)
@@ -324,4 +384,4 @@ def discounted_container(pooled: ObjectContainer, discount: float, *, prior: Han
     gparts = apportion([*(pooled.grasps[g] for g in gnames), max(n - sum(pooled.grasps.values()), 0)],
                        n2)
     out.grasps = Counter({g: k for g, k in zip(gnames, gparts, strict=False) if k > 0})
-    return ObjectContainer.from_dict(out.to_dict())  # checks the counts add up
+    return out

@@ -56,7 +56,8 @@ from knowledge.maps.scene_knowledge import SceneKnowledge, online_area_params
 from knowledge.records.scene import Scene
 from knowledge.transfer.evidence import (
     discounted_container,
-    discounted_edge,
+    discounted_edges,
+    edge_record,
     pool_containers,
     pool_edges,
     ranked_round_groups,
@@ -209,6 +210,37 @@ def _object_sources(source: SceneKnowledge, target_scene: Scene) -> dict[str, tu
     return out
 
 
+def _seed_evidence(source: SceneKnowledge, members: list[str], src_edges: dict[str, list],
+                   ids: dict[str, str],
+                   area_of: Callable[[str | None], str | None], discount: float,
+                   prior: HandlingPrior | None, class_name: str | None, params: TransferParams,
+                   used_edges: set[tuple[str, str, str]]) -> tuple[dict[str, Any], list[tuple[Any, dict]]]:
+    """The discounted container record and edge templates of source objects ``members``.
+
+    Each edge template comes with its ``(source, target, grasp)`` in the
+    target's areas (:func:`~knowledge.transfer.evidence.discounted_edges`).
+
+    The discount is lowered for evidence above ``params.max_pseudo_actions``;
+    the source edges used are added to ``used_edges``.
+    """
+    pooled = pool_containers([source.containers[m] for m in members], members[0], area_of)
+    d = min(discount, params.max_pseudo_actions / pooled.n_actions) if pooled.n_actions else discount
+    record = discounted_container(pooled, d, prior=prior, class_name=class_name).to_dict()
+    groups: dict[tuple[str, str, str | None], list[dict[str, Any]]] = {}
+    for u, v, k, data in (e for m in members for e in src_edges.get(m, ())):
+        s2, t2 = ids.get(u), ids.get(v)
+        if s2 is None or t2 is None:
+            continue
+        used_edges.add((u, v, k))
+        groups.setdefault((s2, t2, data.get("grasp")), []).append(data)
+    keys = sorted(groups, key=lambda g: (g[0], g[1], str(g[2])))
+    pooled_edges = [pool_edges(groups[g]) for g in keys]
+    counts = ranked_round_groups([int(e["count"]) for e in pooled_edges], [g[0] for g in keys], d)
+    kept = [k for k, c2 in enumerate(counts) if c2 > 0]
+    templates = discounted_edges([pooled_edges[k] for k in kept], [counts[k] for k in kept])
+    return record, [(keys[k], t) for k, t in zip(kept, templates, strict=True)]
+
+
 def transfer_knowledge(source: SceneKnowledge, source_scene: Scene, target_scene: Scene,
                        preset: Preset, params: TransferParams | None = None, *,
                        atlas: Any = None) -> TransferResult:
@@ -258,13 +290,15 @@ def transfer_knowledge(source: SceneKnowledge, source_scene: Scene, target_scene
 
     # objects and their evidence
     sources = _object_sources(source, target_scene)
-    containers: list[ObjectContainer] = []
+    containers: list[dict[str, Any]] = []
     edges: list[dict[str, Any]] = []
     used_edges: set[tuple[str, str, str]] = set()
     reported: dict[str, str] = {}
-    src_edges = list(source.graph.edges(keys=True, data=True))
-    targets = list(target_scene.objects) or list(source.containers)
-    for name in targets:
+    src_edges: dict[str, list[tuple[str, str, str, dict[str, Any]]]] = {}  # by object
+    for e in source.graph.edges(keys=True, data=True):
+        src_edges.setdefault(e[3]["object"], []).append(e)
+    seeded: dict[tuple[tuple[str, ...], Any], tuple[dict[str, Any], list[tuple[Any, dict]]]] = {}
+    for name in list(target_scene.objects) or list(source.containers):
         spec = target_scene.objects.get(name)
         class_name = spec.class_name if spec is not None else source.containers[name].class_name
         grasp = spec.grasp if spec is not None else None
@@ -274,36 +308,25 @@ def transfer_knowledge(source: SceneKnowledge, source_scene: Scene, target_scene
                                 n_acceleration_classes=preset.acceleration.n_classes)
             if prior is not None:
                 c.set_prior(prior)
-            containers.append(c)
+            containers.append(c.to_dict())
             continue
         members, label = sources[name]
         reported[name] = label
-        pooled = pool_containers([source.containers[m] for m in members], name, area_of)
-        d = min(discount, params.max_pseudo_actions / pooled.n_actions) if pooled.n_actions else discount
-        containers.append(discounted_container(pooled, d, prior=prior, class_name=class_name))
-        # the members' edges, renamed and pooled per (start, end, grasp), then discounted
-        groups: dict[tuple[str, str, str | None], list[dict[str, Any]]] = {}
-        for u, v, k, data in src_edges:
-            if data["object"] not in members:
-                continue
-            s2, t2 = ids.get(u), ids.get(v)
-            if s2 is None or t2 is None:
-                continue
-            used_edges.add((u, v, k))
-            groups.setdefault((s2, t2, data.get("grasp")), []).append(data)
-        keys = sorted(groups, key=lambda g: (g[0], g[1], str(g[2])))
-        pooled_edges = [pool_edges(groups[g]) for g in keys]
-        counts = ranked_round_groups([int(e["count"]) for e in pooled_edges], [g[0] for g in keys], d)
-        for (s2, t2, g), e, c2 in zip(keys, pooled_edges, counts, strict=True):
-            if c2 > 0:
-                edges.append(discounted_edge(e, c2, source=s2, target=t2, object=name, grasp=g))
+        key = (tuple(members), prior)
+        if key not in seeded:  # objects of one class share the pooled, discounted evidence
+            seeded[key] = _seed_evidence(source, members, src_edges, ids, area_of, discount, prior,
+                                         class_name, params, used_edges)
+        record, object_edges = seeded[key]
+        containers.append({**record, "object": name})
+        edges.extend(edge_record(e, source=s2, target=t2, object=name, grasp=g)
+                     for (s2, t2, g), e in object_edges)
     knowledge = SceneKnowledge.from_state(
         target_scene.name, preset, areas_state=areas_state,
         acceleration_state=source.acceleration.to_dict(),
-        containers=[c.to_dict() for c in containers], edges=edges, n_actions=0)
+        containers=containers, edges=edges, n_actions=0)
     result = TransferResult(match=match, knowledge=knowledge, areas=report,
                             edges_transferred=len(edges), areas_left_behind=behind,
-                            edges_left_behind=len(src_edges) - len(used_edges), objects=reported,
+                            edges_left_behind=source.graph.number_of_edges() - len(used_edges), objects=reported,
                             discount=discount)
     logger.info("transfer %s -> %s: score %.3f, %d areas (%d left behind), %d edges (%d source edges "
                 "left behind), %d objects", source.scene, target_scene.name, match.score,

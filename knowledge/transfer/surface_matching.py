@@ -213,9 +213,10 @@ def _size_logs(src: np.ndarray, tgt: np.ndarray) -> tuple[np.ndarray, np.ndarray
 
 def _gauss(x: np.ndarray | float, sigma: np.ndarray | float) -> np.ndarray:
     """``exp(-x^2 / (2 sigma^2))``; NaN ``x`` gives 1 (no information)."""
-    x = np.nan_to_num(np.asarray(x, dtype=float), nan=0.0)
+    x = np.asarray(x, dtype=float)
+    x = np.where(np.isnan(x), 0.0, x)
     with np.errstate(over="ignore", invalid="ignore"):
-        return np.nan_to_num(np.exp(-0.5 * (x / sigma) ** 2), nan=0.0)
+        return np.exp(-0.5 * (x / sigma) ** 2)
 
 
 def _range_excess(log_scale: np.ndarray, params: TransferParams) -> np.ndarray:
@@ -319,6 +320,9 @@ def search_assignments(U: np.ndarray, P: np.ndarray, *, max_candidates: int = 16
     pair_best = np.maximum(gp_valid.reshape(n, n, -1).max(axis=-1), 0.0)  # (n, n)
     np.fill_diagonal(pair_best, 0.0)
     order = sorted(range(n), key=lambda i: (-float(U[i].max()), i))
+    # the best the pairs among the sources from each depth on can add
+    ordered = pair_best[np.ix_(order, order)]
+    rest_pairs = [float(np.triu(ordered[d:, d:], 1).sum()) for d in range(n)] + [0.0]
     heap: list[tuple[float, tuple[int, ...]]] = []  # min-heap of the best
     nodes = 0
     exhausted = False
@@ -346,10 +350,7 @@ def search_assignments(U: np.ndarray, P: np.ndarray, *, max_candidates: int = 16
             return
         rest = order[depth:]
         free_gain = np.where(used[None, :], -np.inf, gains[rest])
-        bound = value + float(np.maximum(free_gain.max(axis=1), 0.0).sum())
-        if len(rest) > 1:
-            sub = pair_best[np.ix_(rest, rest)]
-            bound += float(np.triu(sub, 1).sum())
+        bound = value + float(np.maximum(free_gain.max(axis=1), 0.0).sum()) + rest_pairs[depth]
         if bound <= worst() + TIE:
             return
         i = order[depth]
@@ -441,6 +442,8 @@ class _Matcher:
         self.areas_on = np.bincount(self.area_surface[self.area_surface >= 0], minlength=n)[:n]
         self.U, self.log_scale = unary_scores(self.src, self.tgt, params)
         self.P = pairwise_scores(self.src, self.tgt, self.log_scale, params)
+        self._scored: dict[tuple[tuple[int, int], ...], tuple[SimilarityTransform | None, np.ndarray,
+                                                              np.ndarray]] = {}
 
     # ..................................................... transform of pairs
     def _ratio_scale(self, pairs: Sequence[tuple[int, int]]) -> float:
@@ -526,24 +529,33 @@ class _Matcher:
             out.append((i, a))
         return tuple(sorted(out))
 
+    def scored(self, pairs: tuple[tuple[int, int], ...]) -> tuple[SimilarityTransform | None,
+                                                                   np.ndarray, np.ndarray]:
+        """The transform of ``pairs`` and the pair scores and residuals under it (memoised)."""
+        hit = self._scored.get(pairs)
+        if hit is None:
+            t = self.transform(pairs)
+            n, m = len(self.src), len(self.tgt)
+            scores, res = self.pair_scores(t) if t is not None else (np.zeros((n, m)), np.zeros((n, m)))
+            hit = self._scored[pairs] = (t, scores, res)
+        return hit
+
     def fit(self, pairs: tuple[tuple[int, int], ...]) -> _Fit:
         """Transform from ``pairs``, then reassign greedily and refit until stable."""
         n, m = len(self.src), len(self.tgt)
         seen = set()
-        t = self.transform(pairs)
+        t, scores, res = self.scored(pairs)
         for _ in range(MAX_REFITS):
             if t is None:
                 break
-            scores, res = self.pair_scores(t)
             new = self.greedy(scores)
             if new == pairs or new in seen or not new:
                 break
             seen.add(pairs)
             pairs = new
-            t = self.transform(pairs)
+            t, scores, res = self.scored(pairs)
         if t is None or not pairs:
             return _Fit((), None, np.zeros((n, m)), np.zeros((n, m)), 0.0)
-        scores, res = self.pair_scores(t)
         pairs = tuple((i, a) for i, a in pairs if scores[i, a] >= self.params.min_pair_score)
         total = float(sum(scores[i, a] for i, a in pairs))
         return _Fit(pairs, t if pairs else None, scores, res, 2.0 * total / (n + m))
