@@ -19,7 +19,7 @@ from knowledge.pipeline.presets import PRESETS, get_preset
 from knowledge.records.action import ActionRecord
 from knowledge.records.scene import ObjectSpec, Scene, Surface
 from knowledge.surprise.predictive import judge_action
-from knowledge.transfer.evidence import apportion, ranked_round
+from knowledge.transfer.evidence import apportion, apportion_rows, ranked_round
 from knowledge.transfer.params import TransferParams
 from knowledge.transfer.scene_transfer import transfer_knowledge
 from knowledge.transfer.similarity import SimilarityTransform, estimate_similarity
@@ -230,6 +230,24 @@ def test_search_finds_the_best_assignment_by_enumeration():
     assert best[1] == top
 
 
+def test_the_benchmark_kitchen_matches_its_moved_copies_and_not_other_kitchens():
+    from integration.demonstrations import continuous_log_scene
+    from integration.demonstrations.layouts import dissimilar_scene, draw_layout_change, moved_scene
+
+    kitchen = continuous_log_scene(4)
+    names = [s.name for s in kitchen.surfaces]
+    for seed in range(5):
+        change = draw_layout_change(seed, max_yaw_deg=180.0, scale_range=(0.7, 1.3))
+        moved = moved_scene(kitchen, change, name="kitchen-2")
+        match = match_surfaces(kitchen.surfaces, moved.surfaces[::-1])
+        assert [(p.source, p.target) for p in match.pairs] == [(n, n) for n in names]
+        assert match.score >= PARAMS.min_match_score
+        assert match.transform.scale == pytest.approx(change.scale, rel=0.01)
+        assert abs(math.remainder(match.transform.yaw_rad - change.yaw_rad, 2 * math.pi)) < 0.01
+        other = dissimilar_scene(kitchen, name="elsewhere", seed=seed)
+        assert match_surfaces(kitchen.surfaces, other.surfaces).score < PARAMS.min_match_score
+
+
 # ------------------------------------------------------------------ transfer
 def _target(seed: int, yaw_deg: float, scale: float, *, drop: tuple[str, ...] = (),
             objects=None) -> tuple[Scene, SimilarityTransform]:
@@ -342,6 +360,31 @@ def test_containers_start_from_discounted_source_evidence():
     assert "bowl-9" not in result.objects
 
 
+def test_a_target_without_objects_gets_the_source_objects_by_name():
+    k, scene = _source()
+    target, _ = _target(6, 200.0, 1.05, objects={})
+    result = transfer_knowledge(k, scene, target, k.preset)
+    assert result.objects == {name: name for name in k.containers}
+    assert set(result.knowledge.containers) == set(k.containers)
+
+
+def test_transferred_knowledge_survives_its_own_state():
+    k, scene = _source()
+    target, true = _target(7, -100.0, 0.9)
+    kk = transfer_knowledge(k, scene, target, k.preset).knowledge
+    again = SceneKnowledge.from_state(
+        kk.scene, kk.preset, areas_state=kk.areas.to_dict(), acceleration_state=kk.acceleration.to_dict(),
+        containers=[c.to_dict() for c in kk.containers.values()],
+        edges=[dict(d) for _, _, d in kk.graph.edges(data=True)], n_actions=kk.n_actions)
+    rng = np.random.default_rng(2)
+    action = _action("mug", 10.0, true.apply(PLACES[1]), true.apply(PLACES[3]), rng, grasp="handle")
+    a, b = (judge_action(action, x.container("mug"), x.areas, x.current_area, x.preset.surprise)
+            for x in (kk, again))
+    assert a.scores["unexpected_target"].expected == b.scores["unexpected_target"].expected
+    assert {n: c.to_dict() for n, c in again.containers.items()} == \
+        {n: c.to_dict() for n, c in kk.containers.items()}
+
+
 def test_learning_after_transfer_starts_from_the_transferred_map():
     k, scene = _source(repeats=5)
     target, true = _target(5, 135.0, 0.8)
@@ -387,6 +430,17 @@ def test_apportion_adds_up_in_proportion(seed):
         assert sum(out) == total
         assert np.all(np.abs(np.array(out) - counts * total / counts.sum()) < 1.0)
     assert all(o == 0 for o, c in zip(out, counts, strict=True) if c == 0)
+
+
+def test_apportion_rows_is_apportion_of_each_row():
+    rng = np.random.default_rng(12)
+    counts = rng.integers(0, 9, (200, 3)).astype(float)
+    counts[counts.sum(axis=1) == 0, 0] = 1.0
+    counts[:20, 1] = counts[:20, 0]  # ties of count and remainder
+    totals = rng.integers(0, 12, 200)
+    rows = apportion_rows(counts, totals)
+    for c, t, r in zip(counts, totals, rows, strict=True):
+        assert list(r) == apportion(c, int(t))
 
 
 def test_ranked_round_keeps_the_order():

@@ -19,11 +19,11 @@ class TransferParams:
     ----------
     min_match_score : float
         A target whose layout match score (:attr:`SurfaceMatch.score`, in
-        [0, 1]) is below this is refused. 0.5: at least half of both layouts'
-        surfaces correspond well. Chosen on generated layouts (seeded, see
-        ``docs/transfer.md``): the same layout moved, turned by any angle,
-        scaled 0.7-1.3 with 1 cm noise scores above 0.85, a kitchen of other
-        surfaces at other heights below 0.35.
+        [0, 1]) is below this is refused. 0.6, chosen on generated layouts
+        (seeds 100-104, checked on 200-219, ``docs/transfer.md``): the same
+        layout moved, turned by any angle, scaled 0.7-1.3 with 1 cm noise
+        scores 0.87 or more, with two of five surfaces missing 0.68 or more, a
+        kitchen of other boards at other heights 0.39 or less.
     evidence_discount : float
         In (0, 1]. Transferred counts are multiplied by
         ``discount = evidence_discount * match score`` (then rounded to whole

@@ -89,7 +89,8 @@ class TransferResult:
         Per transferred area: ``source_area`` (source id), ``area`` (target
         id), ``center`` ([x, y, z], m, target frame), ``radius`` (m),
         ``surface`` (target surface name, ``None`` for a place on no surface),
-        ``source_surface`` and ``count`` (its discounted point count).
+        ``source_surface``, ``count`` (its discounted point count) and
+        ``points`` (the source area's point count).
     edges_transferred : int
         Edges of the target's map (one per target object and source edge or pooled edge).
     areas_left_behind : list of str
