@@ -15,7 +15,13 @@ from knowledge.pipeline.learning import register_object
 from knowledge.pipeline.presets import get_preset
 from knowledge.records.action import ActionRecord
 from knowledge.statistics import log_beta, regularized_beta, student_t_sf
-from knowledge.surprise.predictive import SurpriseParams, acceleration_predictive
+from knowledge.surprise.predictive import (
+    SurpriseParams,
+    acceleration_predictive,
+    mode_counts,
+    push_probability,
+    state_weights,
+)
 
 SHELF = np.array([0.0, 0.0, 0.75])
 TABLE = np.array([0.6, 0.0, 0.75])
@@ -23,11 +29,11 @@ FLOOR = np.array([1.5, 1.2, 0.0])
 
 
 def _action(i: int, start, end, *, obj="cup", rotation=False, mode="lift", acc=1.0,
-            rng: np.random.Generator) -> ActionRecord:
+            rng: np.random.Generator, spread: float = 0.15) -> ActionRecord:
     jitter = rng.normal(0, 0.01, 3) * [1, 1, 0]
     return ActionRecord(object=obj, class_name="cup", t_start=10.0 * i, t_end=10.0 * i + 3,
                         mode=mode, path="constrained", rotation=rotation,
-                        max_acceleration=acc * float(np.exp(rng.normal(0, 0.15))), pickup_speed=0.2,
+                        max_acceleration=acc * float(np.exp(rng.normal(0, spread))), pickup_speed=0.2,
                         start_position=tuple(map(float, start + jitter)),
                         end_position=tuple(map(float, end - jitter)), grasp="medium_wrap")
 
@@ -208,6 +214,98 @@ def test_much_faster_supports_the_state_with_the_higher_limit():
     assert (h.kind, h.property, h.from_, h.to) == ("state_change", "acceleration", "filled", "empty")
     u = _trip(k, 16, rng, acc=4.0)
     assert u.hypotheses[0].status == "confirmed"
+
+
+TABLE_2 = np.array([0.6, 0.5, 0.75])
+
+
+def _kitchen(rng, n_others: int = 3, n_rounds: int = 12, push_every=(4, 4, 4),
+             cycle=((SHELF, TABLE), (TABLE, SHELF), (SHELF, TABLE_2), (TABLE_2, SHELF))) -> SceneKnowledge:
+    """The cup, lifted along ``cycle``, and ``n_others`` objects that people push now and then
+    between two table places."""
+    k = _scene()
+    names = [f"jar{j}" for j in range(n_others)]
+    for name in names:
+        register_object(k, name, "cup", "handle", default_atlas().registration_prior)
+    i = 0
+    for r in range(n_rounds):
+        for j, name in enumerate(names):
+            a, b = (TABLE, TABLE_2) if r % 2 == 0 else (TABLE_2, TABLE)
+            mode = "push" if (r + j) % push_every[j] == 0 else "lift"
+            k.learn(_action(i, a, b, obj=name, mode=mode, rng=rng))
+            i += 1
+        k.learn(_action(i, *cycle[r % len(cycle)], rng=rng))
+        i += 1
+    return k
+
+
+def test_a_first_push_where_people_push_is_no_surprise():
+    """The scene's other objects are pushed a quarter of the time: the cup's first push is ordinary."""
+    rng = np.random.default_rng(11)
+    k = _kitchen(rng)
+    cup = k.container("cup")
+    assert cup.n_actions == 12 and mode_counts(cup) == (0, 12)
+    params = k.preset.surprise
+    weights = state_weights(cup, params)
+    p_scene = push_probability(cup, None, weights, params, scene=list(k.containers.values()))
+    p_alone = push_probability(cup, None, weights, params)
+    assert p_scene > 5 * p_alone and -math.log2(p_scene) < 3.0
+    u = k.learn(_action(1000, TABLE, TABLE_2, mode="push", rng=rng))  # a connection the cup never used
+    assert u.surprises == []
+
+
+def test_pushed_again_and_again_is_a_surprise_where_people_push():
+    """A run of pushes of an object always lifted there is news where objects are pushed unlike each other."""
+    rng = np.random.default_rng(12)
+    k = _kitchen(rng, push_every=(2, 3, 6), cycle=((SHELF, TABLE), (TABLE, TABLE_2), (TABLE_2, SHELF)))
+    updates = []
+    for i in range(3):
+        a, b = (TABLE, TABLE_2) if i % 2 == 0 else (TABLE_2, TABLE)
+        updates.append(k.learn(_action(1000 + i, a, b, mode="push", rng=rng)))
+        if updates[-1].hypotheses and updates[-1].hypotheses[-1].status == "confirmed":
+            break
+    assert updates[0].surprises == []
+    s = next(s for s in updates[-1].surprises if s.kind == "mode_change")
+    h = updates[-1].hypotheses[-1]
+    assert (h.property, h.to, h.status) == ("mode", "push", "confirmed") and h.support >= 2
+    assert s.hypothesis == h.id and len(updates) <= 3
+
+
+def _peaks(k: SceneKnowledge, n: int, rng, start: int = 0, acc: float = 1.0, spread: float = 0.4) -> list:
+    return [_trip(k, i, rng, acc=acc, spread=spread) for i in range(start, start + n)]
+
+
+def test_a_sustained_speed_up_is_a_surprise_within_three_actions():
+    """x2.7 is two of people's standard deviations: too little alone, plenty over three actions."""
+    rng = np.random.default_rng(13)
+    k = _scene()
+    assert not any(u.surprises for u in _peaks(k, 20, rng))
+    faster = _peaks(k, 3, rng, start=20, acc=2.7, spread=0.0)
+    one = SurpriseParams(sequence_actions=1)  # the same actions judged one by one
+    k1 = _scene(one)
+    _peaks(k1, 20, np.random.default_rng(13))
+    alone = _peaks(k1, 3, rng, start=20, acc=2.7, spread=0.0)
+    assert not any(s.kind == "acceleration_change" for u in alone for s in u.surprises)
+    kinds = [[s.kind for s in u.surprises] for u in faster]
+    assert any("acceleration_change" in ks for ks in kinds)
+    s = next(s for u in faster for s in u.surprises if s.kind == "acceleration_change")
+    assert s.expected["actions"] >= 2 and s.score >= k.preset.surprise.acceleration_bits
+    statuses = [h.status for u in faster for h in u.hypotheses if h.property == "acceleration"]
+    assert "confirmed" in statuses
+
+
+def test_one_extreme_peak_among_ordinary_ones_confirms_nothing():
+    rng = np.random.default_rng(14)
+    k = _scene()
+    _peaks(k, 20, rng)
+    peak = _trip(k, 20, rng, acc=12.0, spread=0.0)
+    assert "acceleration_change" in [s.kind for s in peak.surprises]
+    after = _peaks(k, 6, rng, start=21)
+    hypotheses = [h for u in [peak, *after] for h in u.hypotheses]
+    assert hypotheses and all(h.status != "confirmed" for h in hypotheses)
+    assert hypotheses[-1].status == "refuted"
+    # nor does the peak make the next ordinary actions look faster
+    assert not any(s.kind == "acceleration_change" for u in after for s in u.surprises)
 
 
 def test_surprise_state_round_trips_and_learning_goes_on_identically():

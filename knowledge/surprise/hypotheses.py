@@ -52,6 +52,7 @@ handling change goes on with the same container, renamed after the change
 from __future__ import annotations
 
 import logging
+import math
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field, replace
 from typing import Any
@@ -63,7 +64,13 @@ from knowledge.surprise.events import PROPERTY_OF_KIND, Hypothesis, SurpriseEven
 from knowledge.surprise.predictive import (
     ActionJudgement,
     PropertyScore,
+    RecentAction,
     SurpriseParams,
+    acceleration_predictive,
+    acceleration_score,
+    log_peak,
+    mode_score,
+    pooled_scale,
 )
 
 logger = logging.getLogger(__name__)
@@ -151,6 +158,10 @@ class HypothesisTracker:
         The actions an open hypothesis holds back from the object's container.
     kept : dict of str to dict of str to ObjectContainer
         Per object, its containers of other states (kept for when it returns).
+    recent : dict of str to list of RecentAction
+        Per object, its last ``sequence_actions - 1`` actions in its current
+        container (a switch of state starts them again): the runs that are
+        judged with the next action.
     """
 
     def __init__(self, params: SurpriseParams):
@@ -159,6 +170,7 @@ class HypothesisTracker:
         self.open: dict[str, Hypothesis] = {}
         self.held: dict[str, list[ActionRecord]] = {}
         self.kept: dict[str, dict[str, ObjectContainer]] = {}
+        self.recent: dict[str, list[RecentAction]] = {}
 
     # ------------------------------------------------------------- observing
     def expectation(self, container: ObjectContainer) -> ObjectContainer:
@@ -198,6 +210,7 @@ class HypothesisTracker:
         p = self.params
         obj = record.object
         out = Resolution()
+        scene = self._with_scene(record, judgement, containers, area_of)
         surprising = judgement.surprises(p)
         h = self.open.get(obj)
         if h is None:
@@ -207,7 +220,7 @@ class HypothesisTracker:
                 self.held[obj] = []
                 out.changed.append(h)
         else:
-            verdict = self._verdict(h, record, judgement, area_of)
+            verdict = self._verdict(h, record, judgement, area_of, containers.get(obj), scene)
             h = replace(h, seen=h.seen + 1, support=h.support + (verdict == SUPPORTS),
                         against=h.against + (verdict == CONTRADICTS))
             self.open[obj] = h
@@ -219,12 +232,15 @@ class HypothesisTracker:
         else:
             out.surprises = [SurpriseEvent(s.kind, obj, s.score, s.expected, s.observed)
                              for s in surprising]
+        self._remember(record, judgement)
         if h is None:
             out.to_container = [record]
             return out
         self.held[obj].append(record)
         if h.support >= p.confirm_support:
             out.switched = self._confirm(h, containers)
+            if out.switched and h.kind == "state_change":
+                self.recent.pop(obj, None)  # the runs are of the container they are in
             h = replace(h, status="confirmed")
         elif h.support + (p.confirm_window - h.seen) < p.confirm_support:
             h = replace(h, status="refuted")
@@ -238,6 +254,49 @@ class HypothesisTracker:
         del self.open[obj]
         logger.info("hypothesis %s on %r %s: %s %s -> %s", h.id, obj, h.status, h.kind, h.from_, h.to)
         return out
+
+    def _scene(self, containers: Mapping[str, ObjectContainer]) -> list[ObjectContainer]:
+        """Every container of the scene: each object's current one and those of its other states."""
+        out = list(containers.values())
+        for states in self.kept.values():
+            out.extend(states.values())
+        return out
+
+    def _with_scene(self, record: ActionRecord, judgement: ActionJudgement,
+                    containers: Mapping[str, ObjectContainer],
+                    area_of: Callable[[str | None], str | None]) -> list[ObjectContainer]:
+        """Score the mode and the peak acceleration again with the scene's level and the object's runs.
+
+        :func:`~knowledge.surprise.predictive.judge_action` is called before
+        the action is learned with the object's container alone; the scene's
+        other objects and the object's last actions are known here (nothing
+        of this action is learned yet). Returns the scene's containers.
+        """
+        obj = record.object
+        if "mode_change" not in judgement.scores or obj not in containers:
+            return self._scene(containers)
+        view = self.expectation(containers[obj])
+        scene = [view if c.object == obj and c is containers[obj] else c for c in self._scene(containers)]
+        recent = self.recent.get(obj, [])
+        connection = None
+        if judgement.start_area is not None and judgement.end_area is not None:
+            connection = view.connection_counts(area_of).get((judgement.start_area, judgement.end_area))
+        judgement.scores["mode_change"] = mode_score(record, view, connection, judgement.state_weights,
+                                                     self.params, scene=scene, recent=recent)
+        judgement.scores["acceleration_change"] = acceleration_score(record, view, self.params,
+                                                                     scene=scene, recent=recent)
+        return scene
+
+    def _remember(self, record: ActionRecord, judgement: ActionJudgement) -> None:
+        """Keep the action among the object's last ones (for the runs of the next)."""
+        keep = self.params.sequence_actions - 1
+        score = judgement.scores.get("mode_change")
+        if keep <= 0 or score is None:
+            return
+        bits = score.single if score.single is not None else score.score
+        mine = self.recent.setdefault(record.object, [])
+        mine.append(RecentAction(record.mode, log_peak(record), float(bits)))
+        del mine[:-keep]
 
     def _open(self, record: ActionRecord, judgement: ActionJudgement, first: PropertyScore,
               container: ObjectContainer | None,
@@ -261,10 +320,12 @@ class HypothesisTracker:
             if candidates:
                 to = max(candidates, key=lambda s: (weights.get(s, 0.0), s))
                 return Hypothesis(hid, obj, "state_change", prop, old, to,
-                                  observed=self._observed(first), extra={"kind": first.kind})
+                                  observed=self._observed(first), support=first.support,
+                                  extra={"kind": first.kind})
         old_word, new_word = self._words(first, container)
         return Hypothesis(hid, obj, "handling_change", prop, old_word, new_word,
-                          observed=self._observed(first), extra={"kind": first.kind})
+                          observed=self._observed(first), support=first.support,
+                          extra={"kind": first.kind})
 
     @staticmethod
     def _observed(score: PropertyScore) -> Any:
@@ -292,8 +353,13 @@ class HypothesisTracker:
         return min(counts, key=lambda a: (-counts[a], a)) if counts else None
 
     def _verdict(self, h: Hypothesis, record: ActionRecord, judgement: ActionJudgement,
-                 area_of: Callable[[str | None], str | None]) -> int:
-        """Whether the action supports, contradicts or says nothing about ``h``."""
+                 area_of: Callable[[str | None], str | None], container: ObjectContainer | None = None,
+                 scene: list[ObjectContainer] | None = None) -> int:
+        """Whether the action supports, contradicts or says nothing about ``h``.
+
+        A peak acceleration is judged against the old expectation: the
+        object's container without the actions the hypothesis holds.
+        """
         if h.property == "target":
             if area_of(record.end_area) == h.to:
                 return SUPPORTS
@@ -304,10 +370,19 @@ class HypothesisTracker:
             return SUPPORTS if record.mode == h.observed else CONTRADICTS
         if h.property == "path":
             return SUPPORTS if record.path == h.observed else CONTRADICTS
-        score = judgement.scores.get("acceleration_change")
         # again far in the same tail of the old expectation: half the surprise threshold
-        if score is not None and score.direction == h.observed \
-                and score.score >= 0.5 * self.params.acceleration_bits:
+        if container is not None:
+            scale = pooled_scale(scene, record.mode, self.params) if scene else None
+            t = acceleration_predictive(container, self.params, record.mode, scale_prior=scale)
+            tail, direction = t.tail(log_peak(record))
+            bits = -math.log2(max(tail, 1e-300))
+        else:
+            score = judgement.scores.get("acceleration_change")
+            if score is None:
+                return CONTRADICTS
+            direction = score.direction
+            bits = score.single if score.single is not None else score.score
+        if direction == h.observed and bits >= 0.5 * self.params.acceleration_bits:
             return SUPPORTS
         return CONTRADICTS
 
@@ -359,12 +434,13 @@ class HypothesisTracker:
 
     # -------------------------------------------------------------- storage
     def to_dict(self) -> dict[str, Any]:
-        """JSON-safe state: ``next_id``, ``open``, ``held``, ``kept`` (container records)."""
+        """JSON-safe state: ``next_id``, ``open``, ``held``, ``kept`` (container records), ``recent``."""
         return {"next_id": self.next_id,
                 "open": {o: h.to_dict() for o, h in sorted(self.open.items())},
                 "held": {o: [_record_to_dict(r) for r in rs] for o, rs in sorted(self.held.items())},
                 "kept": {o: {s: c.to_dict() for s, c in sorted(cs.items())}
-                         for o, cs in sorted(self.kept.items()) if cs}}
+                         for o, cs in sorted(self.kept.items()) if cs},
+                "recent": {o: [r.to_dict() for r in rs] for o, rs in sorted(self.recent.items()) if rs}}
 
     @classmethod
     def from_dict(cls, d: Mapping[str, Any] | None, params: SurpriseParams) -> HypothesisTracker:
@@ -378,5 +454,7 @@ class HypothesisTracker:
                   for o, rs in dict(d.get("held") or {}).items()}
         t.kept = {str(o): {str(s): ObjectContainer.from_dict(c) for s, c in dict(cs).items()}
                   for o, cs in dict(d.get("kept") or {}).items()}
+        t.recent = {str(o): [RecentAction.from_dict(r) for r in rs]
+                    for o, rs in dict(d.get("recent") or {}).items()}
         return t
 

@@ -45,7 +45,7 @@ at 200-209) and are reported on seeds 300-309 (``bench/bench_surprise.py``).
 from __future__ import annotations
 
 import math
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any
 
@@ -100,6 +100,15 @@ class SurpriseParams:
     confirm_window : int
         Actions of the object (the opening one included) within which it must
         be confirmed; otherwise it is refuted.
+    sequence_actions : int
+        Longest run of an object's consecutive actions judged together (the
+        sustained evidence of mode and peak acceleration; 1: each action alone).
+    scene_scale_dof : float
+        Largest weight (degrees of freedom) of the scene's pooled scale of
+        people's peaks as the prior of one object's scale.
+    run_clip : float
+        In a run of peaks, an action counts at most this many predictive
+        scales above its expectation (one extreme peak is no sustained shift).
     """
 
     enabled: bool = True
@@ -119,12 +128,16 @@ class SurpriseParams:
     acceleration_prior_dof: float = 2.0
     confirm_support: int = 2
     confirm_window: int = 3
+    sequence_actions: int = 3
+    scene_scale_dof: float = 4.0
+    run_clip: float = 3.0
 
     def __post_init__(self):
         for name in ("unknown_area_bits", "target_bits", "mode_bits", "path_bits",
                      "rotation_bits", "acceleration_bits", "new_place_weight",
                      "known_place_weight", "edge_weight",
-                     "acceleration_prior_scale", "acceleration_prior_dof"):
+                     "acceleration_prior_scale", "acceleration_prior_dof", "scene_scale_dof",
+                     "run_clip"):
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) \
                     or v <= 0:
@@ -138,6 +151,10 @@ class SurpriseParams:
             raise ConfigurationError(
                 f"surprise parameters: expected integers 1 <= confirm_support <= confirm_window, "
                 f"got {self.confirm_support!r} and {self.confirm_window!r}")
+        if isinstance(self.sequence_actions, bool) or not isinstance(self.sequence_actions, int) \
+                or self.sequence_actions < 1:
+            raise ConfigurationError(f"surprise parameter sequence_actions must be an integer >= 1, "
+                                     f"got {self.sequence_actions!r}")
 
     def threshold(self, kind: str) -> float:
         """Bits from which a property of ``kind`` is a surprise."""
@@ -162,6 +179,12 @@ class PropertyScore:
     observed : Any
     direction : str or None
         ``acceleration_change`` only: ``"faster"`` or ``"slower"`` (the tail it is in).
+    support : int
+        Actions of the object the evidence rests on that show the observed
+        value (this one and, for a run, earlier ones): what a hypothesis it
+        opens starts with.
+    single : float or None
+        Surprisal of this action alone, bits, where the score is of a run.
     """
 
     kind: str
@@ -169,6 +192,8 @@ class PropertyScore:
     expected: dict[str, Any]
     observed: Any
     direction: str | None = None
+    support: int = 1
+    single: float | None = None
 
 
 @dataclass
@@ -276,6 +301,104 @@ def _mixture_rate(k: int, n: int, weights: Mapping[str, float], states: Mapping[
     return sum(weights[s] * (k + w * rate(states[s])) / (n + w) for s in weights)
 
 
+#: Concentrations the scene level of the mode may have (pseudo-actions, log-spaced;
+#: the prior over them is uniform in the logarithm).
+CONCENTRATIONS = tuple(0.5 * 2.0 ** i for i in range(11))  # 0.5 .. 512
+
+
+def scene_push_prior(container: ObjectContainer,
+                     scene: Sequence[ObjectContainer]) -> list[tuple[float, float, float]]:
+    """What the scene's other objects say of how often this object is pushed.
+
+    A Beta-binomial level above the object: each object's push rate is drawn
+    from ``Beta(c m, c (1 - m))`` around the scene's rate ``m`` (the other
+    objects' pushes, ``(K + 1/2) / (N + 1)``), with a concentration ``c`` that
+    is learned: its posterior over :data:`CONCENTRATIONS` (uniform prior in
+    ``ln c``) from the Beta-binomial likelihood of every object's counts.
+    Objects pushed alike give a large ``c``: a first push of an object that
+    happened not to be pushed yet is not improbable where pushes are common;
+    objects pushed very differently give a small one, and the object's own
+    habit counts.
+
+    Returns
+    -------
+    list of (float, float, float)
+        ``(weight, pseudo-pushes, pseudo-lifts)`` per concentration (weights
+        sum to 1); ``[(1, 0, 0)]`` (no pseudo-counts) without other objects
+        with evidence.
+    """
+    own = mode_counts(container)
+    others = [mode_counts(c) for c in scene if c.object != container.object]
+    others = [(k, n) for k, n in others if n > 0]
+    if not others:
+        return [(1.0, 0.0, 0.0)]
+    big_k, big_n = sum(k for k, _ in others), sum(n for _, n in others)
+    m = (big_k + 0.5) / (big_n + 1.0)
+    everyone = [*others, own] if own[1] > 0 else others
+    logs = []
+    for c in CONCENTRATIONS:
+        a, b = c * m, c * (1.0 - m)
+        logs.append(sum(_beta_binomial_log(k, n, a, b) for k, n in everyone))
+    top = max(logs)
+    z = sum(math.exp(v - top) for v in logs)
+    return [(math.exp(v - top) / z, c * m, c * (1.0 - m)) for v, c in zip(logs, CONCENTRATIONS, strict=True)]
+
+
+def push_probability(container: ObjectContainer, connection: Mapping[str, int] | None,
+                     weights: Mapping[str, float], params: SurpriseParams,
+                     scene: Sequence[ObjectContainer] = ()) -> float:
+    """Predictive probability that the object's next action on ``connection`` is a push.
+
+    Three levels: the scene (:func:`scene_push_prior`), the object (its pushes
+    over all its connections, with the Atlas states' pseudo-counts ``w pi_s``
+    mixed by ``weights`` and the scene's ``c m`` as priors), and the
+    connection (its own counts, the object's predictive as their prior of
+    weight ``edge_weight``).
+    """
+    states = container.prior.states() if container.prior is not None else {}
+    w = container.prior.weight if container.prior is not None else 0.0
+    k, n = mode_counts(container)
+    p = 0.0
+    for cw, a, b in scene_push_prior(container, scene):
+        if weights and w > 0:
+            p += cw * sum(weights[s] * (k + w * push_rate(states[s], params) + a) / (n + w + a + b)
+                          for s in weights)
+        else:
+            p += cw * (k + 0.5 + a) / (n + 1.0 + a + b)
+    if connection is not None and connection["count"] > 0:
+        p = (connection["push"] + params.edge_weight * p) / (connection["count"] + params.edge_weight)
+    return p
+
+
+def mode_score(action: ActionRecord, container: ObjectContainer, connection: Mapping[str, int] | None,
+               weights: Mapping[str, float], params: SurpriseParams, *,
+               scene: Sequence[ObjectContainer] = (),
+               recent: Sequence[RecentAction] = ()) -> PropertyScore:
+    """The mode of an action, alone and as the last of a run of the same unusual mode.
+
+    Alone: the surprisal of the observed mode under :func:`push_probability`.
+    Where the mode was the less probable one (below 1/2), the object's last
+    actions that showed it too, each the less probable one when it was judged
+    (up to ``sequence_actions - 1`` of them, consecutive), count with it: the
+    score is the surprisal of the whole run, the sum of their surprisals (the
+    chain rule of the sequential predictive). A first push of an object where
+    pushes are common is little news; the second and third in a row of an
+    object that was never pushed are.
+    """
+    p_push = push_probability(container, connection, weights, params, scene)
+    pushed = action.mode == "push"
+    single = _bits(p_push if pushed else 1 - p_push)
+    score, support = single, 1
+    if single > 1.0:
+        for r in reversed(list(recent)[-(params.sequence_actions - 1):] if params.sequence_actions > 1 else []):
+            if r.mode != action.mode or r.mode_bits <= 1.0:
+                break
+            score += r.mode_bits
+            support += 1
+    return PropertyScore("mode_change", score, {"lift": _round(1 - p_push), "push": _round(p_push)},
+                         action.mode, support=support, single=single)
+
+
 # ------------------------------------------------------------------ targets
 def _target_distribution(container: ObjectContainer, start: str | None, known: list[str],
                          area_of: Callable[[str], str | None],
@@ -355,29 +478,94 @@ class StudentT:
         return self.loc + self.scale * 0.5 * (lo + hi)
 
 
+def _unwelford(moments: tuple[float, float, float], x: float) -> tuple[float, float, float]:
+    """Running moments ``(n, mean, m2)`` with the value ``x`` taken out again (Welford backwards)."""
+    n, mean, m2 = moments
+    if n <= 1:
+        return 0.0, 0.0, 0.0
+    rest = (n * mean - x) / (n - 1)
+    return n - 1, rest, max(m2 - (x - rest) * (x - mean), 0.0)
+
+
+def _moments(container: ObjectContainer, mode: str | None,
+             remove: Sequence[tuple[str, float]] = ()) -> tuple[tuple[float, float, float],
+                                                                 tuple[float, float, float]]:
+    """The object's log-peak moments of ``mode`` (all modes for ``None``) and of all its actions.
+
+    ``remove``: ``(mode, ln peak)`` of actions to take out (the ones judged with
+    the action as one run).
+    """
+    every = container.log_acceleration
+    by_mode = dict(container.log_acceleration_by_mode)
+    for m, x in remove:
+        every = _unwelford(every, x)
+        if m in by_mode:
+            by_mode[m] = _unwelford(by_mode[m], x)
+    mine = every if mode is None else by_mode.get(mode, (0.0, 0.0, 0.0))
+    return mine, every
+
+
+def pooled_scale(containers: Iterable[ObjectContainer], mode: str | None,
+                 params: SurpriseParams) -> tuple[float, float]:
+    """People's variation of ``ln(max_acceleration)`` in the scene: a pooled scale and its weight.
+
+    The within-object sums of squares of ``mode`` (all modes for ``None``) of
+    ``containers`` (the scene's objects, in every state) are pooled with the
+    Atlas-level prior (``acceleration_prior_scale`` with
+    ``acceleration_prior_dof`` degrees of freedom): the variance
+    ``(sum m2 + d0 s0^2) / (sum (n - 1) + d0)``. Its weight as one object's
+    prior is that many degrees of freedom, at most ``scene_scale_dof``.
+
+    Returns
+    -------
+    (float, float)
+        The scale (ln units) and the degrees of freedom it counts for.
+    """
+    d0, s0 = params.acceleration_prior_dof, params.acceleration_prior_scale
+    ss, dof = d0 * s0 * s0, d0
+    for c in containers:
+        if mode is None:
+            groups = list(c.log_acceleration_by_mode.values())
+        else:
+            groups = [c.log_acceleration_by_mode.get(mode, (0.0, 0.0, 0.0))]
+        for n, _, m2 in groups:
+            if n >= 2:
+                ss += m2
+                dof += n - 1
+    return math.sqrt(ss / dof), min(dof, max(params.scene_scale_dof, d0))
+
+
 def acceleration_predictive(container: ObjectContainer, params: SurpriseParams,
-                            mode: str | None = None) -> StudentT:
+                            mode: str | None = None, *,
+                            scale_prior: tuple[float, float] | None = None,
+                            remove: Sequence[tuple[str, float]] = ()) -> StudentT:
     """Normal-Inverse-Gamma posterior predictive of the next ``ln(max_acceleration)``.
 
-    Prior: ``kappa_0 = 1``, ``2 alpha_0 = acceleration_prior_dof``, prior scale
-    ``acceleration_prior_scale``, centred on the evidence's mean (on
-    ``ln(prior.max_acceleration / 2)`` before any evidence, else ``ln 2``).
+    Prior: ``kappa_0 = 1``; the scale ``s`` with ``nu`` degrees of freedom
+    (``2 alpha_0 = nu``, ``beta_0 = alpha_0 s^2``): the scene's pooled scale of
+    people's peaks (:func:`pooled_scale`) where given, else
+    ``acceleration_prior_scale`` with ``acceleration_prior_dof``; centred on
+    the evidence's mean (on ``ln(prior.max_acceleration / 2)`` before any
+    evidence, else ``ln 2``).
 
     Parameters
     ----------
     mode : {"lift", "push"}, optional
         Predict an action of this mode from the actions of that mode (a push
         is gentler than a lift); the prior is centred on all the actions' mean.
+    scale_prior : (float, float), optional
+        ``(s, nu)``.
+    remove : sequence of (str, float)
+        ``(mode, ln peak)`` of actions of the container to leave out.
     """
-    n, mean, m2 = container.log_acceleration
-    if mode is not None:
-        n_all, mean_all = n, mean
-        n, mean, m2 = container.log_acceleration_by_mode.get(mode, (0.0, 0.0, 0.0))
-        if n == 0 and n_all > 0:
-            mean = mean_all
-    kappa0, a0 = 1.0, 0.5 * params.acceleration_prior_dof
-    b0 = a0 * params.acceleration_prior_scale ** 2
-    if n > 0 or (mode is not None and container.log_acceleration[0] > 0):
+    (n, mean, m2), (n_all, mean_all, _) = _moments(container, mode, remove)
+    if mode is not None and n == 0 and n_all > 0:
+        mean = mean_all
+    if scale_prior is None:
+        scale_prior = (params.acceleration_prior_scale, params.acceleration_prior_dof)
+    kappa0, a0 = 1.0, 0.5 * scale_prior[1]
+    b0 = a0 * scale_prior[0] ** 2
+    if n > 0 or (mode is not None and n_all > 0):
         mu0 = mean
     elif container.prior is not None:
         mu0 = math.log(container.prior.max_acceleration / 2.0)
@@ -390,6 +578,119 @@ def acceleration_predictive(container: ObjectContainer, params: SurpriseParams,
     return StudentT(dof=2 * a, loc=mu, scale=math.sqrt(b * (kappa + 1) / (a * kappa)))
 
 
+@dataclass(frozen=True)
+class RecentAction:
+    """What a run of an object's consecutive actions is judged on: one of them.
+
+    Attributes
+    ----------
+    mode : str
+    log_acceleration : float
+        ``ln(max(max_acceleration, MIN_ACCELERATION))``, as its container counts it.
+    mode_bits : float
+        Surprisal of its mode when it was judged (alone).
+    """
+
+    mode: str
+    log_acceleration: float
+    mode_bits: float
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-safe, exact."""
+        return {"mode": self.mode, "x": float(self.log_acceleration), "mode_bits": float(self.mode_bits)}
+
+    @classmethod
+    def from_dict(cls, d: Mapping[str, Any]) -> RecentAction:
+        """Inverse of :meth:`to_dict`."""
+        return cls(str(d["mode"]), float(d["x"]), float(d["mode_bits"]))
+
+
+def log_peak(action: ActionRecord) -> float:
+    """``ln`` of the action's peak acceleration, floored as the Object Container floors it."""
+    return math.log(max(float(action.max_acceleration), MIN_ACCELERATION))
+
+
+def acceleration_score(action: ActionRecord, container: ObjectContainer, params: SurpriseParams, *,
+                       scene: Sequence[ObjectContainer] = (),
+                       recent: Sequence[RecentAction] = ()) -> PropertyScore:
+    """The peak acceleration of an action, alone and with the object's last actions before it.
+
+    Each run of the last ``r = 1 .. sequence_actions`` actions (this one last)
+    is predicted from the object's actions before the run: every action of it
+    by the Student-t predictive of its mode (:func:`acceleration_predictive`,
+    the scale's prior pooled over the scene's objects), and their summed
+    residual by the predictive of a sum (the noise of each plus the common
+    uncertainty of the mean). The score is the surprisal of the upper tail of
+    the most surprising run, times the number of runs looked at (a Bonferroni
+    bound: ``-log2(R min_r p_r)``): a moderate speed-up over two or three
+    actions is as much news as one extreme peak, and one peak is not more news
+    because runs were looked at too. Only a faster action than expected can be
+    a surprise (a gentler one scores at most 1 bit).
+
+    Parameters
+    ----------
+    action : ActionRecord
+    container : ObjectContainer
+        The object's expectation (its container in its current state, with
+        the actions an open hypothesis holds); ``recent`` are in it.
+    scene : sequence of ObjectContainer
+        The scene's containers (every object, every state) for the pooled scale.
+    recent : sequence of RecentAction
+        The object's last actions before this one, oldest first.
+
+    Returns
+    -------
+    PropertyScore
+        ``support``: the actions of the most surprising run that are each in the
+        upper tail by at least half the threshold (this one included).
+    """
+    scales = {m: pooled_scale(scene, m, params) for m in {action.mode, *(r.mode for r in recent)}} \
+        if scene else {}
+    x = log_peak(action)
+    single = acceleration_predictive(container, params, action.mode, scale_prior=scales.get(action.mode))
+    tail, direction = single.tail(x)
+    support = 1
+    runs = 1
+    if direction == "slower":  # gentler than expected is no hazard and no news: never a surprise
+        best = max(tail, 0.5)
+    else:
+        best, best_r = tail, 1
+        earlier = list(recent)[-(params.sequence_actions - 1):] if params.sequence_actions > 1 else []
+        for r in range(2, len(earlier) + 2):
+            window = earlier[len(earlier) - (r - 1):]
+            removed = [(w.mode, w.log_acceleration) for w in window]
+            resid, noise, common, dof = 0.0, 0.0, 0.0, math.inf
+            singles = []
+            for m, xi in [*removed, (action.mode, x)]:
+                t = acceleration_predictive(container, params, m, scale_prior=scales.get(m), remove=removed)
+                kappa = 1.0 + _moments(container, m, removed)[0][0]
+                sigma = t.scale / math.sqrt(1.0 + 1.0 / kappa)  # the noise; the rest is the mean's
+                resid += min(xi - t.loc, params.run_clip * t.scale)  # one peak is no sustained shift
+                noise += sigma * sigma
+                common += sigma / math.sqrt(kappa)
+                dof = min(dof, t.dof)
+                singles.append(t.tail(xi))
+            runs += 1
+            p = student_t_sf(resid / math.sqrt(noise + common * common), dof)
+            if p < best:
+                best, best_r = p, r
+                support = 1 + sum(1 for tl, d in singles[:-1]
+                                  if d == "faster" and _bits(tl) >= 0.5 * params.acceleration_bits)
+        best = min(1.0, runs * best)
+        if best_r == 1:
+            support = 1
+    score = _bits(best)
+    expected: dict[str, Any] = {"median": round(math.exp(single.loc), 3)}
+    if score >= params.acceleration_bits:  # the quantiles cost: only for a surprise
+        expected = {"p05": round(math.exp(single.quantile(0.05)), 3), **expected,
+                    "p95": round(math.exp(single.quantile(0.95)), 3)}
+        if direction == "faster" and best_r > 1:
+            expected["actions"] = best_r
+    expected["classes"] = _class_distribution(container)
+    return PropertyScore("acceleration_change", score, expected, round(float(action.max_acceleration), 6),
+                         direction, support=support, single=_bits(tail))
+
+
 def _class_distribution(container: ObjectContainer) -> dict[str, float]:
     table = container.acceleration_table().sum(axis=1)
     alpha = table + 0.5
@@ -399,7 +700,8 @@ def _class_distribution(container: ObjectContainer) -> dict[str, float]:
 # --------------------------------------------------------------- judgement
 def judge_action(action: ActionRecord, container: ObjectContainer | None,
                  areas: OnlineLocationAreas, area_of: Callable[[str], str | None],
-                 params: SurpriseParams) -> ActionJudgement:
+                 params: SurpriseParams, *, scene: Sequence[ObjectContainer] = (),
+                 recent: Sequence[RecentAction] = ()) -> ActionJudgement:
     """Score every property of ``action`` against the prediction made before it is learned.
 
     Parameters
@@ -414,6 +716,13 @@ def judge_action(action: ActionRecord, container: ObjectContainer | None,
     area_of : callable
         Area id -> the id it goes by now (fusions).
     params : SurpriseParams
+    scene : sequence of ObjectContainer
+        The scene's containers (every object in every state; the object's own
+        current one may be among them): the level above the object, for the
+        mode (:func:`mode_score`) and the scale of the peaks
+        (:func:`acceleration_score`). Empty: the object alone.
+    recent : sequence of RecentAction
+        The object's last actions (oldest first), for the runs.
 
     Returns
     -------
@@ -448,18 +757,13 @@ def judge_action(action: ActionRecord, container: ObjectContainer | None,
     connection = None
     if start is not None and end is not None:
         connection = container.connection_counts(area_of).get((start, end))
-    k_push, n_mode = mode_counts(container)
-    p_push = _mixture_rate(k_push, n_mode, weights, states, lambda s: push_rate(s, params), w)
+    scores["mode_change"] = mode_score(action, container, connection, weights, params,
+                                       scene=scene, recent=recent)
     k_arb = sum(int(c["arbitrary"]) for c in container.connections.values())
-    p_arb = (k_arb + 0.5) / (n_mode + 1.0)
+    p_arb = (k_arb + 0.5) / (mode_counts(container)[1] + 1.0)
     if connection is not None and connection["count"] > 0:
-        kappa = params.edge_weight
-        p_push = (connection["push"] + kappa * p_push) / (connection["count"] + kappa)
-        p_arb = (connection["arbitrary"] + kappa * p_arb) / (connection["count"] + kappa)
-    pushed = action.mode == "push"
-    scores["mode_change"] = PropertyScore(
-        "mode_change", _bits(p_push if pushed else 1 - p_push),
-        {"lift": _round(1 - p_push), "push": _round(p_push)}, action.mode)
+        p_arb = (connection["arbitrary"] + params.edge_weight * p_arb) / (connection["count"]
+                                                                           + params.edge_weight)
     arbitrary = action.path == "arbitrary"
     scores["path_change"] = PropertyScore(
         "path_change", _bits(p_arb if arbitrary else 1 - p_arb),
@@ -473,17 +777,7 @@ def judge_action(action: ActionRecord, container: ObjectContainer | None,
         "rotation_change", _bits(p_rot if rotated else 1 - p_rot),
         {"true": _round(p_rot), "false": _round(1 - p_rot)}, rotated)
 
-    # peak acceleration
-    t = acceleration_predictive(container, params, action.mode)
-    acc = float(action.max_acceleration)
-    tail, direction = t.tail(math.log(max(acc, MIN_ACCELERATION)))
-    if direction == "slower":  # gentler than expected is no hazard and no news: never a surprise
-        tail = max(tail, 0.5)
-    expected: dict[str, Any] = {"median": round(math.exp(t.loc), 3)}
-    if _bits(tail) >= params.acceleration_bits:  # the quantiles cost: only for a surprise
-        expected = {"p05": round(math.exp(t.quantile(0.05)), 3), **expected,
-                    "p95": round(math.exp(t.quantile(0.95)), 3)}
-    expected["classes"] = _class_distribution(container)
-    scores["acceleration_change"] = PropertyScore("acceleration_change", _bits(tail), expected,
-                                                  round(acc, 6), direction)
+    # peak acceleration, alone and over the object's last actions
+    scores["acceleration_change"] = acceleration_score(action, container, params, scene=scene,
+                                                       recent=recent)
     return judgement
