@@ -207,6 +207,20 @@ def test_symmetric_layout_is_matched_deterministically():
     assert pairs[0] == {("left", "B"), ("right", "A")}
 
 
+def test_a_large_repetitive_layout_matches_without_exhausting_the_search(caplog):
+    rng = np.random.default_rng(16)
+    sizes = ([1.2, 0.6], [0.8, 0.8], [1.8, 0.9], [0.4, 0.3])
+    source = [Surface(f"s{i}", [*rng.uniform(-4, 4, 2), rng.choice([0.45, 0.75, 0.9, 1.2])], UP,
+                      sizes[int(rng.integers(4))]) for i in range(16)]
+    true = SimilarityTransform(1.1, 2.2, np.array([1.0, 1.0, 0.0]))
+    target = _moved(source, true, rng)
+    with caplog.at_level("WARNING", logger="knowledge.transfer.surface_matching"):
+        match = match_surfaces(source, target)
+    assert not caplog.records
+    assert {(p.source, p.target) for p in match.pairs} == {(s.name, "t-" + s.name) for s in source}
+    assert abs(math.remainder(match.transform.yaw_rad - true.yaw_rad, 2 * math.pi)) < 0.02
+
+
 def test_search_finds_the_best_assignment_by_enumeration():
     rng = np.random.default_rng(4)
     n, m = 4, 5

@@ -26,7 +26,13 @@ target surfaces or to nothing, maximising ``sum (unary - 1/2) + sum
 (pairwise - 1/2)``: a pair that fits worse than even is better left out. The
 bound adds to what is assigned the best that each remaining surface can
 still gain against what is assigned, plus the best of every pair of
-remaining ones. The ``max_candidates`` best assignments are kept.
+remaining ones. The ``max_candidates`` best assignments within ``SLACK`` of
+the best are kept. The search
+starts from the assignments of two-surface hypotheses (the source pairs
+farthest apart, each with its most consistent target pairs: the transform of
+the two correspondences, the other surfaces by fit), so that it prunes
+against good solutions at once, and a large layout whose search runs out of
+nodes (``max_search_nodes``) still has them.
 
 **Transform and score.** For each candidate the similarity transform is
 estimated by weighted least squares from the matched centres
@@ -88,6 +94,9 @@ COINCIDENT_M = 1e-6
 MAX_REFITS = 6
 #: Scores within this are equal (ties).
 TIE = 1e-9
+#: The search keeps no assignment whose objective is more than this below the best one's:
+#: the candidates are for the geometric verification, which needs the near-best only.
+SLACK = 1.0
 
 
 @dataclass(frozen=True)
@@ -287,8 +296,19 @@ def pairwise_scores(src: _Layout, tgt: _Layout, log_scale: np.ndarray,
 
 
 # -------------------------------------------------------------------- search
+def assignment_value(U: np.ndarray, P: np.ndarray, assignment: Sequence[int]) -> float:
+    """The search's objective of one assignment (``assignment[i]``: target of source ``i`` or -1)."""
+    matched = [(i, a) for i, a in enumerate(assignment) if a >= 0]
+    v = sum(float(U[i, a]) - THETA for i, a in matched)
+    for x, (i, a) in enumerate(matched):
+        for j, b in matched[x + 1:]:
+            v += float(P[i, j, a, b]) - THETA
+    return v
+
+
 def search_assignments(U: np.ndarray, P: np.ndarray, *, max_candidates: int = 16,
-                       max_nodes: int = 50_000) -> list[tuple[float, tuple[int, ...]]]:
+                       max_nodes: int = 50_000,
+                       initial: Sequence[Sequence[int]] = ()) -> list[tuple[float, tuple[int, ...]]]:
     """The best assignments of source surfaces to target surfaces (branch and bound).
 
     Parameters
@@ -301,13 +321,18 @@ def search_assignments(U: np.ndarray, P: np.ndarray, *, max_candidates: int = 16
         Assignments kept.
     max_nodes : int
         Search nodes expanded at most (then the best found so far).
+    initial : sequence of assignments, optional
+        Assignments known beforehand (e.g. from hypotheses): they start the
+        list of the best, so the search prunes against them from the start.
 
     Returns
     -------
     list of (float, tuple of int)
-        ``(objective, assignment)``, best first; ``assignment[i]`` is the
-        target index of source ``i`` or -1. Objective
-        ``sum_i (U - THETA) + sum_{i<j} (P - THETA)`` over the matched ones.
+        ``(objective, assignment)``, best first, at most ``max_candidates``;
+        ``assignment[i]`` is the target index of source ``i`` or -1.
+        Objective ``sum_i (U - THETA) + sum_{i<j} (P - THETA)`` over the
+        matched ones. Branches that cannot come within :data:`SLACK` of the
+        best are pruned (some of the list may be below that, found before it).
     """
     n, m = U.shape
     if n == 0 or m == 0:
@@ -324,18 +349,24 @@ def search_assignments(U: np.ndarray, P: np.ndarray, *, max_candidates: int = 16
     ordered = pair_best[np.ix_(order, order)]
     rest_pairs = [float(np.triu(ordered[d:, d:], 1).sum()) for d in range(n)] + [0.0]
     heap: list[tuple[float, tuple[int, ...]]] = []  # min-heap of the best
+    held: set[tuple[int, ...]] = set()
     nodes = 0
     exhausted = False
 
     def offer(value: float, assignment: list[int]) -> None:
         item = (value, tuple(-a for a in assignment))  # ties: lower target indices first
+        if item[1] in held:
+            return
+        held.add(item[1])
         if len(heap) < max_candidates:
             heapq.heappush(heap, item)
         elif item > heap[0]:
             heapq.heapreplace(heap, item)
 
     def worst() -> float:
-        return heap[0][0] if len(heap) >= max_candidates else -math.inf
+        """Below this a branch cannot enter the list: the K-th best, or SLACK below the best."""
+        kth = heap[0][0] if len(heap) >= max_candidates else -math.inf
+        return max(kth, max(heap)[0] - SLACK) if heap else -math.inf
 
     def visit(depth: int, value: float, gains: np.ndarray, assignment: list[int],
               used: np.ndarray) -> None:
@@ -364,6 +395,8 @@ def search_assignments(U: np.ndarray, P: np.ndarray, *, max_candidates: int = 16
             assignment[i] = -1
         visit(depth + 1, value, gains, assignment, used)
 
+    for assignment in dict.fromkeys(tuple(int(a) for a in x) for x in initial):
+        offer(assignment_value(U, P, assignment), list(assignment))
     visit(0, 0.0, gu.copy(), [-1] * n, np.zeros(m, dtype=bool))
     if exhausted:
         logger.warning("surface matching: search stopped after %d nodes (max_search_nodes); "
@@ -514,6 +547,36 @@ class _Matcher:
             scores = scores * (1.0 - p.area_weight + p.area_weight * frac)
         return scores, res
 
+    def hypotheses(self, max_source_pairs: int = 8, per_pair: int = 3) -> list[tuple[int, ...]]:
+        """Assignments from two-surface hypotheses: a source pair, a consistent target pair, the rest by fit.
+
+        The ``max_source_pairs`` source pairs farthest apart (the best lever
+        on the turn), each with its ``per_pair`` most consistent target pairs
+        (pairwise score times both unary scores): the transform of the two
+        correspondences, then the greedy assignment under it.
+        """
+        n, m = len(self.src), len(self.tgt)
+        if n < 2 or m < 2:
+            return []
+        iu, ju = np.triu_indices(n, 1)
+        far = np.argsort(-self.src.distance[iu, ju], kind="stable")[:max_source_pairs]
+        out = []
+        for k in far:
+            i, j = int(iu[k]), int(ju[k])
+            fit = self.P[i, j] * self.U[i][:, None] * self.U[j][None, :]
+            for flat in np.argsort(-fit, axis=None, kind="stable")[:per_pair]:
+                a, b = divmod(int(flat), m)
+                if fit[a, b] <= 0:
+                    break
+                t, scores, _ = self.scored(tuple(sorted(((i, a), (j, b)))))
+                if t is None:
+                    continue
+                assignment = [-1] * n
+                for x, y in self.greedy(scores):
+                    assignment[x] = y
+                out.append(tuple(assignment))
+        return out
+
     def greedy(self, scores: np.ndarray) -> tuple[tuple[int, int], ...]:
         """Pairs by decreasing score (each surface once), those of at least ``min_pair_score``."""
         n, m = scores.shape
@@ -597,7 +660,7 @@ def match_surfaces(source: Sequence[Surface], target: Sequence[Surface],
     if ns == 0 or nt == 0:
         return SurfaceMatch((), None, 0.0, m.src.names, m.tgt.names)
     candidates = search_assignments(m.U, m.P, max_candidates=params.max_candidates,
-                                    max_nodes=params.max_search_nodes)
+                                    max_nodes=params.max_search_nodes, initial=m.hypotheses())
     fits: dict[tuple[tuple[int, int], ...], _Fit] = {}
     for _, assignment in candidates:
         pairs = tuple((i, a) for i, a in enumerate(assignment) if a >= 0)
