@@ -88,6 +88,7 @@ from knowledge.trajectories.recording import Recording, TrackedBody
 from knowledge.trajectories.trajectory import Trajectory, check_trajectory
 
 if TYPE_CHECKING:
+    from integration.novelty import NoveltyTransfer
     from knowledge.records.action import ActionRecord
     from working_memory.store import LearnedAction, WorkingMemory
 
@@ -709,18 +710,29 @@ class Monitor:
         Called with each :class:`LearnedAction` as soon as its transaction committed.
     digest : str, optional
         The recording's identity (default :func:`stream_digest`).
+    transfer : bool
+        A scene new to the memory is first seeded from the most similar scene
+        in memory when its layout matches (:func:`integration.novelty.open_scene`,
+        as ``replay`` does).
+    on_transfer : callable, optional
+        Called with what that look found, before anything is learned.
 
     Attributes
     ----------
     reader : StreamReader
     summary : MonitorSummary
+    transfer : NoveltyTransfer or None
+        What the first look at a new scene found.
     """
 
     def __init__(self, scene: Scene, preset: Preset, rotation_model: RotationClassifier,
                  memory: WorkingMemory, *, source: str = "-", strict: bool = False,
                  params: MonitorParams | None = None,
                  on_learned: Callable[[LearnedAction], None] | None = None,
-                 digest: str | None = None):
+                 digest: str | None = None, transfer: bool = True,
+                 on_transfer: Callable[[NoveltyTransfer], None] | None = None):
+        from integration.novelty import open_scene
+
         check_preset(preset)
         self.scene = scene
         self.preset = preset
@@ -739,7 +751,8 @@ class Monitor:
         self._last_key: tuple = (-math.inf, "")  # learning order of the last action learned
         self._last_round = -math.inf
         self._hands_seen = False
-        memory.create_scene(scene, preset.name)
+        self.transfer = open_scene(scene, preset, memory, transfer=transfer,
+                                   on_transfer=on_transfer)
 
     # ------------------------------------------------------------ the stream
     @property

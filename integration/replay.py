@@ -42,6 +42,7 @@ from knowledge.rotation.classifier import RotationClassifier
 from knowledge.segmentation import segment_recording
 
 if TYPE_CHECKING:
+    from integration.novelty import NoveltyTransfer
     from working_memory.store import LearnedAction, ObservedAction, WorkingMemory
 
 logger = logging.getLogger(__name__)
@@ -109,12 +110,16 @@ class ReplaySummary:
         Recordings that were partly in memory.
     revision : int
         The scene's head revision afterwards.
+    transfer : NoveltyTransfer or None
+        What the first look at a new scene found (and whether it was seeded,
+        :func:`integration.novelty.seed_new_scene`).
     """
 
     learned: list[LearnedAction] = field(default_factory=list)
     already_in_memory: list[str] = field(default_factory=list)
     resumed: list[str] = field(default_factory=list)
     revision: int = 0
+    transfer: NoveltyTransfer | None = None
 
 
 def _format_of(path: Path) -> str:
@@ -246,7 +251,8 @@ def _batches(items: list[ObservedAction], size: int) -> Iterator[list[ObservedAc
 def replay(paths: Sequence[str], scene: Scene, preset: Preset, rotation_model: RotationClassifier,
            memory: WorkingMemory, *, strict: bool = False, batch_size: int = 1,
            on_learned: Callable[[LearnedAction], None] | None = None,
-           on_progress: Callable[[int, int], None] | None = None) -> ReplaySummary:
+           on_progress: Callable[[int, int], None] | None = None, transfer: bool = True,
+           on_transfer: Callable[[NoveltyTransfer], None] | None = None) -> ReplaySummary:
     """Feed the actions of recordings into a scene's memory in the one learning order.
 
     Parameters
@@ -266,6 +272,11 @@ def replay(paths: Sequence[str], scene: Scene, preset: Preset, rotation_model: R
         Called with each :class:`LearnedAction` as soon as its transaction committed.
     on_progress : callable, optional
         Called with ``(done, total)`` after each batch.
+    transfer : bool
+        A scene new to the memory is first seeded from the most similar scene
+        in memory when its layout matches (:func:`integration.novelty.open_scene`).
+    on_transfer : callable, optional
+        Called with what that look found, before anything is learned.
 
     Returns
     -------
@@ -275,22 +286,27 @@ def replay(paths: Sequence[str], scene: Scene, preset: Preset, rotation_model: R
         raise ValueError(f"batch_size must be >= 1, got {batch_size}")
     planned, complete = plan_recordings(paths, scene, preset, rotation_model, memory, strict=strict)
     return learn_planned(planned, complete, scene, preset, memory, batch_size=batch_size,
-                         on_learned=on_learned, on_progress=on_progress)
+                         on_learned=on_learned, on_progress=on_progress, transfer=transfer,
+                         on_transfer=on_transfer)
 
 
 def learn_planned(planned: Sequence[PlannedRecording], complete: Sequence[str], scene: Scene,
                   preset: Preset, memory: WorkingMemory, *, batch_size: int = 1,
                   on_learned: Callable[[LearnedAction], None] | None = None,
-                  on_progress: Callable[[int, int], None] | None = None) -> ReplaySummary:
+                  on_progress: Callable[[int, int], None] | None = None, transfer: bool = True,
+                  on_transfer: Callable[[NoveltyTransfer], None] | None = None) -> ReplaySummary:
     """The writing half of :func:`replay`: register the planned recordings, feed their actions.
 
     Parameters are those of :func:`replay`; ``planned`` and ``complete`` come
     from :func:`plan_recordings`.
     """
+    from integration.novelty import open_scene
+
     if batch_size < 1:
         raise ValueError(f"batch_size must be >= 1, got {batch_size}")
-    memory.create_scene(scene, preset.name)  # only once every recording has been read
-    summary = ReplaySummary(already_in_memory=list(complete))
+    # only once every recording has been read: a new scene seeded first
+    found = open_scene(scene, preset, memory, transfer=transfer, on_transfer=on_transfer)
+    summary = ReplaySummary(already_in_memory=list(complete), transfer=found)
     from working_memory.store import ObservedAction
 
     todo: list[tuple[tuple, ObservedAction]] = []

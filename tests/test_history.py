@@ -545,14 +545,16 @@ def test_revert_of_replayed_recordings_from_the_command_line(
     assert code == 0, err
     assert lines[0]["revision"] == head + 1
     assert _contract(_show(db_url, capsys)) == at_target
-    # the same first actions learned into a fresh scene: the same Object Containers
-    with WorkingMemory(db_url) as memory:
-        memory.create_scene(replace(load_scene(str(scene_file)), name="fresh"))
-        st = memory.add_recording("fresh", "f" * 64, source="first", format="synthetic",
-                                  n_actions=n_keep)
-        memory.learn("fresh", [ObservedAction(st.id, i, _record(a), a["trajectory"])
-                               for i, a in enumerate(first)])
-        assert containers_of(memory, "k") == containers_of(memory, "fresh")
+    # the same first actions learned into a fresh scene: the same Object Containers (in a memory
+    # of its own: in this one the new scene's objects would start from the class knowledge of k)
+    with WorkingMemory(db_url) as memory, \
+            WorkingMemory(f"sqlite:///{tmp_path / 'fresh.db'}") as other:
+        other.create_scene(replace(load_scene(str(scene_file)), name="fresh"))
+        st = other.add_recording("fresh", "f" * 64, source="first", format="synthetic",
+                                 n_actions=n_keep)
+        other.learn("fresh", [ObservedAction(st.id, i, _record(a), a["trajectory"])
+                              for i, a in enumerate(first)])
+        assert containers_of(memory, "k") == containers_of(other, "fresh")
     # replaying the same logs again adds nothing (their progress stays), reverting back restores
     code, lines, _, _ = run(["replay", *logs["paths"][:2], "--scene", str(scene_file), "--db",
                              db_url, "--json"], capsys)

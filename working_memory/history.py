@@ -8,10 +8,12 @@ Pure functions over what the store reads (revision rows, action rows), used by
 ``N`` is a deterministic function of the sequence of learning steps effective
 at ``N``: the object registrations and learned actions of revisions ``1..N`` in
 revision order, where a ``reverted`` revision's sequence is the one of the
-revision it reverted to (its change record says which: ``"reverted_to"``).
+revision it reverted to (its change record says which: ``"reverted_to"``) and
+a ``transferred`` revision starts a sequence from the knowledge it seeded (its
+change record keeps that knowledge whole: ``"seed"``, :func:`seed_state`).
 :func:`effective_steps` follows that chain; :func:`relearn` learns such a
 sequence into a fresh :class:`~knowledge.maps.scene_knowledge.SceneKnowledge`
-exactly as the store learned it (the registration rule of
+(or into the seed) exactly as the store learned it (the registration rule of
 :func:`knowledge.pipeline.learning.register_object`, the in-process history of
 :class:`knowledge.pipeline.learning.ActionHistory`).
 
@@ -24,7 +26,7 @@ revision of a step (:func:`check_target`).
 from __future__ import annotations
 
 import math
-from collections.abc import Iterable, Iterator, Mapping, Sequence
+from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass, field, replace
 from typing import TYPE_CHECKING, Any
 
@@ -32,7 +34,7 @@ import networkx as nx
 
 from knowledge.errors import ConfigurationError
 from knowledge.maps.functionality_map import PROPERTIES
-from knowledge.maps.revisions import area_summary, edge_summary, map_as_of, object_summary
+from knowledge.maps.revisions import area_summary, edge_summary, object_summary
 from knowledge.records.action import ActionRecord
 
 if TYPE_CHECKING:
@@ -78,12 +80,16 @@ class Step:
         for a registration stored before migration 0003).
     action_id : int or None
         The action's row id (``None`` for a registration).
+    seed : dict or None
+        The :func:`seed_state` a ``transferred`` revision started the scene's
+        knowledge from (always the first step of a sequence).
     """
 
     revision: int
     object: str | None = None
     registered: Mapping[str, Any] = field(default_factory=dict)
     action_id: int | None = None
+    seed: Mapping[str, Any] | None = None
 
 
 # ------------------------------------------------------------------- the map
@@ -209,7 +215,8 @@ def cause_of(kind: str, changes: Mapping[str, Any], action: tuple[str, float] | 
     dict or None
         ``{"object", "t_start"}`` of the action (with ``hypothesis`` for a
         ``hypothesis_confirmed`` revision); ``{"object"}`` for a registration;
-        ``{"reverted_to": N}`` for a revert; ``None`` when nothing is known.
+        ``{"reverted_to": N}`` for a revert; ``{"transferred_from": scene,
+        "revision": N}`` for a transfer; ``None`` when nothing is known.
     """
     out: dict[str, Any] = {}
     if action is not None:
@@ -218,6 +225,9 @@ def cause_of(kind: str, changes: Mapping[str, Any], action: tuple[str, float] | 
         out["hypothesis"] = changes["hypothesis"]
     elif kind == "reverted":
         out["reverted_to"] = changes.get("reverted_to")
+    elif kind == "transferred":
+        source = dict(changes.get("transferred_from") or {})
+        out = {"transferred_from": source.get("scene"), "revision": source.get("revision")}
     elif kind == "object_registered" and not out and changes.get("objects"):
         out["object"] = next(iter(changes["objects"]))
     return out or None
@@ -282,6 +292,8 @@ def effective_steps(revisions: Iterable[RevisionRow], target: int) -> list[Step]
             break
         if r.kind == "reverted":
             cell = cells[int(r.changes["reverted_to"])]
+        elif r.kind == "transferred":  # the scene's knowledge starts from the seed
+            cell = (None, Step(r.number, seed=dict(r.changes["seed"])))
         elif r.kind == "object_registered":
             name = next(iter(r.changes.get("objects") or {}))
             cell = (cell, Step(r.number, object=name,
@@ -350,15 +362,23 @@ def relearn(scene: str, preset: Preset, steps: Sequence[Step], actions: Mapping[
     from knowledge.pipeline.learning import ActionHistory, register_object
 
     k = SceneKnowledge(scene, preset)
+    if steps and steps[0].seed is not None:
+        k = knowledge_from_seed(scene, preset, steps[0].seed)
+        steps = steps[1:]
     history = ActionHistory()
     out = Relearned(k)
     learned: list[tuple[int, KnowledgeUpdate]] = []
     for step in steps:
         if step.object is not None:
             cls, grasp = fallback.get(step.object, (None, None))
+            lookup = priors
             if step.registered:
                 cls, grasp = step.registered.get("class"), step.registered.get("grasp")
-            register_object(k, step.object, cls, grasp, priors)
+                if "prior" in step.registered:  # the prior it was registered with, as it was
+                    lookup = _stored_prior(step.registered["prior"])
+            register_object(k, step.object, cls, grasp, lookup)
+            if step.registered.get("provenance"):
+                k.container(step.object).provenance = str(step.registered["provenance"])
             continue
         assert step.action_id is not None
         update = k.learn(actions[step.action_id], history=history)
@@ -376,6 +396,82 @@ def relearn(scene: str, preset: Preset, steps: Sequence[Step], actions: Mapping[
             h = replace(h, opened_revision=opened if opened is not None else h.opened_revision)
             out.hypotheses[h.id] = h.with_revision(at)
     return out
+
+
+def _stored_prior(record: Mapping[str, Any] | None) -> PriorLookup:
+    """A :data:`~knowledge.pipeline.learning.PriorLookup` giving the prior of a registration record."""
+    from knowledge.maps.handling_prior import HandlingPrior
+
+    prior = None if record is None else HandlingPrior.from_dict(dict(record))
+    return lambda class_name, grasp: prior
+
+
+def seed_state(k: SceneKnowledge) -> dict[str, Any]:
+    """The whole learner state of ``k`` (JSON-safe): what a ``transferred`` revision keeps as ``"seed"``.
+
+    Returns
+    -------
+    dict
+        ``areas`` (:meth:`OnlineLocationAreas.to_dict`, with the areas'
+        records), ``acceleration``, ``containers`` (:meth:`ObjectContainer.to_dict`
+        records), ``edges`` (edge attribute records), ``aliases``,
+        ``n_actions``, ``unassigned_actions`` and ``surprise``; the inverse is
+        :func:`knowledge_from_seed`.
+    """
+    from knowledge.maps.export import jsonable
+
+    return jsonable({
+        "areas": k.areas.to_dict(), "acceleration": k.acceleration.to_dict(),
+        "containers": [c.to_dict() for c in k.containers.values()],
+        "edges": [k.edge_data(e) for e in k.graph.edges(keys=True)],
+        "aliases": dict(k.aliases), "n_actions": int(k.n_actions),
+        "unassigned_actions": int(k.graph.graph.get("unassigned_actions", 0)),
+        "surprise": k.surprise_state()})
+
+
+def knowledge_from_seed(scene: str, preset: Preset, seed: Mapping[str, Any]) -> SceneKnowledge:
+    """The knowledge a :func:`seed_state` record describes (of scene ``scene``)."""
+    from knowledge.maps.scene_knowledge import SceneKnowledge
+
+    return SceneKnowledge.from_state(
+        scene, preset, areas_state=seed.get("areas"), acceleration_state=seed.get("acceleration"),
+        containers=seed.get("containers") or [], edges=seed.get("edges") or [],
+        n_actions=int(seed.get("n_actions", 0)),
+        unassigned_actions=int(seed.get("unassigned_actions", 0)), aliases=seed.get("aliases"),
+        surprise_state=seed.get("surprise"))
+
+
+def whole_map_changes(k: SceneKnowledge, areas: Iterable[str], edges: Iterable[EdgeId],
+                      objects: Iterable[str]) -> dict[str, Any]:
+    """A change record holding the whole map of ``k`` (a revert's, a transfer's).
+
+    Parameters
+    ----------
+    k : SceneKnowledge
+    areas, edges, objects : iterable
+        The head's active area ids, edges and known objects before: those
+        ``k`` does not have are set to ``null`` (areas, objects) or removed
+        (edges). Empty for a new scene.
+
+    Returns
+    -------
+    dict
+        Folded after the head's revisions (:func:`~knowledge.maps.revisions.map_as_of`),
+        gives the map of ``k``.
+    """
+    ids = [a.id for a in k.areas.areas_]
+    mine = sorted(k.graph.edges(keys=True))
+    return {
+        "areas": {**{a: None for a in sorted(set(areas) - set(ids))},
+                  **{a: area_summary(k.areas.area(a)) for a in ids}},
+        "edges": [{"source": s, "target": t, "key": key, "removed": True}
+                  for s, t, key in sorted(set(edges) - set(mine))]
+        + [edge_summary(s, t, key, k.edge_data((s, t, key))) for s, t, key in mine],
+        "objects": {**{n: None for n in sorted(set(objects) - set(k.containers))},
+                    **{n: object_summary(c) for n, c in k.containers.items()}},
+        "actions": int(k.n_actions),
+        "unassigned_actions": int(k.graph.graph.get("unassigned_actions", 0)),
+    }
 
 
 def revert_changes(k: SceneKnowledge, target: int, areas: Iterable[str], edges: Iterable[EdgeId],
@@ -397,17 +493,33 @@ def revert_changes(k: SceneKnowledge, target: int, areas: Iterable[str], edges: 
     dict
         Folded after the head's revisions (:func:`~knowledge.maps.revisions.map_as_of`), gives the map of ``k``.
     """
-    ids = [a.id for a in k.areas.areas_]
-    mine = sorted(k.graph.edges(keys=True))
-    return {
-        "areas": {**{a: None for a in sorted(set(areas) - set(ids))},
-                  **{a: area_summary(k.areas.area(a)) for a in ids}},
-        "edges": [{"source": s, "target": t, "key": key, "removed": True}
-                  for s, t, key in sorted(set(edges) - set(mine))]
-        + [edge_summary(s, t, key, k.edge_data((s, t, key))) for s, t, key in mine],
-        "objects": {**{n: None for n in sorted(set(objects) - set(k.containers))},
-                    **{n: object_summary(c) for n, c in k.containers.items()}},
-        "actions": int(k.n_actions),
-        "unassigned_actions": int(k.graph.graph.get("unassigned_actions", 0)),
-        "reverted_to": int(target),
-    }
+    return {**whole_map_changes(k, areas, edges, objects), "reverted_to": int(target)}
+
+
+def transfer_changes(k: SceneKnowledge, source: str, source_revision: int,
+                     match: Mapping[str, Any]) -> dict[str, Any]:
+    """The change record of a ``transferred`` revision (the first of a new scene).
+
+    Parameters
+    ----------
+    k : SceneKnowledge
+        The new scene's seeded knowledge.
+    source : str
+        The scene it was transferred from.
+    source_revision : int
+        That scene's head revision it was read at.
+    match : mapping
+        The surface match (``SurfaceMatch.to_json_dict()``).
+
+    Returns
+    -------
+    dict
+        The whole map of ``k`` (:func:`whole_map_changes`), ``transferred_from``
+        (``{"scene", "revision", "score", "transform"}``) and ``seed``
+        (:func:`seed_state`: what a revert re-learns from).
+    """
+    return {**whole_map_changes(k, (), (), ()),
+            "transferred_from": {"scene": source, "revision": int(source_revision),
+                                 "score": match.get("score"), "transform": match.get("transform")},
+            "seed": seed_state(k)}
+

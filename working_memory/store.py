@@ -51,6 +51,7 @@ from datetime import datetime, timezone
 from typing import TYPE_CHECKING, Any, TypeVar
 
 import networkx as nx
+import numpy as np
 from sqlalchemy import Engine, Select, func, select
 from sqlalchemy.exc import IntegrityError
 from sqlalchemy.orm import Session
@@ -97,6 +98,12 @@ from working_memory.models import (
     decode_trajectory,
 )
 from working_memory.models import Scene as SceneRow
+from working_memory.transfer import (
+    class_records,
+    stored_scene,
+    transfer_params,
+    write_transferred,
+)
 from working_memory.writer import (
     RECORD_COLUMNS,
     BatchWriter,
@@ -106,7 +113,13 @@ from working_memory.writer import (
 )
 
 if TYPE_CHECKING:
+    from knowledge.maps.handling_prior import HandlingPrior
     from knowledge.maps.scene_knowledge import SceneKnowledge
+    from knowledge.pipeline.presets import Preset
+    from knowledge.transfer.class_knowledge import ClassEvidence
+    from knowledge.transfer.params import TransferParams
+    from knowledge.transfer.scene_transfer import TransferResult
+    from knowledge.transfer.surface_matching import SurfaceMatch
 
 logger = logging.getLogger(__name__)
 
@@ -650,10 +663,69 @@ class WorkingMemory:
                   grasp: str | None) -> None:
         from knowledge.pipeline.learning import register_object  # the learner, where it learns
 
-        _, prior = register_object(w.k, name, class_name, grasp, self.atlas.registration_prior)
-        reason = f"{name!r} first seen" + (
-            f"; priors of Atlas class {prior.class_name!r}, state {prior.state!r}" if prior else "")
-        w.add_registration(s, name, reason, class_name, grasp)
+        found, evidence = self._class_prior(s, class_name, grasp, preset=w.scene.preset,
+                                            exclude_scene=int(w.scene.id))
+        _, prior = register_object(w.k, name, class_name, grasp, lambda c, g: found)
+        if evidence is not None and prior is not None:
+            w.k.container(name).provenance = CLASS_PROVENANCE
+        if evidence is not None:
+            reason = (f"{name!r} first seen; priors of class {evidence.class_name!r} (state "
+                      f"{evidence.state!r}) pooled from {_pooled_text(evidence)}, weight "
+                      f"{prior.weight:g}" if prior else f"{name!r} first seen")
+        else:
+            reason = f"{name!r} first seen" + (
+                f"; priors of Atlas class {prior.class_name!r}, state {prior.state!r}" if prior
+                else "")
+        w.add_registration(s, name, reason, class_name, grasp,
+                           prior=None if prior is None else prior.to_dict(),
+                           provenance=w.k.container(name).provenance)
+
+    def _class_prior(self, s: Session, class_name: str | None, grasp: str | None, *,
+                     preset: str, exclude_scene: int | None) -> tuple[HandlingPrior | None,
+                                                                       ClassEvidence | None]:
+        """The prior of a new object of ``class_name``: class knowledge of the other scenes, else the Atlas."""
+        from knowledge.transfer.class_knowledge import class_prior, pool_containers
+
+        atlas_prior = self.atlas.registration_prior(class_name, grasp)
+        if class_name is None:
+            return atlas_prior, None
+        evidence = pool_containers(class_records(s, class_name, exclude_scene=exclude_scene))
+        return class_prior(evidence, class_name, atlas_prior, grasp=grasp,
+                           **_class_weighting(preset))
+
+    def class_prior(self, class_name: str | None, grasp: str | None = None, *,
+                    scene: str | None = None, preset: str = "default") \
+            -> tuple[HandlingPrior | None, ClassEvidence | None]:
+        """What a new object of ``class_name`` would be registered with now (class knowledge or Atlas).
+
+        Parameters
+        ----------
+        class_name : str or None
+        grasp : str, optional
+            The grasp its scene names.
+        scene : str, optional
+            The scene it would be registered in (left out of the pooling:
+            class knowledge is what was learned elsewhere).
+        preset : str
+            Whose transfer parameters discount the pooled evidence (the
+            scene's own when ``scene`` exists).
+
+        Returns
+        -------
+        prior : HandlingPrior or None
+        evidence : ClassEvidence or None
+            What the prior was pooled from; ``None``: the Atlas's prior
+            (:mod:`knowledge.transfer.class_knowledge`).
+        """
+        def read() -> tuple[HandlingPrior | None, ClassEvidence | None]:
+            with Session(self._reader) as s:
+                row = None if scene is None else s.execute(
+                    select(SceneRow).where(SceneRow.name == scene)).scalar_one_or_none()
+                return self._class_prior(s, class_name, grasp,
+                                         preset=row.preset if row is not None else preset,
+                                         exclude_scene=None if row is None else int(row.id))
+
+        return self._retrying(read)
 
     def register_objects(self, scene: Scene) -> list[str]:
         """Register the scene file's objects that the memory does not know yet.
@@ -675,6 +747,163 @@ class WorkingMemory:
             return new
 
         return self._transaction(scene.name, work)
+
+    # --------------------------------------------------------------- transfer
+    @staticmethod
+    def _refuse_existing(s: Session, name: str) -> None:
+        """Refuse a transfer into a scene the memory already holds (one line)."""
+        if s.execute(select(SceneRow.id).where(SceneRow.name == name)).first() is not None:
+            raise ConfigurationError(
+                f"scene {name!r} is already in the Working Memory: a transfer only seeds a new "
+                f"scene (give the target scene file another scene name); nothing was written")
+
+    def transfer(self, source_scene_name: str, target_scene: Scene, *,
+                 preset: str | Preset | None = None,
+                 params: TransferParams | None = None) -> TransferResult:
+        """Seed a new scene's knowledge from a scene in memory, as one transaction and one revision.
+
+        The source's knowledge and stored scene (surfaces, gravity, objects)
+        are read, :func:`knowledge.transfer.scene_transfer.transfer_knowledge`
+        matches the target's surfaces to the source's and maps the source's
+        Location Areas and map edges through the estimated similarity
+        transform, and the new scene is written whole: its row and surfaces,
+        the seeded Location Areas, map edges, Object Containers and learner
+        state (by the writer a revert uses,
+        :func:`working_memory.writer.rewrite_scene`), and revision 1 of kind
+        ``transferred`` naming the source scene and the source revision read.
+        Target objects the transfer seeded nothing for (no source object of
+        their class) start, as a replay would register them, from the
+        class knowledge of the other scenes, else from the Atlas.
+
+        Parameters
+        ----------
+        source_scene_name : str
+        target_scene : Scene
+            The new scene (its name must not be in memory).
+        preset : str or Preset, optional
+            The new scene's preset (default: the source's).
+        params : TransferParams, optional
+            Default: the preset's.
+
+        Returns
+        -------
+        TransferResult
+            Its ``knowledge`` is what was written.
+
+        Raises
+        ------
+        UnknownNameError
+            No source scene of that name.
+        ConfigurationError
+            The target scene is already in memory; nothing is written.
+        TransferRefusedError
+            The layouts match below the threshold; nothing is written.
+        """
+        from knowledge.transfer.scene_transfer import transfer_knowledge
+
+        def read() -> tuple[SceneKnowledge, Scene, int, str]:
+            with Session(self._reader) as s:
+                self._refuse_existing(s, target_scene.name)
+                row = self._scene_row(s, source_scene_name)
+                return self._load(s, row), stored_scene(s, row), int(row.revision), row.preset
+
+        source_k, source_scene, source_revision, source_preset = self._retrying(read)
+        p = get_preset(source_preset if preset is None else preset) \
+            if not hasattr(preset, "location_areas") else preset
+        result = transfer_knowledge(source_k, source_scene, target_scene, p, params,
+                                    atlas=self.atlas)
+        k = result.knowledge
+        self._seed_objects(k, target_scene, p.name, transferred=set(result.objects))
+        match = result.match.to_json_dict()
+
+        def work() -> None:
+            try:
+                with Session(self.engine) as s, s.begin():
+                    self._refuse_existing(s, target_scene.name)
+                    write_transferred(
+                        s, target_scene, p.name, k, source=source_scene_name,
+                        source_revision=source_revision, match=match,
+                        areas=len(result.areas), edges=int(result.edges_transferred),
+                        left_behind=(_count(result.areas_left_behind),
+                                     _count(result.edges_left_behind)))
+            except IntegrityError:  # created by another process meanwhile
+                with Session(self._reader) as s:
+                    self._refuse_existing(s, target_scene.name)
+                raise
+            finally:
+                self._cache.pop(target_scene.name, None)
+
+        self._retrying(work)
+        return result
+
+    def _seed_objects(self, k: SceneKnowledge, scene: Scene, preset: str, *,
+                      transferred: set[str]) -> None:
+        """(Re-)register the scene file's objects a transfer seeded no evidence for, as a replay would.
+
+        Each starts from the class knowledge of the memory's scenes where
+        there is some, else from the Atlas (its container is replaced).
+        """
+        from knowledge.pipeline.learning import register_object
+
+        missing = [n for n in scene.objects if n not in transferred
+                   and (n not in k.containers or k.containers[n].n_actions == 0)]
+        if not missing:
+            return
+
+        def read() -> dict[str, tuple[HandlingPrior | None, ClassEvidence | None]]:
+            with Session(self._reader) as s:
+                return {n: self._class_prior(s, scene.objects[n].class_name, scene.objects[n].grasp,
+                                             preset=preset, exclude_scene=None) for n in missing}
+
+        priors = self._retrying(read)
+        for n in missing:
+            spec = scene.objects[n]
+            prior, evidence = priors[n]
+            if n in k.containers and evidence is None:
+                continue  # the transfer registered it with the Atlas prior already
+            k.containers.pop(n, None)
+            register_object(k, n, spec.class_name, spec.grasp, lambda c, g, p=prior: p)
+            if evidence is not None and prior is not None:
+                k.container(n).provenance = CLASS_PROVENANCE
+
+    def most_similar_scene(self, target_scene: Scene, *, params: TransferParams | None = None) \
+            -> tuple[str, SurfaceMatch] | None:
+        """The scene in memory whose layout matches ``target_scene``'s best (by geometry alone).
+
+        Parameters
+        ----------
+        target_scene : Scene
+            A scene of that name in memory is not considered.
+        params : TransferParams, optional
+
+        Returns
+        -------
+        (name, SurfaceMatch) or None
+            The best match, whatever its score (compare it with
+            ``params.min_match_score``); ``None`` when the memory holds no
+            other scene with surfaces. Ties: the first name.
+        """
+        from knowledge.transfer.surface_matching import match_surfaces
+
+        def read() -> list[tuple[str, Scene, list[dict[str, Any]]]]:
+            with Session(self._reader) as s:
+                rows = s.execute(select(SceneRow).where(SceneRow.name != target_scene.name)
+                                 .order_by(SceneRow.name)).scalars().all()
+                return [(r.name, stored_scene(s, r), self._stored_parts(s, r)["areas"])
+                        for r in rows]
+
+        best: tuple[str, SurfaceMatch] | None = None
+        for name, scene, areas in self._retrying(read):
+            if not scene.surfaces:
+                continue
+            # as transfer_knowledge matches: the source's areas weighted by their point counts
+            centres = np.array([a["center"] for a in areas], dtype=float).reshape(-1, 3)
+            weights = np.array([a["count"] for a in areas], dtype=float)
+            match = match_surfaces(scene.surfaces, target_scene.surfaces, params,
+                                   source_areas=centres, area_weights=weights)
+            if best is None or match.score > best[1].score:
+                best = (name, match)
+        return best
 
     # --------------------------------------------------------------- learning
     def learn(self, scene: str, actions: Sequence[ObservedAction]) -> list[LearnedAction]:
@@ -1103,6 +1332,35 @@ class WorkingMemory:
                     t, position, orientation = decode_trajectory(a.trajectory_t, a.trajectory_pose)
                     out["trajectory"] = Trajectory(t, position, orientation, name=name)
                 yield out
+
+
+#: :attr:`ObjectContainer.provenance` of a container seeded from class knowledge.
+CLASS_PROVENANCE = "class"
+
+
+def _count(value: Any) -> int:
+    """A count a result gives as a number or as the list of what it counts."""
+    if value is None:
+        return 0
+    return len(value) if isinstance(value, (list, tuple, set, dict)) else int(value)
+
+
+def _pooled_text(ev: ClassEvidence) -> str:
+    """``12 actions of 2 objects in scenes a, b``."""
+    return (f"{plural(ev.n_actions, 'action')} of {plural(len(ev.objects), 'object')} in "
+            f"{'scene' if len(ev.scenes) == 1 else 'scenes'} {', '.join(ev.scenes)}")
+
+
+def _class_weighting(preset: str) -> dict[str, float]:
+    """``discount`` and ``max_weight`` of class knowledge: the preset's transfer parameters.
+
+    Pooled class evidence is discounted like transferred evidence
+    (:attr:`TransferParams.evidence_discount`, capped at
+    :attr:`TransferParams.max_pseudo_actions`).
+    """
+    params = transfer_params(preset)
+    return {"discount": float(params.evidence_discount),
+            "max_weight": float(params.max_pseudo_actions)}
 
 
 def _check_revision(scene: str, revision: int, head: int, label: str = "") -> None:

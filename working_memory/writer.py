@@ -291,16 +291,26 @@ class BatchWriter:
 
     # ---------------------------------------------------------------- updates
     def add_registration(self, s: Session, name: str, reason: str, class_name: str | None = None,
-                         grasp: str | None = None) -> int:
+                         grasp: str | None = None, *,
+                         prior: Mapping[str, Any] | None | bool = False,
+                         provenance: str | None = None) -> int:
         """Account for a newly registered object; returns its revision.
 
         ``class_name`` and ``grasp`` are what the object was registered with
-        (its priors' lookup), kept in the revision's ``registered`` record so
-        that a revert registers it again alike.
+        (its priors' lookup), ``prior`` the :meth:`HandlingPrior.to_dict`
+        record it was seeded with (``None``: none; ``False``: not recorded)
+        and ``provenance`` its container's, kept in the revision's
+        ``registered`` record so that a revert registers it again alike
+        (class knowledge depends on the other scenes).
         """
+        registered: dict[str, Any] = {"class": class_name, "grasp": grasp}
+        if prior is not False:
+            registered["prior"] = prior
+        if provenance is not None:
+            registered["provenance"] = provenance
         number = self._revise("object_registered", reason,
                               {"objects": {name: object_summary(self.k.container(name))},
-                               "registered": {"class": class_name, "grasp": grasp}})
+                               "registered": registered})
         if name in self.rows.objects:  # the row of an object a revert had taken out
             self._objects.add(name)
             self._registered[name] = number
@@ -539,8 +549,9 @@ def _chunks(values: list[int], size: int = 500) -> Iterator[list[int]]:
 
 def rewrite_scene(s: Session, scene: SceneRow, k: SceneKnowledge, *, revision: int,
                   active_actions: list[int], action_updates: list[dict[str, Any]],
-                  hypotheses: dict[str, Hypothesis]) -> SceneRows:
-    """Make a scene's head rows those of a knowledge rebuilt in process (a revert).
+                  hypotheses: dict[str, Hypothesis],
+                  grasps: Mapping[str, str | None] | None = None) -> SceneRows:
+    """Make a scene's head rows those of a knowledge rebuilt in process (a revert, a transfer).
 
     In the caller's transaction, on the locked scene: the actions' ``active``
     flags (and the areas and acceleration classes a re-learning gave the
@@ -548,8 +559,9 @@ def rewrite_scene(s: Session, scene: SceneRow, k: SceneKnowledge, *, revision: i
     deleted, so their ids can be given again; retired ones stay retired), all
     map edges, the Object Containers (objects the knowledge does not know are
     made inactive), the hypotheses (those it does not know are deleted) and
-    the scene's head (``revision``, action count, learner state). The caller
-    adds the revision itself.
+    the scene's head (``revision``, action count, learner state). An object
+    of ``k`` without a row gets one (a transfer seeds a new scene), registered
+    at ``revision``. The caller adds the revision itself.
 
     Parameters
     ----------
@@ -565,6 +577,9 @@ def rewrite_scene(s: Session, scene: SceneRow, k: SceneKnowledge, *, revision: i
         acceleration class differ from the re-learned ones.
     hypotheses : dict of str to Hypothesis
         Every hypothesis ``k`` knows, numbered.
+    grasps : mapping of str to str or None, optional
+        The grasp a new object row is registered with (default: its
+        container's grasp).
 
     Returns
     -------
@@ -609,9 +624,16 @@ def rewrite_scene(s: Session, scene: SceneRow, k: SceneKnowledge, *, revision: i
     objects = dict(s.execute(select(SceneObject.name, SceneObject.id)
                              .where(SceneObject.scene_id == sid)).all())
     s.execute(update(SceneObject).where(SceneObject.scene_id == sid).values(active=False))
-    if k.containers:
+    if any(name in objects for name in k.containers):
         s.execute(update(SceneObject), [{"id": objects[name], **object_values(k, name)}
-                                        for name in k.containers])
+                                        for name in k.containers if name in objects])
+    new = [name for name in k.containers if name not in objects]
+    if new:
+        grasps = dict(grasps or {})
+        s.execute(insert(SceneObject), [
+            {"scene_id": sid, "name": name, **object_values(k, name),
+             "grasp": grasps.get(name, k.container(name).grasp), "registered_revision": revision}
+            for name in new])
 
     s.execute(delete(HypothesisRow).where(HypothesisRow.scene_id == sid,
                                           HypothesisRow.hid.not_in(sorted(hypotheses))))

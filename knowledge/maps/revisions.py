@@ -29,7 +29,7 @@ from knowledge.maps.object_container import ObjectContainer
 
 #: Revision kinds.
 REVISION_KINDS = ("scene_created", "object_registered", "area_created", "area_fused",
-                  "area_split", "action", "hypothesis_confirmed", "reverted")
+                  "area_split", "action", "hypothesis_confirmed", "reverted", "transferred")
 
 
 
