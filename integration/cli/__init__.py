@@ -11,6 +11,7 @@ shared modules):
 * :mod:`~integration.cli.analysis_commands` (``analyze``, ``evaluate``,
   ``train-rotation``, ``demo``), :mod:`~integration.cli.memory_commands`
   (``replay``, ``show``), :mod:`~integration.cli.monitor_command` (``monitor``),
+  :mod:`~integration.cli.transfer_command` (``transfer``),
   :mod:`~integration.cli.history_commands`
   (``surprises``, ``revisions``, ``diff``, ``revert``), :mod:`~integration.cli.atlas_commands`,
   :mod:`~integration.cli.db_commands`: one module per command group, each
@@ -34,6 +35,7 @@ from integration.cli import (
     history_commands,
     memory_commands,
     monitor_command,
+    transfer_command,
 )
 from integration.cli.errors import run_command
 from integration.cli.output import StderrHandler
@@ -50,6 +52,7 @@ COMMANDS: dict[str, Callable[[argparse.Namespace], int]] = {
     "replay": memory_commands.replay,
     "show": memory_commands.show,
     "monitor": monitor_command.monitor,
+    "transfer": transfer_command.transfer,
     "surprises": history_commands.surprises,
     "revisions": history_commands.revisions,
     "diff": history_commands.diff,

@@ -38,11 +38,17 @@ def _value(v: Any) -> str:
 
 
 def cause_text(cause: Mapping[str, Any] | None) -> str:
-    """A revision's cause in a few words (``'cup-1' t=12.30 s``, ``H3 ('cup-1' t=40.00 s)``, ``revert to 40``)."""
+    """A revision's cause in a few words.
+
+    ``'cup-1' t=12.30 s``, ``H3 ('cup-1' t=40.00 s)``, ``revert to 40``,
+    ``transfer from kitchen-1 (revision 96)``.
+    """
     if not cause:
         return "-"
     if "reverted_to" in cause:
         return f"revert to {cause['reverted_to']}"
+    if "transferred_from" in cause:
+        return f"transfer from {cause['transferred_from']} (revision {cause.get('revision')})"
     what = repr(cause["object"]) if cause.get("object") is not None else ""
     if cause.get("t_start") is not None:
         what += f" t={cause['t_start']:.2f} s"

@@ -92,6 +92,27 @@ def map_format(fmt: str | None, output: str | None, as_json: bool) -> str | None
     return "json" if as_json or output else None
 
 
+#: How ``show`` names an Object Container's ``provenance`` (where its evidence started from).
+PROVENANCE_TEXT = {"observed": "observed here", "atlas": "Atlas", "transferred": "transferred",
+                   "class": "class knowledge"}
+
+
+def provenance_text(d: dict[str, Any]) -> str:
+    """Where a container's evidence came from: ``transferred + 4 observed here``, ``Atlas``, ...
+
+    ``d`` is an Object Container record (``provenance``, ``n_actions``,
+    ``transferred_actions``); a record without ``provenance`` is ``-``.
+    """
+    provenance = d.get("provenance")
+    if provenance is None:
+        return "-"
+    text = PROVENANCE_TEXT.get(provenance, str(provenance))
+    own = int(d.get("n_actions") or 0) - int(d.get("transferred_actions") or 0)
+    if provenance != "observed" and own > 0:
+        text += f" + {own} observed here"
+    return text
+
+
 def print_knowledge(G: nx.MultiDiGraph, acceleration: Any = None, *, note: str = "") -> None:
     """Print a scene's Object Containers and Functionality Map as tables.
 
@@ -115,9 +136,11 @@ def print_knowledge(G: nx.MultiDiGraph, acceleration: Any = None, *, note: str =
                      "-" if max_acc is None else f"{max_acc:.2f}",
                      "-" if limit is None else f"{limit:.2f}",
                      {True: "yes", False: "no", None: "-"}[d.get("allow_rotation")],
-                     " ".join(f"{r['no_rotation']}/{r['rotation']}" for r in table) or "-"))
+                     " ".join(f"{r['no_rotation']}/{r['rotation']}" for r in table) or "-",
+                     provenance_text(d)))
     print(format_table(["object", "class", "state", "actions", f"max_acc [{ACC_UNIT}]",
-                        f"limit [{ACC_UNIT}]", "rotation allowed", "acc classes (noR/R)"], rows,
+                        f"limit [{ACC_UNIT}]", "rotation allowed", "acc classes (noR/R)",
+                        "evidence from"], rows,
                        title="Object Containers"))
     if acceleration is not None:
         print(acceleration_classes_line(acceleration) + (f" {note}" if note else ""))

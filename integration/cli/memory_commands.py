@@ -22,6 +22,7 @@ from integration.cli.map_output import (
 from integration.cli.output import CommandError, emit, format_table
 from integration.cli.progress import Progress
 from integration.cli.surprise_output import print_surprises, surprise_summary
+from integration.cli.transfer_command import novelty_reporter
 from integration.scene_file import load_scene
 from knowledge.formatting import plural
 
@@ -79,7 +80,9 @@ def replay(args: argparse.Namespace) -> int:
 
         with bar:
             summary = learn_planned(planned, complete, scene, preset, memory, batch_size=args.batch,
-                                    on_learned=learned, on_progress=bar.set)
+                                    on_learned=learned, on_progress=bar.set,
+                                    transfer=not args.no_transfer,
+                                    on_transfer=novelty_reporter(args))
         if args.json:
             for path in summary.already_in_memory:
                 emit(skipped_line(path))

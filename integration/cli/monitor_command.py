@@ -21,6 +21,7 @@ from integration.cli.inputs import check_scene_classes, rotation_model
 from integration.cli.map_output import ACC_UNIT
 from integration.cli.memory_commands import open_memory
 from integration.cli.output import CommandError, emit
+from integration.cli.transfer_command import novelty_reporter
 from integration.scene_file import load_scene
 from knowledge.formatting import plural
 
@@ -104,7 +105,8 @@ def monitor(args: argparse.Namespace) -> int:
             sys.stdout.flush()
 
         mon = Monitor(scene, preset, model, memory, source=source, strict=args.strict,
-                      on_learned=learned)
+                      on_learned=learned, transfer=not args.no_transfer,
+                      on_transfer=novelty_reporter(args))
         try:
             summary = run_monitor(chunks, mon)
         except KeyboardInterrupt:

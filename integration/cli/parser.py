@@ -139,6 +139,17 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--strict", action="store_true", help="reject a recording with any bad record")
     p.add_argument("--batch", type=int, default=1, metavar="N",
                    help="actions per transaction (default 1: one action, one transaction)")
+    p.add_argument("--no-transfer", action="store_true",
+                   help="a scene new to the memory starts from the Atlas alone (default: seeded "
+                        "from the most similar scene in memory when its layout matches)")
+    _add_db(p)
+    _add_common(p)
+
+    p = sub.add_parser("transfer", help="seed a new scene from a similar scene in memory "
+                                        "(surfaces matched by geometry)")
+    p.add_argument("source", metavar="SOURCE_SCENE", help="the scene in memory to transfer from")
+    p.add_argument("--to", metavar="SCENE.yaml", required=True,
+                   help="scene file of the new scene (its name must not be in memory)")
     _add_db(p)
     _add_common(p)
 
@@ -171,6 +182,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--idle-exit", type=float, default=None, metavar="S",
                    help="--follow: end as at the end of a stream once the file has not grown for "
                         "S seconds (default: follow until Ctrl-C)")
+    p.add_argument("--no-transfer", action="store_true",
+                   help="a scene new to the memory starts from the Atlas alone (default: seeded "
+                        "from the most similar scene in memory when its layout matches)")
     _add_db(p)
     _add_common(p)
 
