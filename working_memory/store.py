@@ -807,9 +807,11 @@ class WorkingMemory:
                 row = self._scene_row(s, source_scene_name)
                 return self._load(s, row), stored_scene(s, row), int(row.revision), row.preset
 
+        from knowledge.pipeline.presets import Preset
+
         source_k, source_scene, source_revision, source_preset = self._retrying(read)
-        p = get_preset(source_preset if preset is None else preset) \
-            if not hasattr(preset, "location_areas") else preset
+        p = preset if isinstance(preset, Preset) else \
+            get_preset(source_preset if preset is None else preset)
         result = transfer_knowledge(source_k, source_scene, target_scene, p, params,
                                     atlas=self.atlas)
         k = result.knowledge
