@@ -78,7 +78,7 @@ class NoveltyTransfer:
         if self.result is None:
             return (f"scene {self.scene} is new; the most similar scene in memory, {self.source}, "
                     f"matches with score {self.score:.2f} < {self.threshold:.2f}: nothing "
-                    f"transferred (learning from the Atlas)")
+                    f"transferred")
         return (f"scene {self.scene} is new: seeded from {self.source} (match score "
                 f"{self.score:.2f} >= {self.threshold:.2f}; {len(self.result.areas)} Location "
                 f"Areas and {int(self.result.edges_transferred)} map edges came along)")

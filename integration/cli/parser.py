@@ -140,8 +140,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--batch", type=int, default=1, metavar="N",
                    help="actions per transaction (default 1: one action, one transaction)")
     p.add_argument("--no-transfer", action="store_true",
-                   help="a scene new to the memory starts from the Atlas alone (default: seeded "
-                        "from the most similar scene in memory when its layout matches)")
+                   help="do not seed a scene new to the memory from the most similar scene in "
+                        "memory (default: seeded when its layout matches)")
     _add_db(p)
     _add_common(p)
 
@@ -183,8 +183,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help="--follow: end as at the end of a stream once the file has not grown for "
                         "S seconds (default: follow until Ctrl-C)")
     p.add_argument("--no-transfer", action="store_true",
-                   help="a scene new to the memory starts from the Atlas alone (default: seeded "
-                        "from the most similar scene in memory when its layout matches)")
+                   help="do not seed a scene new to the memory from the most similar scene in "
+                        "memory (default: seeded when its layout matches)")
     _add_db(p)
     _add_common(p)
 
