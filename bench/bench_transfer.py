@@ -2,13 +2,19 @@
 
 For every seed:
 
-1. **Source.** A continuous log of ``--objects`` objects in the generator's
-   kitchen (a table and a shelf board, five places), learned in process as
-   ``knowledge analyze`` learns it (Atlas priors).
-2. **Similar target.** Another person's log (another seed) in the same layout
+1. **Source.** ``--world tracking`` (default): the paper's tracking protocol
+   (a table and a box on it, three places, 90 demonstrations of five objects,
+   each object's demonstrations one log, as ``knowledge demo`` writes them);
+   people there move objects between fixed places, so where an object goes
+   from where it stands can be learned. ``--world continuous``: a continuous
+   log of ``--objects`` objects in the generator's kitchen (a table and a
+   shelf board, five places), whose people pick the next place at random
+   (nothing much to predict: a check that transfer does no harm). Learned in
+   process as ``knowledge analyze`` learns it (Atlas priors).
+2. **Similar target.** Another seed's demonstrations in the same layout
    moved, turned about z by up to 45 degrees either way and scaled by
    0.75-1.3 (:func:`integration.demonstrations.layouts.draw_layout_change`),
-   objects renamed: the robot's second kitchen.
+   objects renamed: the robot's second lab.
 3. **Dissimilar target.** The same objects on other surfaces at other heights
    (:func:`~integration.demonstrations.layouts.dissimilar_scene`): must be refused.
 
@@ -31,7 +37,8 @@ Also printed: each target's match score beside the refusal threshold, and
 the time of one transfer (the speed goal is measured by
 ``bench/bench_transfer_speed.py``).
 
-Run: ``python bench/bench_transfer.py [--seeds 300,301,...] [--objects 4] [--duration 300]``.
+Run: ``python bench/bench_transfer.py [--world tracking|continuous] [--seeds 300,301,...]
+[--objects 4] [--duration 300]``.
 Seeds 300-309 by default: the transfer's threshold and discount were chosen
 on other seeds (``--tune``: 100-104).
 """
@@ -152,34 +159,56 @@ def _atlas_priors():
     return default_atlas().registration_prior
 
 
-def run_seed(seed: int, n_objects: int, duration_s: float, preset: Preset) -> dict:
+def _world(world: str, seed: int, n_objects: int, duration_s: float):
+    """(scene, places, per-object recordings, true actions) of one seed's world."""
+    if world == "tracking":
+        from integration.demonstrations import tracking_protocol
+        from integration.demonstrations.protocol_logs import protocol_recordings
+        from integration.experiment import protocol_scene
+
+        protocol = tracking_protocol(seed)
+        recordings, truth = protocol_recordings(protocol)
+        places = {n: np.asarray(p, float) for n, p in protocol.places.items()}
+        return protocol_scene(protocol), places, list(recordings.values()), truth
+    scene = continuous_log_scene(n_objects)
+    places = {n: np.asarray(p, float) for n, p in CONTINUOUS_PLACES.items()}
+    recording, truth = continuous_log(seed=seed, n_objects=n_objects, duration_s=duration_s)
+    return scene, places, [recording], truth
+
+
+def _all_records(recordings, scene: Scene, preset: Preset, model) -> list[ActionRecord]:
+    """The actions of several recordings in the one learning order (release time first)."""
+    per = [_records(r, scene, preset, model) for r in recordings]
+    flat = [(learning_order(rec, i, j), rec) for i, recs in enumerate(per)
+            for j, rec in enumerate(recs)]
+    return [rec for _, rec in sorted(flat, key=lambda x: x[0])]
+
+
+def run_seed(world: str, seed: int, n_objects: int, duration_s: float, preset: Preset) -> dict:
     from knowledge.rotation.classifier import RotationClassifier
     from knowledge.transfer.scene_transfer import transfer_knowledge
     from knowledge.transfer.surface_matching import match_surfaces
 
     model = RotationClassifier.load_packaged(preset.rotation_model)
     priors = _atlas_priors()
-    scene = continuous_log_scene(n_objects)
-    places = {n: np.asarray(p, float) for n, p in CONTINUOUS_PLACES.items()}
-
-    source_log, source_truth = continuous_log(seed=seed, n_objects=n_objects, duration_s=duration_s)
+    scene, places, source_logs, _ = _world(world, seed, n_objects, duration_s)
     source = SceneLearner(scene, preset, priors=priors)
-    source.learn_all(_records(source_log, scene, preset, model))
+    source.learn_all(_all_records(source_logs, scene, preset, model))
 
-    # the source at home: its knowledge predicting another person's log of its own scene
-    home_log, home_truth = continuous_log(seed=seed + 5000, n_objects=n_objects, duration_s=duration_s)
+    # the source at home: its knowledge predicting another seed's demonstrations of its own scene
+    _, _, home_logs, home_truth = _world(world, seed + 5000, n_objects, duration_s)
     home = SceneLearner(scene, preset, priors=priors, knowledge=copy.deepcopy(source.knowledge))
-    at_home = learn_predicting(home, _records(home_log, scene, preset, model), home_truth, places)
+    at_home = learn_predicting(home, _all_records(home_logs, scene, preset, model), home_truth,
+                               places)
 
     change: LayoutChange = draw_layout_change(seed)
     rename = renamed_objects(scene, "k2-")
-    target_scene = moved_scene(scene, change, name="kitchen-2", rename=rename)
+    target_scene = moved_scene(scene, change, name="second-lab", rename=rename)
     target_places = {n: change.apply(p) for n, p in places.items()}
-    target_log, target_truth = continuous_log(seed=seed + 1000, n_objects=n_objects,
-                                              duration_s=duration_s)
-    moved = moved_recording(target_log, change, rename)
+    _, _, target_logs, target_truth = _world(world, seed + 1000, n_objects, duration_s)
+    moved = [moved_recording(r, change, rename) for r in target_logs]
     truth = moved_actions(target_truth, rename)
-    records = _records(moved, target_scene, preset, model)
+    records = _all_records(moved, target_scene, preset, model)
 
     t0 = time.perf_counter()
     result = transfer_knowledge(source.knowledge, scene, target_scene, preset)
@@ -197,7 +226,6 @@ def run_seed(seed: int, n_objects: int, duration_s: float, preset: Preset) -> di
         "with": {n: with_t.accuracy(n, chance) for n in AFTER},
         "without": {n: without.accuracy(n, chance) for n in AFTER},
         "home": at_home.accuracy(0, chance),
-        "home_all": float(np.mean([chance if r is None else float(r) for r in at_home.right])),
         "match_score": result.match.score, "dissimilar_score": dissimilar_score,
         "yaw_deg": float(np.rad2deg(change.yaw_rad)), "scale": change.scale,
         "transfer_ms": 1e3 * transfer_s, "areas": len(result.areas),
@@ -216,6 +244,7 @@ def _pct(x: float | None) -> str:
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--world", choices=("tracking", "continuous"), default="tracking")
     ap.add_argument("--seeds", default="300,301,302,303,304,305,306,307,308,309")
     ap.add_argument("--tune", action="store_true", help="seeds 100-104 (where choices are made)")
     ap.add_argument("--objects", type=int, default=4)
@@ -228,10 +257,12 @@ def main(argv: list[str] | None = None) -> int:
     from knowledge.transfer.params import TransferParams
 
     threshold = (getattr(preset, "transfer", None) or TransferParams()).min_match_score
-    rows = [run_seed(s, args.objects, args.duration, preset) for s in seeds]
+    rows = [run_seed(args.world, s, args.objects, args.duration, preset) for s in seeds]
 
-    print(f"seeds {seeds[0]}-{seeds[-1]} ({len(seeds)}), {args.objects} objects, "
-          f"{args.duration:.0f} s per log, preset {args.preset}; end area predicted before each "
+    what = ("the tracking protocol (90 demonstrations, 5 objects)" if args.world == "tracking"
+            else f"a continuous log of {args.objects} objects, {args.duration:.0f} s")
+    print(f"seeds {seeds[0]}-{seeds[-1]} ({len(seeds)}), {what}, "
+          f"preset {args.preset}; end area predicted before each "
           f"action, actions n+1..n+{WINDOW} after n of the target's own; chance "
           f"{_pct(rows[0]['chance'])}\n")
     print("| after n target actions | with transfer | without (Atlas only) | source at home |")

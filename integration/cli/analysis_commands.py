@@ -159,28 +159,13 @@ def write_protocol_recordings(protocol: Protocol, out_dir: Path) -> list[Path]:
     CommandError
         A log's name would land outside ``out_dir`` (nothing is written then).
     """
+    from integration.demonstrations.protocol_logs import protocol_recordings
     from integration.readers.csv_log import write_csv_log
-    from knowledge.trajectories.recording import Recording, TrackedBody
-    from knowledge.trajectories.trajectory import Trajectory
 
-    by_object: dict[str, list] = {}
-    for d in protocol.demonstrations:
-        by_object.setdefault(d.object, []).append(d)
+    recordings, _ = protocol_recordings(protocol)
     out_dir.mkdir(parents=True, exist_ok=True)
-    paths = {obj: file_in(out_dir, f"{protocol.name}-{obj}.csv") for obj in by_object}
-    for obj, demos in by_object.items():
-        ts, ps, qs, gs = [], [], [], []
-        offset = 0.0
-        for d in demos:
-            tr = d.trajectory
-            t = tr.t - tr.t[0] + offset
-            ts.append(t)
-            ps.append(tr.position)
-            qs.append(tr.orientation)
-            gs.append((tr.t >= d.grasp_start) & (tr.t <= d.grasp_end))
-            offset = float(t[-1]) + 1.0
-        traj = Trajectory(np.concatenate(ts), np.concatenate(ps), np.concatenate(qs), name=obj)
-        rec = Recording(f"demo:{obj}", {obj: TrackedBody(obj, traj, np.concatenate(gs))})
+    paths = {obj: file_in(out_dir, f"{protocol.name}-{obj}.csv") for obj in recordings}
+    for obj, rec in recordings.items():
         write_csv_log(paths[obj], rec)
     return list(paths.values())
 
