@@ -22,12 +22,11 @@ import networkx as nx
 import numpy as np
 import pytest
 
-from knowledge.pipeline.presets import get_preset
-from knowledge.surprise.events import SURPRISE_KINDS
-
 from integration.cli import main
 from integration.demonstrations import continuous_log, continuous_log_scene, tracking_protocol
 from integration.readers.csv_log import write_csv_log
+from knowledge.pipeline.presets import get_preset
+from knowledge.surprise.events import SURPRISE_KINDS
 from knowledge.trajectories.recording import Recording, TrackedBody
 from knowledge.trajectories.trajectory import Trajectory
 
@@ -506,6 +505,16 @@ def test_demo_json(capsys, tmp_path, demo_objects):
     again = json_lines(out)
     assert [o for o in again if "object_container" not in o] == []
     assert [o for o in again if "object_container" in o] == containers
+    # the second lab beside the demo's scene: the same layout moved, turned and scaled, which
+    # transfer seeds from the demo's scene (every place matched, every object by class)
+    rc, out, err = run(capsys, "transfer", "tracking-lab", "--to",
+                       tmp_path / "recordings" / "second-lab.yaml", "--db", db, "--json")
+    assert rc == 0, err
+    match, *areas = json_lines(out)
+    assert match["scene"] == "second-lab" and match["match"]["score"] >= 0.9
+    assert len(areas) == len({a["source_area"] for a in areas}) >= 3
+    assert abs(match["match"]["transform"]["scale"] - 1.15) < 0.01
+    assert abs(match["match"]["transform"]["yaw_deg"] - 30.0) < 0.5
 
 
 def test_demo_text(capsys, tmp_path, demo_objects, monkeypatch):

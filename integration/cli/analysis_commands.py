@@ -170,6 +170,18 @@ def write_protocol_recordings(protocol: Protocol, out_dir: Path) -> list[Path]:
     return list(paths.values())
 
 
+def second_lab(scene: Scene) -> Scene:
+    """The demo's second lab: ``scene`` turned 30 degrees about z, scaled by 1.15, moved, objects renamed.
+
+    What ``knowledge transfer`` seeds from the demo's scene (its scene file is
+    written beside the demo's).
+    """
+    from integration.demonstrations.layouts import LayoutChange, moved_scene, renamed_objects
+
+    change = LayoutChange(np.deg2rad(30.0), 1.15, np.array([1.5, -0.8, 0.05]))
+    return moved_scene(scene, change, name="second-lab", rename=renamed_objects(scene, "lab2-"))
+
+
 def demo(args: argparse.Namespace) -> int:
     """``knowledge demo``: generate, record, replay into the Working Memory, show."""
     import yaml
@@ -193,6 +205,8 @@ def demo(args: argparse.Namespace) -> int:
         paths = write_protocol_recordings(protocol, rec_dir)
         scene_file = file_in(rec_dir, "scene.yaml")
         scene_file.write_text(yaml.safe_dump(scene_to_dict(scene), sort_keys=False))
+        second_file = file_in(rec_dir, "second-lab.yaml")
+        second_file.write_text(yaml.safe_dump(scene_to_dict(second_lab(scene)), sort_keys=False))
         bar.update()
     if not args.json:
         print(f"Generated the paper's tracking protocol "
@@ -236,7 +250,9 @@ def demo(args: argparse.Namespace) -> int:
         print(f"wrote {p}")
     print(f"\nTry: knowledge show {scene.name} --db {url}   |   knowledge show {scene.name} "
           f"--revision 10 --db {url}\n     knowledge surprises {scene.name} --db {url}   |   "
-          f"knowledge revisions {scene.name} --since 50 --db {url}")
+          f"knowledge revisions {scene.name} --since 50 --db {url}\n     "
+          f"knowledge transfer {scene.name} --to {second_file} --db {url}   (the same lab "
+          f"moved, turned and scaled)")
     return 0
 
 
