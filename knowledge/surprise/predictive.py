@@ -28,15 +28,26 @@ evidence gives wide predictions and no surprise.
   each explains the object's evidence (their Beta-binomial marginal
   likelihoods; the container's labelled state starts at half of the weight).
   A cup that was carried upright ten times is then predicted like a filled
-  cup, whatever state it was registered in. Mode and path are connection
-  properties: on a connection the object has used, its counts there come
-  first, with the object-level predictive as a prior of weight ``edge_weight``.
-  Without an Atlas class, Jeffreys' ``Beta(1/2, 1/2)``.
-* **Peak acceleration.** A Normal-Inverse-Gamma model of
-  ``ln(max_acceleration)``: its Student-t predictive has ``2 + n`` degrees of
-  freedom and a scale that shrinks with evidence; the score is the surprisal
-  of the upper tail beyond the observed value (a gentler action than expected
-  scores at most 1 bit: no hazard, no surprise).
+  cup, whatever state it was registered in. Without an Atlas class,
+  Jeffreys' ``Beta(1/2, 1/2)``. Path is a connection property: on a
+  connection the object has used, its counts there come first, with the
+  object-level predictive as a prior of weight ``edge_weight``.
+* **Mode: the scene above the object** (:func:`push_probability`). Three
+  Beta-binomial levels, connection within object within scene: the other
+  objects' pushes with a concentration learned from how alike the objects
+  are pushed (:func:`scene_push_prior`) are pseudo-counts of the object's
+  rate, and the object's rate is the prior of each connection's with a
+  concentration learned from how alike each object's connections are pushed
+  (:func:`connection_concentration`). And runs (:func:`mode_score`): the same
+  unusual mode on consecutive actions is scored by the surprisal of the run.
+* **Peak acceleration** (:func:`acceleration_score`). A Normal-Inverse-Gamma
+  model of ``ln(max_acceleration)`` per mode whose scale prior is the scene's
+  pooled scale of people's peaks (:func:`pooled_scale`); one action alone is
+  scored by a heavy-tailed Student-t (``peak_dof``), runs of the last
+  ``sequence_actions`` actions by the predictive of their summed residual
+  from the actions before them; the score is the surprisal of the upper tail
+  of the most surprising of them, Bonferroni-bounded (a gentler action than
+  expected scores at most 1 bit: no hazard, no surprise).
 
 The thresholds were chosen on generated streams of seeds 100-104 (and one look
 at 200-209) and are reported on seeds 300-309 (``bench/bench_surprise.py``).
@@ -86,7 +97,8 @@ class SurpriseParams:
         targets from one start area.
     edge_weight : float
         Weight of the object-level predictive as the prior of a connection's
-        mode and path.
+        path (and of its mode where no container of the scene has evidence to
+        learn that concentration from).
     allowed_rotation_rate, forbidden_rotation_rate : float
         Prior mean of "tilted" in a state that allows / forbids rotation.
     usual_mode_rate : float
@@ -109,6 +121,11 @@ class SurpriseParams:
     run_clip : float
         In a run of peaks, an action counts at most this many predictive
         scales above its expectation (one extreme peak is no sustained shift).
+    peak_dof : float
+        At most this many degrees of freedom in the Student-t of one action's
+        peak alone: people's peaks have heavy tails (a hurried grab, a knock),
+        so one extreme peak is less news than a Normal says; runs are judged
+        with the predictive's own degrees of freedom.
     """
 
     enabled: bool = True
@@ -131,13 +148,14 @@ class SurpriseParams:
     sequence_actions: int = 3
     scene_scale_dof: float = 4.0
     run_clip: float = 3.0
+    peak_dof: float = 4.0
 
     def __post_init__(self):
         for name in ("unknown_area_bits", "target_bits", "mode_bits", "path_bits",
                      "rotation_bits", "acceleration_bits", "new_place_weight",
                      "known_place_weight", "edge_weight",
                      "acceleration_prior_scale", "acceleration_prior_dof", "scene_scale_dof",
-                     "run_clip"):
+                     "run_clip", "peak_dof"):
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) \
                     or v <= 0:
@@ -366,8 +384,48 @@ def push_probability(container: ObjectContainer, connection: Mapping[str, int] |
         else:
             p += cw * (k + 0.5 + a) / (n + 1.0 + a + b)
     if connection is not None and connection["count"] > 0:
-        p = (connection["push"] + params.edge_weight * p) / (connection["count"] + params.edge_weight)
+        p = sum(cw * (connection["push"] + c * p) / (connection["count"] + c)
+                for cw, c in connection_concentration(scene, params))
     return p
+
+
+def connection_concentration(scene: Sequence[ObjectContainer],
+                             params: SurpriseParams) -> list[tuple[float, float]]:
+    """How alike one object's connections are pushed: the posterior of their concentration.
+
+    Each connection's push rate is ``Beta(c q, c (1 - q))`` around its object's
+    rate ``q`` (``(k + 1/2) / (n + 1)``); the posterior of ``c`` over
+    :data:`CONCENTRATIONS` (uniform in ``ln c``) from the Beta-binomial
+    likelihood of every connection of the scene's objects. Connections pushed
+    unlike each other (a counter is pushed along, a shelf is reached by
+    lifting) give a small ``c``: the connection's own counts count.
+    Without any evidence, ``[(1, edge_weight)]``.
+
+    Returns
+    -------
+    list of (float, float)
+        ``(weight, c)``.
+    """
+    groups = []
+    for cont in scene:
+        k, n = mode_counts(cont)
+        if n == 0:
+            continue
+        q = (k + 0.5) / (n + 1.0)
+        groups.append((q, [(int(c["push"]), int(c["count"])) for c in cont.connections.values()
+                           if c["count"] > 0]))
+    if not groups:
+        return [(1.0, params.edge_weight)]
+    logs = []
+    for c in CONCENTRATIONS:
+        total = 0.0
+        for q, conns in groups:
+            a, b = c * q, c * (1.0 - q)
+            total += sum(_beta_binomial_log(k, n, a, b) for k, n in conns)
+        logs.append(total)
+    top = max(logs)
+    z = sum(math.exp(v - top) for v in logs)
+    return [(math.exp(v - top) / z, c) for v, c in zip(logs, CONCENTRATIONS, strict=True)]
 
 
 def mode_score(action: ActionRecord, container: ObjectContainer, connection: Mapping[str, int] | None,
@@ -648,6 +706,7 @@ def acceleration_score(action: ActionRecord, container: ObjectContainer, params:
         if scene else {}
     x = log_peak(action)
     single = acceleration_predictive(container, params, action.mode, scale_prior=scales.get(action.mode))
+    single = StudentT(min(single.dof, params.peak_dof), single.loc, single.scale)  # people's peaks vary
     tail, direction = single.tail(x)
     support = 1
     runs = 1
