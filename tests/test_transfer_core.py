@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 
 import numpy as np
 import pytest
@@ -19,7 +20,7 @@ from knowledge.pipeline.presets import PRESETS, get_preset
 from knowledge.records.action import ActionRecord
 from knowledge.records.scene import ObjectSpec, Scene, Surface
 from knowledge.surprise.predictive import judge_action
-from knowledge.transfer.evidence import apportion, apportion_rows, ranked_round
+from knowledge.transfer.evidence import apportion, apportion_rows, ranked_round, ranked_round_groups
 from knowledge.transfer.params import TransferParams
 from knowledge.transfer.scene_transfer import transfer_knowledge
 from knowledge.transfer.similarity import SimilarityTransform, estimate_similarity
@@ -63,22 +64,32 @@ def _action(obj: str, t: float, a: np.ndarray, b: np.ndarray, rng: np.random.Gen
     return ActionRecord(**fields)
 
 
-def _source(seed: int = 0, repeats: int = 4) -> tuple[SceneKnowledge, Scene]:
-    """A kitchen's knowledge learned from a few rounds of every object."""
+def _plate_pushed(obj: str, a: int, b: int, r: int, i: int) -> str:
+    """The plate is pushed from the counter to the table; everything else lifted."""
+    return "push" if obj == "plate-1" and a == 4 and b == 1 else "lift"
+
+
+def _source(seed: int = 0, repeats: int = 4, *, objects=None, rounds=None,
+            mode: Callable[[str, int, int, int, int], str] = _plate_pushed) -> tuple[SceneKnowledge, Scene]:
+    """A kitchen's knowledge learned from a few rounds of every object.
+
+    ``mode(object, start place, end place, repeat, step)`` is each action's mode.
+    """
+    objects = CLASSES if objects is None else objects
+    rounds = ROUNDS if rounds is None else rounds
     rng = np.random.default_rng(seed)
-    preset = get_preset("default")
-    scene = _scene()
-    k = SceneKnowledge(scene.name, preset)
+    scene = _scene(objects=objects)
+    k = SceneKnowledge(scene.name, get_preset("default"))
     atlas = default_atlas()
     for name, spec in scene.objects.items():
         register_object(k, name, spec.class_name, spec.grasp, atlas.registration_prior)
     t = 0.0
-    for _ in range(repeats):
-        for obj, seq in ROUNDS.items():
-            for a, b in zip(seq[:-1], seq[1:], strict=True):
+    for r in range(repeats):
+        for obj, seq in rounds.items():
+            for i, (a, b) in enumerate(zip(seq[:-1], seq[1:], strict=True)):
                 t += 5.0
-                k.learn(_action(obj, t, PLACES[a], PLACES[b], rng,
-                                mode="push" if obj == "plate-1" and a == 4 and b == 1 else "lift"))
+                k.learn(_action(obj, t, PLACES[a], PLACES[b], rng, grasp=objects[obj][1],
+                                mode=mode(obj, a, b, r, i)))
     return k, scene
 
 
@@ -357,8 +368,8 @@ def test_containers_start_from_discounted_source_evidence():
                                                  "dish": ("plate", None), "bowl-9": ("bowl", None)})
     result = transfer_knowledge(k, scene, target, k.preset, TransferParams(max_pseudo_actions=12),
                                 atlas=default_atlas())
-    # two source cups: both target cups share their pooled evidence
-    assert result.objects == {"mug": "class:cup", "jug": "class:cup", "dish": "plate-1"}
+    # two source cups of the target cups' grasp: both target cups share their pooled evidence
+    assert result.objects == {"mug": "class:cup/handle", "jug": "class:cup/handle", "dish": "plate-1"}
     c = result.knowledge.containers
     pooled = k.containers["cup-1"].n_actions + k.containers["cup-2"].n_actions
     for name in ("mug", "jug"):
@@ -433,6 +444,107 @@ def test_learning_after_transfer_starts_from_the_transferred_map():
     assert kk.graph.edges[key]["count"] == transferred + trips
 
 
+#: Two cups of one class handled with two grasps, on different rounds (pushes among them).
+GRASPED = {"cup-h": ("cup", "handle"), "cup-s": ("cup", "side"), "plate-1": ("plate", None)}
+GRASPED_ROUNDS = {"cup-h": ROUNDS["cup-1"], "cup-s": ROUNDS["cup-2"], "plate-1": ROUNDS["plate-1"]}
+
+
+def _grasped_source(repeats: int = 6) -> tuple[SceneKnowledge, Scene]:
+    """A kitchen whose two cups were handled by their handle and by their side."""
+    return _source(31, repeats, objects=GRASPED, rounds=GRASPED_ROUNDS,
+                   mode=lambda obj, a, b, r, i: "push" if (r + i) % 3 == 0 else "lift")
+
+
+def _source_edges(k: SceneKnowledge, objects: tuple[str, ...], ids: dict[str, str]) -> dict:
+    """(target start, target end) -> the source edges of ``objects`` there."""
+    out: dict[tuple[str, str], list[dict]] = {}
+    for u, v, d in k.graph.edges(data=True):
+        if d["object"] in objects:
+            out.setdefault((ids[u], ids[v]), []).append(d)
+    return out
+
+
+def _discounted_actions(n: int, container: ObjectContainer, discount: float) -> int:
+    """A transferred container's actions: ``round(n * discount)``, at least its connections' sum."""
+    connections = sum(c["count"] for c in container.connections.values())
+    return min(n, max(1, math.floor(n * discount + 0.5), connections))
+
+
+def _assert_pooled_under(result, k, target_object: str, grasp: str, members: tuple[str, ...]) -> None:
+    """``target_object``'s edges: one per connection of ``members``, under ``grasp``, counts exact."""
+    ids = {a["source_area"]: a["area"] for a in result.areas}
+    src = _source_edges(k, members, ids)
+    G = result.knowledge.graph
+    got = {(u, v): d for u, v, d in G.edges(data=True) if d["object"] == target_object}
+    assert {d["grasp"] for d in got.values()} == {grasp}
+    assert len(got) == sum(1 for _, _, d in G.edges(data=True) if d["object"] == target_object)
+    assert set(got) == set(src)  # one edge per (start, end): no duplicate per source grasp
+    keys = sorted(src)
+    pooled = [sum(int(d["count"]) for d in src[key]) for key in keys]
+    expected = ranked_round_groups(pooled, [key[0] for key in keys], result.discount)
+    c = result.knowledge.containers[target_object]
+    for key, n, n2 in zip(keys, pooled, expected, strict=True):
+        e = got[key]
+        assert e["count"] == n2 <= n
+        for prop, values in PROPERTIES.items():
+            parts = [sum(int(d[prop][v]) for d in src[key]) for v in values]
+            assert sum(parts) == n  # the source's parts, summed before the discount
+            assert [e[prop][v] for v in values] == apportion(parts, n2)
+            assert sum(e[prop].values()) == e["count"]
+        assert c.connections[f"{key[0]}>{key[1]}"]["count"] == e["count"]  # container and map agree
+    assert dict(c.grasps) == {grasp: c.n_actions}
+
+
+def test_cups_of_two_grasps_each_get_their_grasps_evidence_under_their_own_grasp():
+    k, scene = _grasped_source()
+    target, _ = _target(9, 50.0, 1.1, objects={"mug-h": ("cup", "handle"), "mug-s": ("cup", "side"),
+                                                "mug-x": ("cup", None), "dish": ("plate", None)})
+    result = transfer_knowledge(k, scene, target, k.preset, TransferParams(max_pseudo_actions=1000))
+    assert result.objects == {"mug-h": "cup-h", "mug-s": "cup-s", "mug-x": "class:cup", "dish": "plate-1"}
+    _assert_pooled_under(result, k, "mug-h", "handle", ("cup-h",))
+    _assert_pooled_under(result, k, "mug-s", "side", ("cup-s",))
+    c = result.knowledge.containers
+    for name, member in (("mug-h", "cup-h"), ("mug-s", "cup-s")):  # the same-grasp cup's evidence only
+        assert c[name].n_actions == _discounted_actions(k.containers[member].n_actions, c[name],
+                                                        result.discount)
+        assert c[name].max_acceleration == pytest.approx(k.containers[member].max_acceleration)
+    assert c["mug-h"].connections != c["mug-s"].connections  # the rounds differ
+    # without a grasp in its spec: as before, both cups pooled, one edge per source grasp
+    G = result.knowledge.graph
+    x = {(u, v, d["grasp"]) for u, v, d in G.edges(data=True) if d["object"] == "mug-x"}
+    assert {g for *_, g in x} == {"handle", "side"}
+    ids = {a["source_area"]: a["area"] for a in result.areas}
+    assert x == {(ids[u], ids[v], d["grasp"]) for u, v, d in k.graph.edges(data=True)
+                 if d["object"] in ("cup-h", "cup-s")}
+    # the plate (no grasp named anywhere) keeps the source's grasp key
+    assert {d["grasp"] for _, _, d in G.edges(data=True) if d["object"] == "dish"} == {None}
+
+
+def test_a_grasp_no_source_object_has_falls_back_to_the_class_pooled_under_it():
+    k, scene = _grasped_source()
+    target, _ = _target(10, -20.0, 0.9, objects={"mug": ("cup", "rim"), "jug": ("cup", "rim")})
+    result = transfer_knowledge(k, scene, target, k.preset, TransferParams(max_pseudo_actions=1000))
+    assert result.objects == {"mug": "class:cup", "jug": "class:cup"}
+    for name in ("mug", "jug"):
+        _assert_pooled_under(result, k, name, "rim", ("cup-h", "cup-s"))
+    c = result.knowledge.containers
+    pooled = k.containers["cup-h"].n_actions + k.containers["cup-s"].n_actions
+    assert c["mug"].n_actions == _discounted_actions(pooled, c["mug"], result.discount)
+    # the pooled edges' counts add up: at least the discounted total, never the source's
+    G = result.knowledge.graph
+    total = sum(d["count"] for _, _, d in G.edges(data=True) if d["object"] == "mug")
+    source_total = sum(d["count"] for _, _, d in k.graph.edges(data=True) if d["object"] in ("cup-h", "cup-s"))
+    assert math.floor(source_total * result.discount + 0.5) <= total < source_total
+
+
+def test_a_named_object_keeps_its_evidence_under_the_targets_grasp():
+    k, scene = _grasped_source()
+    target, _ = _target(11, 10.0, 1.0, objects={"cup-h": ("cup", "rim")})
+    result = transfer_knowledge(k, scene, target, k.preset, TransferParams(max_pseudo_actions=1000))
+    assert result.objects == {"cup-h": "cup-h"}  # by name first
+    _assert_pooled_under(result, k, "cup-h", "rim", ("cup-h",))
+
+
 # ---------------------------------------------------------------- arithmetic
 @pytest.mark.parametrize("seed", range(5))
 def test_apportion_adds_up_in_proportion(seed):
@@ -444,6 +556,13 @@ def test_apportion_adds_up_in_proportion(seed):
         assert sum(out) == total
         assert np.all(np.abs(np.array(out) - counts * total / counts.sum()) < 1.0)
     assert all(o == 0 for o, c in zip(out, counts, strict=True) if c == 0)
+
+
+def test_a_minority_part_below_one_unit_can_vanish():
+    # three lifts and one push at discount 0.5 (docs/transfer.md, the discount): the push is gone
+    assert apportion([3, 1], 2) == [2, 0]
+    assert apportion([1.7, 1.7, 0.6], 4) == [2, 2, 0]
+    assert apportion([6, 2], 4) == [3, 1]
 
 
 def test_apportion_rows_is_apportion_of_each_row():

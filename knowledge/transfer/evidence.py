@@ -17,7 +17,9 @@ a fractional count would be truncated there. So a discounted count is rounded:
   most probable. A connection the source saw once comes over once;
 * :func:`apportion` -- the parts of a count (lift / push, the acceleration
   table, grasps, ...) are shared out by the largest remainder so they add up to
-  the rounded total exactly, as a container's consistency checks demand.
+  the rounded total exactly, as a container's consistency checks demand. A
+  minority part whose share is below one unit can get none (three lifts and
+  one push at discount 0.5: ``2`` with lift/push ``2/0``; docs/transfer.md).
 
 The per-action maximal accelerations (a sketch that must hold ``n_actions``
 values) are represented by ``n'`` evenly spaced quantiles of the source's,

@@ -18,15 +18,21 @@ and builds the target's :class:`~knowledge.maps.scene_knowledge.SceneKnowledge`
   id order; areas on an unmatched surface stay behind.
 * **Objects.** Each object of the target scene is matched to source objects:
   by name where the source has an object of that name (and the classes do not
-  differ), else by Atlas class: all the source's objects of that class, pooled
-  (several target objects of a class share the class's evidence). A target
-  scene that lists no objects gets every source object by its own name.
+  differ); else, when its scene spec names a grasp, the source's objects of
+  its Atlas class with that grasp (their most used grasp, else the one
+  their scene names), pooled; else (no grasp named, or no source object of the
+  class has it) all the source's objects of that class, pooled. Several
+  target objects of a class (and grasp) share that evidence. A target scene
+  that lists no objects gets every source object by its own name.
 * **Edges and Object Containers.** The matched source evidence comes over with
   the areas renamed and its counts multiplied by ``discount =
   evidence_discount * match score``, lowered for an object whose evidence
   would exceed ``max_pseudo_actions`` (:mod:`knowledge.transfer.evidence`:
   whole pseudo-counts, ranks kept). Each target object gets its own copy of
-  the edges (key ``object|grasp``, the source's grasps). The containers record
+  the edges (key ``object|grasp``). A target object whose spec names a grasp
+  gets them under that grasp: the source edges of one (start, end) are pooled
+  into one edge (counts and their parts summed) before the discount, and its
+  container's grasp counts likewise; one without gets the source's grasps. The containers record
   ``provenance="transferred"`` and ``transferred_actions``; they take the
   Atlas's registration prior of their class when ``atlas`` is given, else the
   source container's prior. Target objects with nothing to transfer are
@@ -43,6 +49,7 @@ along.
 from __future__ import annotations
 
 import logging
+from collections import Counter
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any
@@ -100,8 +107,10 @@ class TransferResult:
         an object no target object matched).
     objects : dict of str to str
         Target object -> where its evidence came from: the source object's
-        name, or ``"class:<name>"`` when pooled over several source objects
-        of that class.
+        name (the same name, or the only source object of its class and
+        grasp, or of its class), ``"class:<name>/<grasp>"`` when pooled over
+        several source objects of that class with the target object's grasp,
+        or ``"class:<name>"`` when pooled over all (several) of that class.
     discount : float
         ``evidence_discount * match score``.
     """
@@ -189,8 +198,30 @@ def _moved_areas(source: SceneKnowledge, source_scene: Scene, target_scene: Scen
     return state, report, ids, behind
 
 
-def _object_sources(source: SceneKnowledge, target_scene: Scene) -> dict[str, tuple[list[str], str]]:
-    """Target object -> (source objects its evidence comes from, what to report)."""
+def _source_grasp(source: SceneKnowledge, source_scene: Scene, name: str) -> str | None:
+    """The grasp of source object ``name``: its most used one, else the one its scene names.
+
+    What the actions say comes first: a stored scene's object grasp is written
+    when the object is registered, from its prior when it has no action yet
+    (a GRASP taxonomy name such as ``medium_wrap``, not the scene file's
+    ``handle``).
+    """
+    c = source.containers[name]
+    if c.grasps:
+        return min(c.grasps, key=lambda g: (-c.grasps[g], g))
+    spec = source_scene.objects.get(name)
+    return None if spec is None else spec.grasp
+
+
+def _object_sources(source: SceneKnowledge, source_scene: Scene,
+                    target_scene: Scene) -> dict[str, tuple[list[str], str]]:
+    """Target object -> (source objects its evidence comes from, what to report).
+
+    By name where the names are equal (and the classes do not differ); else,
+    for a target object whose spec names a grasp, the source objects of its
+    class with that grasp (``class:<name>/<grasp>`` when several); else all
+    the source objects of its class (``class:<name>`` when several).
+    """
     by_class: dict[str, list[str]] = {}
     for name, c in source.containers.items():
         if c.class_name is not None:
@@ -203,11 +234,16 @@ def _object_sources(source: SceneKnowledge, target_scene: Scene) -> dict[str, tu
         if same is not None and (spec.class_name is None or same.class_name in (None, spec.class_name)):
             out[name] = ([name], name)
             continue
-        members = by_class.get(spec.class_name or "", [])
+        members = sorted(by_class.get(spec.class_name or "", []))
+        label = f"class:{spec.class_name}"
+        if spec.grasp is not None:
+            gripped = [m for m in members if _source_grasp(source, source_scene, m) == spec.grasp]
+            if gripped:
+                members, label = gripped, f"class:{spec.class_name}/{spec.grasp}"
         if len(members) == 1:
             out[name] = (members, members[0])
         elif members:
-            out[name] = (sorted(members), f"class:{spec.class_name}")
+            out[name] = (members, label)
     return out
 
 
@@ -215,16 +251,23 @@ def _seed_evidence(source: SceneKnowledge, members: list[str], src_edges: dict[s
                    ids: dict[str, str],
                    area_of: Callable[[str | None], str | None], discount: float,
                    prior: HandlingPrior | None, class_name: str | None, params: TransferParams,
-                   used_edges: set[tuple[str, str, str]]) -> tuple[dict[str, Any], list[tuple[Any, dict]]]:
+                   used_edges: set[tuple[str, str, str]],
+                   grasp: str | None = None) -> tuple[dict[str, Any], list[tuple[Any, dict]]]:
     """The discounted container record and edge templates of source objects ``members``.
 
     Each edge template comes with its ``(source, target, grasp)`` in the
     target's areas (:func:`~knowledge.transfer.evidence.discounted_edges`).
+    With ``grasp`` (the target object's own), the edges of each ``(start,
+    end)`` are pooled over the source's grasps into one edge under ``grasp``,
+    and so are the container's grasp counts, before the discount; without
+    it, the source's grasps are kept.
 
     The discount is lowered for evidence above ``params.max_pseudo_actions``;
     the source edges used are added to ``used_edges``.
     """
     pooled = pool_containers([source.containers[m] for m in members], members[0], area_of)
+    if grasp is not None and pooled.grasps:
+        pooled.grasps = Counter({grasp: sum(pooled.grasps.values())})
     d = min(discount, params.max_pseudo_actions / pooled.n_actions) if pooled.n_actions else discount
     record = discounted_container(pooled, d, prior=prior, class_name=class_name).to_dict()
     groups: dict[tuple[str, str, str | None], list[dict[str, Any]]] = {}
@@ -233,7 +276,7 @@ def _seed_evidence(source: SceneKnowledge, members: list[str], src_edges: dict[s
         if s2 is None or t2 is None:
             continue
         used_edges.add((u, v, k))
-        groups.setdefault((s2, t2, data.get("grasp")), []).append(data)
+        groups.setdefault((s2, t2, data.get("grasp") if grasp is None else grasp), []).append(data)
     keys = sorted(groups, key=lambda g: (g[0], g[1], str(g[2])))
     pooled_edges = [pool_edges(groups[g]) for g in keys]
     counts = ranked_round_groups([int(e["count"]) for e in pooled_edges], [g[0] for g in keys], d)
@@ -290,7 +333,7 @@ def transfer_knowledge(source: SceneKnowledge, source_scene: Scene, target_scene
         return ids.get(source.current_area(area)) if area is not None else None
 
     # objects and their evidence
-    sources = _object_sources(source, target_scene)
+    sources = _object_sources(source, source_scene, target_scene)
     containers: list[dict[str, Any]] = []
     edges: list[dict[str, Any]] = []
     used_edges: set[tuple[str, str, str]] = set()
@@ -313,10 +356,10 @@ def transfer_knowledge(source: SceneKnowledge, source_scene: Scene, target_scene
             continue
         members, label = sources[name]
         reported[name] = label
-        key = (tuple(members), prior)
-        if key not in seeded:  # objects of one class share the pooled, discounted evidence
+        key = (tuple(members), prior, grasp)
+        if key not in seeded:  # objects of one class (and grasp) share the pooled, discounted evidence
             seeded[key] = _seed_evidence(source, members, src_edges, ids, area_of, discount, prior,
-                                         class_name, params, used_edges)
+                                         class_name, params, used_edges, grasp)
         record, object_edges = seeded[key]
         containers.append({**record, "object": name})
         edges.extend(edge_record(e, source=s2, target=t2, object=name, grasp=g)
