@@ -424,7 +424,12 @@ def test_concurrent_replays_into_one_scene_lose_no_update(db_url, tracking_logs,
     outs = [p.communicate(timeout=300) for p in procs]
     for p, (_, err) in zip(procs, outs):
         assert p.returncode == 0, err
-    printed = sum(len([line for line in out.splitlines() if line.strip()]) for out, _ in outs)
+    lines = [json.loads(line) for out, _ in outs for line in out.splitlines() if line.strip()]
+    # a file that one process finished before another reached it is one status line there
+    status = [line for line in lines if "status" in line]
+    assert all(line["status"] == "already_in_memory" and line["actions_added"] == 0
+               for line in status)
+    printed = len(lines) - len(status)
     counts = consistency(db_url, tracking_logs["scene_name"])
     assert counts["actions"] == tracking_logs["n"] == printed
     assert counts["per_object"] == tracking_logs["per_object"]
