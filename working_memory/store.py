@@ -120,6 +120,7 @@ if TYPE_CHECKING:
     from knowledge.transfer.params import TransferParams
     from knowledge.transfer.scene_transfer import TransferResult
     from knowledge.transfer.surface_matching import SurfaceMatch
+    from working_memory.query import PlannerAnswer
 
 logger = logging.getLogger(__name__)
 
@@ -626,6 +627,45 @@ class WorkingMemory:
                 return self._load(s, self._scene_row(s, scene))
 
         return self._retrying(read)
+
+    def query(self, scene: str, object: str, *, from_area: str | None = None,
+              from_position: Sequence[float] | np.ndarray | None = None,
+              to_area: str | None = None) -> PlannerAnswer:
+        """How a planner should move ``object`` of ``scene`` (:mod:`working_memory.query`).
+
+        Parameters
+        ----------
+        scene, object : str
+        from_area : str, optional
+            Location Area the object starts in.
+        from_position : array_like, shape (3,), optional
+            Where it stands (m, world frame), instead of ``from_area``: resolved
+            to the Location Area it lies in.
+        to_area : str, optional
+            Narrow the handling (mode, acceleration limit, grasp, pick-up speed) to that edge.
+
+        Returns
+        -------
+        PlannerAnswer
+            Immutable; served warm from the process after the scene's first
+            query, reflecting the store as of at most
+            :data:`working_memory.query.DEFAULT_MAX_AGE_S` ago.
+
+        Raises
+        ------
+        UnknownNameError
+            Unknown scene, object or area.
+        ConfigurationError
+            A position in no Location Area, both ``from_area`` and
+            ``from_position``, or an object with neither evidence nor an Atlas class.
+        """
+        service = self.__dict__.get("_queries")
+        if service is None:
+            from working_memory.query import QueryService
+
+            service = self._queries = QueryService(self)
+        return service.query(scene, object, from_area=from_area, from_position=from_position,
+                             to_area=to_area)
 
     def _transaction(self, scene: str, work: Callable[[Session, BatchWriter], T]) -> T:
         """Run ``work(session, writer)`` in one transaction on the locked scene.

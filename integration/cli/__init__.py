@@ -12,6 +12,7 @@ shared modules):
   ``train-rotation``, ``demo``), :mod:`~integration.cli.memory_commands`
   (``replay``, ``show``), :mod:`~integration.cli.monitor_command` (``monitor``),
   :mod:`~integration.cli.transfer_command` (``transfer``),
+  :mod:`~integration.cli.query_command` (``query``),
   :mod:`~integration.cli.history_commands`
   (``surprises``, ``revisions``, ``diff``, ``revert``), :mod:`~integration.cli.atlas_commands`,
   :mod:`~integration.cli.db_commands`: one module per command group, each
@@ -35,6 +36,7 @@ from integration.cli import (
     history_commands,
     memory_commands,
     monitor_command,
+    query_command,
     transfer_command,
 )
 from integration.cli.errors import run_command
@@ -53,6 +55,7 @@ COMMANDS: dict[str, Callable[[argparse.Namespace], int]] = {
     "show": memory_commands.show,
     "monitor": monitor_command.monitor,
     "transfer": transfer_command.transfer,
+    "query": query_command.query,
     "surprises": history_commands.surprises,
     "revisions": history_commands.revisions,
     "diff": history_commands.diff,

@@ -165,6 +165,18 @@ def build_parser() -> argparse.ArgumentParser:
 
     add_history_parsers(sub)
 
+    p = sub.add_parser("query", help="the planner's answer: how to move an object of a scene "
+                                     "(mode, acceleration limit, rotation, targets)")
+    p.add_argument("object", metavar="OBJECT", help="object name in the scene")
+    p.add_argument("--scene", metavar="NAME", required=True, help="scene name in the memory")
+    p.add_argument("--from", dest="from_area", metavar="AREA", help="the Location Area it starts in")
+    p.add_argument("--to", dest="to_area", metavar="AREA",
+                   help="narrow the handling to the edge to this Location Area")
+    p.add_argument("--from-position", metavar="X,Y,Z",
+                   help="where it stands (m, world frame), resolved to its Location Area")
+    _add_db(p)
+    _add_common(p)
+
     p = sub.add_parser("monitor", help="learn a live observation log as it arrives "
                                        "(standard input or a file that grows)")
     p.add_argument("source", nargs="?", metavar="SOURCE",
