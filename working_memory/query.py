@@ -7,7 +7,8 @@ planner's answer"). Every figure comes from the scene's knowledge as stored:
 
 * **mode** -- the surprise predictor's push probability
   (:func:`knowledge.surprise.predictive.push_probability`: connection within
-  object within scene). With ``to_area`` it is the connection's; with only a
+  object within scene; an answer from the class alone leaves the scene level
+  out). With ``to_area`` it is the connection's; with only a
   start area it is averaged over where the object goes from there (the
   targets below, a new place counting with the object's own rate); without a
   start the object's. ``mode`` is the more probable one (``lift`` on a tie),
@@ -378,7 +379,8 @@ class QueryService:
             raise ConfigurationError(f"object {name!r} of scene {view.name!r} has no evidence and "
                                      f"no Atlas class: nothing to answer from")
         params = view.params
-        scene = list(view.containers.values())
+        # the scene level of the mode is the other objects' evidence: an answer from the class alone
+        scene = list(view.containers.values()) if provenance in ("observed", "transferred") else []
         weights = state_weights(container, params)
         connections = container.connection_counts(view.current_area)
         known = list(view.centers)
