@@ -33,6 +33,7 @@ key, ``classes``, mapping class names (lower case, digits, ``_``) to fields::
         states:
           empty:  {max_acceleration: 4.0, allow_rotation: true, mode: lift}
           filled: {max_acceleration: 1.5, allow_rotation: false, mode: lift}
+        shape: {kind: cylinder, radius: 0.04, height: 0.095}   # optional, metres
         grasps:                        # preferred first
           - {name: handle, taxonomy: medium_wrap, approach: [-1, 0, 0]}
           - {name: top, taxonomy: precision_sphere, approach: [0, 0, -1]}
@@ -45,6 +46,10 @@ key, ``classes``, mapping class names (lower case, digits, ``_``) to fields::
   are unique. ``approach`` is the direction the hand moves in while
   approaching, in the object frame (z up; a handle points along +x), normalised
   on load: ``[0, 0, -1]`` is from above.
+* ``shape`` (optional) is the simple collision shape a simulation builds the
+  class as, in metres, the object frame's origin at the centre of its base:
+  ``{kind: box, size: [x, y, z]}`` or ``{kind: cylinder, radius: r, height: h}``
+  (each length 0 < x <= 5); :attr:`ObjectClass.shape` is a :class:`Shape`.
 * Inheritance: what a class does not write it takes from its parent. Scalars
   and lists (``grasps``, vectors) are replaced as a whole; ``states`` merge per
   state and per field, so ``states: {filled: {max_acceleration: 1.8}}`` keeps
@@ -79,11 +84,11 @@ from atlas.loader import (
     env_dirs,
     load_atlas,
 )
-from atlas.schema import Grasp, ObjectClass, StatePrior
+from atlas.schema import Grasp, ObjectClass, Shape, StatePrior
 from atlas.taxonomy import GRASP_TAXONOMY, GRASP_TYPES, GraspType
 
 __all__ = [
     "ENV_VAR", "GRASP_TAXONOMY", "GRASP_TYPES", "Atlas", "AtlasError", "Grasp", "GraspType",
-    "ObjectClass", "StatePrior", "check_atlas", "check_files", "default_atlas", "env_dirs",
+    "ObjectClass", "Shape", "StatePrior", "check_atlas", "check_files", "default_atlas", "env_dirs",
     "load_atlas",
 ]

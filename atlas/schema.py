@@ -30,11 +30,15 @@ from knowledge.records.action import MODES
 
 #: Keys of one class entry.
 CLASS_KEYS = ("parent", "abstract", "description", "mass_kg", "center_of_mass_m", "fragile",
-              "holds_liquid", "default_state", "states", "grasps", "prior_weight")
+              "holds_liquid", "default_state", "states", "grasps", "prior_weight", "shape")
 #: Keys of one state entry.
 STATE_KEYS = ("max_acceleration", "allow_rotation", "mode", "description")
 #: Keys of one grasp entry.
 GRASP_KEYS = ("name", "taxonomy", "approach", "description")
+#: Keys of a ``shape`` entry, per kind.
+SHAPE_KEYS = {"box": ("kind", "size"), "cylinder": ("kind", "radius", "height")}
+#: Largest extent of a class's shape (any side, radius or height), m.
+SHAPE_MAX_M = 5.0
 #: Fields every resolved class has (given by the class or an ancestor).
 REQUIRED_FIELDS = ("mass_kg", "center_of_mass_m", "fragile", "holds_liquid", "prior_weight")
 
@@ -215,7 +219,49 @@ def validate_class(name: str, raw: Any, report: Reporter) -> dict[str, Any] | No
             out[key] = _check_states(value, p, report)
         elif key == "grasps":
             out[key] = _check_grasps(value, p, report)
+        elif key == "shape":
+            out[key] = _check_shape(value, p, report)
     return out
+
+
+def _check_shape(value: Any, path: tuple, report: Reporter) -> Any:
+    """``{kind: box, size: [x, y, z]}`` or ``{kind: cylinder, radius, height}``, metres."""
+    if not isinstance(value, dict) or value.get("kind") not in SHAPE_KEYS:
+        kind = value.get("kind") if isinstance(value, dict) else None
+        hint = suggest(kind, SHAPE_KEYS) if isinstance(kind, str) else ""
+        report(path, "expected {kind: box, size: [x, y, z]} or {kind: cylinder, radius: r, "
+                     "height: h} in metres, got "
+                     f"{got(kind if isinstance(value, dict) else value)}{hint}")
+        return INVALID
+    kind = value["kind"]
+    allowed = SHAPE_KEYS[kind]
+    _check_keys(value, allowed, path, report, f"{kind} shape")
+
+    def length(v: Any, q: tuple) -> float | None:
+        if not _is_number(v) or not 0 < v <= SHAPE_MAX_M:
+            hint = _length_hint(v) if _is_number(v) and v > SHAPE_MAX_M else ""
+            report(q, f"expected a length in metres, 0 < x <= {SHAPE_MAX_M:g}, got {got(v)}{hint}")
+            return None
+        return float(v)
+
+    for key in allowed[1:]:
+        if key not in value:
+            report(path, f"{kind} shape: missing {key!r}")
+            return INVALID
+    if kind == "box":
+        size = value["size"]
+        if not isinstance(size, list) or len(size) != 3:
+            report(path + ("size",), f"expected [x, y, z] side lengths in metres, got {got(size)}")
+            return INVALID
+        sides = [length(v, path + ("size", i)) for i, v in enumerate(size)]
+        if any(v is None for v in sides):
+            return INVALID
+        return Shape("box", tuple(sides))
+    radius = length(value["radius"], path + ("radius",))
+    height = length(value["height"], path + ("height",))
+    if radius is None or height is None:
+        return INVALID
+    return Shape("cylinder", (2 * radius, 2 * radius, height))
 
 
 def _check_mass(value: Any, path: tuple, report: Reporter) -> Any:
@@ -430,6 +476,38 @@ def has_invalid(value: Any) -> bool:
 # --------------------------------------------------------------------------- resolved classes
 
 @dataclass(frozen=True)
+class Shape:
+    """A simple collision shape of a class (what a simulation builds it as).
+
+    Attributes
+    ----------
+    kind : {"box", "cylinder"}
+    extent : tuple of 3 floats
+        Axis-aligned extent in the object frame, metres (z up, the frame's origin at the
+        centre of the base): a box's side lengths; a cylinder's ``(2 r, 2 r, h)``.
+    """
+
+    kind: str
+    extent: tuple[float, float, float]
+
+    @property
+    def radius(self) -> float:
+        """A cylinder's radius (half the x extent), m."""
+        return self.extent[0] / 2
+
+    @property
+    def height(self) -> float:
+        """Extent along z, m."""
+        return self.extent[2]
+
+    def to_dict(self) -> dict[str, Any]:
+        """The YAML form: ``{kind, size}`` or ``{kind, radius, height}``."""
+        if self.kind == "box":
+            return {"kind": "box", "size": list(self.extent)}
+        return {"kind": "cylinder", "radius": self.radius, "height": self.height}
+
+
+@dataclass(frozen=True)
 class StatePrior:
     """Handling priors of a class in one physical state.
 
@@ -522,6 +600,8 @@ class ObjectClass:
         Preferred first.
     prior_weight : float
         Pseudo-observations the priors count for.
+    shape : Shape or None
+        Simple collision shape (box or cylinder), when the class gives one.
     source : str
         File the class was defined in (not compared).
     """
@@ -538,6 +618,7 @@ class ObjectClass:
     states: tuple[StatePrior, ...]
     grasps: tuple[Grasp, ...]
     prior_weight: float
+    shape: Shape | None = None
     source: str = field(default="", compare=False)
 
     @property
@@ -622,7 +703,7 @@ class ObjectClass:
             "holds_liquid": self.holds_liquid, "default_state": self.default_state,
             "states": {s.name: s.to_dict() for s in self.states},
             "grasps": [g.to_dict() for g in self.grasps], "prior_weight": self.prior_weight,
-            "source": self.source,
+            "shape": None if self.shape is None else self.shape.to_dict(), "source": self.source,
         }
 
 
@@ -640,4 +721,5 @@ def build_class(name: str, parent: str | None, fields: dict[str, Any], source: s
         description=fields.get("description", ""), mass_kg=tuple(fields["mass_kg"]),
         center_of_mass_m=tuple(fields["center_of_mass_m"]), fragile=fields["fragile"],
         holds_liquid=fields["holds_liquid"], default_state=fields.get("default_state"),
-        states=states, grasps=grasps, prior_weight=float(fields["prior_weight"]), source=source)
+        states=states, grasps=grasps, prior_weight=float(fields["prior_weight"]),
+        shape=fields.get("shape"), source=source)

@@ -23,6 +23,7 @@ classes:
   cup:
     parent: drinking_vessel
     description: A drinking cup with a handle (paper, Table I).
+    shape: {kind: cylinder, radius: 0.04, height: 0.095}   # metres; origin at the base's centre
     mass_kg: [0.1, 0.4]
     center_of_mass_m: [0.0, 0.0, 0.04]
     states:
@@ -36,6 +37,7 @@ classes:
   mug:
     parent: drinking_vessel
     description: A heavy ceramic mug with a handle; steadier than a cup when full.
+    shape: {kind: cylinder, radius: 0.042, height: 0.1}   # metres; origin at the base's centre
     mass_kg: [0.25, 0.7]
     center_of_mass_m: [0.0, 0.0, 0.045]
     states:
@@ -47,6 +49,7 @@ classes:
   glass:
     parent: drinking_vessel
     description: A drinking glass without a handle; spills most easily when full.
+    shape: {kind: cylinder, radius: 0.035, height: 0.12}   # metres; origin at the base's centre
     mass_kg: [0.15, 0.5]
     center_of_mass_m: [0.0, 0.0, 0.05]
     states:
@@ -58,6 +61,7 @@ classes:
   bottle:
     parent: container
     description: A capped drink bottle; closed it may be tilted, opened it must stay upright.
+    shape: {kind: cylinder, radius: 0.035, height: 0.25}   # metres; origin at the base's centre
     mass_kg: [0.03, 1.6]
     center_of_mass_m: [0.0, 0.0, 0.1]
     fragile: false
@@ -75,6 +79,7 @@ classes:
   milk_carton:
     parent: container
     description: An opened 1 l milk carton (paper, Table I); full, it is kept upright.
+    shape: {kind: box, size: [0.07, 0.07, 0.2]}   # metres; origin at the base's centre
     mass_kg: [0.03, 1.1]
     center_of_mass_m: [0.0, 0.0, 0.1]
     fragile: false
@@ -89,6 +94,7 @@ classes:
   can:
     parent: container
     description: A drink or food can; opened and full it spills.
+    shape: {kind: cylinder, radius: 0.033, height: 0.115}   # metres; origin at the base's centre
     mass_kg: [0.015, 0.45]
     center_of_mass_m: [0.0, 0.0, 0.06]
     fragile: false
@@ -103,6 +109,7 @@ classes:
   jar:
     parent: container
     description: A glass jar with a screw lid; closed it may be tilted.
+    shape: {kind: cylinder, radius: 0.045, height: 0.12}   # metres; origin at the base's centre
     mass_kg: [0.15, 1.2]
     center_of_mass_m: [0.0, 0.0, 0.06]
     fragile: true
@@ -117,6 +124,7 @@ classes:
   vase:
     parent: container
     description: A tall ceramic or glass vase (paper, Table I); with water and flowers it is carried slowly and upright.
+    shape: {kind: cylinder, radius: 0.05, height: 0.25}   # metres; origin at the base's centre
     mass_kg: [0.3, 3.0]
     center_of_mass_m: [0.0, 0.0, 0.1]
     fragile: true
@@ -130,6 +138,7 @@ classes:
   bowl:
     parent: container
     description: A ceramic bowl; full of soup it is carried upright.
+    shape: {kind: cylinder, radius: 0.075, height: 0.07}   # metres; origin at the base's centre
     mass_kg: [0.1, 1.0]
     center_of_mass_m: [0.0, 0.0, 0.03]
     fragile: true

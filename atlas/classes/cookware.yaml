@@ -13,6 +13,7 @@ classes:
   pan:
     parent: cookware
     description: A frying pan with a long handle along +x; full, it may be slid on the hob.
+    shape: {kind: cylinder, radius: 0.13, height: 0.05}   # metres; origin at the base's centre
     mass_kg: [0.6, 2.5]
     center_of_mass_m: [0.06, 0.0, 0.02]
     states:
@@ -23,6 +24,7 @@ classes:
   pot:
     parent: cookware
     description: A cooking pot with two side handles.
+    shape: {kind: cylinder, radius: 0.11, height: 0.15}   # metres; origin at the base's centre
     mass_kg: [0.8, 6.0]
     center_of_mass_m: [0.0, 0.0, 0.08]
     states:
@@ -34,6 +36,7 @@ classes:
   kettle:
     parent: cookware
     description: A water kettle with a handle on top or at the back.
+    shape: {kind: cylinder, radius: 0.08, height: 0.2}   # metres; origin at the base's centre
     mass_kg: [0.5, 2.8]
     center_of_mass_m: [0.0, 0.0, 0.08]
     grasps:

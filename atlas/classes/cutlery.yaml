@@ -18,6 +18,7 @@ classes:
   spoon:
     parent: cutlery
     description: A spoon (paper, Table I); with a spoonful of liquid it is kept level.
+    shape: {kind: box, size: [0.16, 0.035, 0.015]}   # metres; origin at the base's centre
     mass_kg: [0.015, 0.08]
     center_of_mass_m: [0.04, 0.0, 0.005]
     states:
@@ -30,6 +31,7 @@ classes:
   knife:
     parent: cutlery
     description: A table or kitchen knife; the blade makes fast motions unsafe.
+    shape: {kind: box, size: [0.22, 0.02, 0.015]}   # metres; origin at the base's centre
     mass_kg: [0.03, 0.25]
     center_of_mass_m: [0.03, 0.0, 0.005]
     states:
@@ -42,6 +44,7 @@ classes:
   fork:
     parent: cutlery
     description: A table fork.
+    shape: {kind: box, size: [0.19, 0.025, 0.015]}   # metres; origin at the base's centre
     mass_kg: [0.02, 0.1]
     grasps:
       - {name: precision, taxonomy: prismatic_2_finger, approach: [0, 0, -1]}
@@ -50,6 +53,7 @@ classes:
   spatula:
     parent: cutlery
     description: A turner or kitchen spatula.
+    shape: {kind: box, size: [0.3, 0.07, 0.015]}   # metres; origin at the base's centre
     mass_kg: [0.03, 0.2]
     center_of_mass_m: [0.08, 0.0, 0.005]
     grasps:

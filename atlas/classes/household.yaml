@@ -3,6 +3,7 @@ classes:
   box:
     parent: object
     description: A cardboard box; heavy and full it is slid rather than lifted.
+    shape: {kind: box, size: [0.3, 0.2, 0.2]}   # metres; origin at the base's centre
     mass_kg: [0.05, 15.0]
     center_of_mass_m: [0.0, 0.0, 0.1]
     default_state: empty
@@ -16,6 +17,7 @@ classes:
   book:
     parent: object
     description: A book; closed it can be handled freely, held open it is kept level.
+    shape: {kind: box, size: [0.24, 0.17, 0.03]}   # metres; origin at the base's centre
     mass_kg: [0.1, 2.5]
     center_of_mass_m: [0.0, 0.0, 0.015]
     default_state: closed
@@ -29,6 +31,7 @@ classes:
   sponge:
     parent: object
     description: A kitchen sponge; wet, it drips.
+    shape: {kind: box, size: [0.1, 0.07, 0.04]}   # metres; origin at the base's centre
     mass_kg: [0.005, 0.3]
     center_of_mass_m: [0.0, 0.0, 0.015]
     default_state: dry
@@ -42,6 +45,7 @@ classes:
   remote:
     parent: object
     description: A TV remote control.
+    shape: {kind: box, size: [0.18, 0.05, 0.025]}   # metres; origin at the base's centre
     mass_kg: [0.05, 0.3]
     center_of_mass_m: [0.0, 0.0, 0.01]
     fragile: false

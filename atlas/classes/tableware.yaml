@@ -15,6 +15,7 @@ classes:
   plate:
     parent: tableware
     description: A dinner plate; hard to pick up from flat, so it is often pushed to the table edge first.
+    shape: {kind: cylinder, radius: 0.13, height: 0.025}   # metres; origin at the base's centre
     mass_kg: [0.2, 1.0]
     states:
       empty:  {mode: push}
@@ -25,6 +26,7 @@ classes:
   tray:
     parent: tableware
     description: A serving tray; loaded, it is carried slowly and level.
+    shape: {kind: box, size: [0.45, 0.32, 0.03]}   # metres; origin at the base's centre
     mass_kg: [0.3, 4.0]
     fragile: false
     states:
@@ -37,6 +39,7 @@ classes:
   cutting_board:
     parent: tableware
     description: A wooden or plastic cutting board; loaded, it is slid rather than lifted.
+    shape: {kind: box, size: [0.4, 0.25, 0.02]}   # metres; origin at the base's centre
     mass_kg: [0.3, 2.5]
     fragile: false
     states:

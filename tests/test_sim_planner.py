@@ -1,0 +1,106 @@
+"""The PyBullet planner (issue 11, section 2): short trials in DIRECT mode with hand-built answers."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from atlas import default_atlas
+from integration.demonstrations.protocols import TRACKING_BOX, TRACKING_PLACES, TRACKING_TABLE
+from integration.sim.planner import PlanAnswer, baseline_task, execute, memory_task
+from integration.sim.world import build_world, placements_for
+from knowledge.errors import ConfigurationError
+from knowledge.records.scene import ObjectSpec, Scene
+
+SCENE = Scene("tracking-lab", surfaces=(TRACKING_TABLE, TRACKING_BOX),
+              objects={"cup": ObjectSpec("cup", "handle"), "plate": ObjectSpec("plate", "rim"),
+                       "milk": ObjectSpec("milk_carton", "power")})
+TARGETS = tuple({"area": a, "probability": p, "center": TRACKING_PLACES[a].tolist()}
+                for a, p in (("box", 0.6), ("corner", 0.3), ("table-start", 0.1)))
+
+
+def answer(obj: str, mode: str = "lift", limit: float = 1.5, rotation: bool = False,
+           approach=(-1.0, 0.0, 0.0)) -> PlanAnswer:
+    return PlanAnswer("tracking-lab", obj, mode, limit, rotation, TARGETS,
+                      grasp="handle", approach_vector=approach, revision=7)
+
+
+def run(obj: str, ans: PlanAnswer, *, baseline: bool = False, to: str | None = None,
+        start: str = "table-start"):
+    world = build_world(SCENE, placements_for(SCENE, {obj: TRACKING_PLACES[start]}), default_atlas(),
+                        reach_points=np.array(list(TRACKING_PLACES.values())))
+    try:
+        task = (baseline_task if baseline else memory_task)(ans, to_area=to)
+        return execute(world, task)
+    finally:
+        world.close()
+
+
+def test_world_builds_surfaces_objects_and_robot_at_the_table_edge():
+    world = build_world(SCENE, placements_for(SCENE, {"cup": TRACKING_PLACES["table-start"]}),
+                        default_atlas(), reach_points=np.array(list(TRACKING_PLACES.values())))
+    try:
+        pos, q = world.object_pose("cup")
+        # stands where it was put, upright, on the table top (gravity is on: it settled)
+        assert np.allclose(pos, TRACKING_PLACES["table-start"], atol=2e-3)
+        assert abs(q[3]) > 0.9999
+        assert set(world.surfaces) == {"table", "box"}
+        # the base is outside the table (1.6 x 1.0 m at the origin), at its height
+        b = world.base_position
+        assert abs(b[0]) > 0.8 or abs(b[1]) > 0.5
+        assert b[2] == pytest.approx(TRACKING_TABLE.center[2])
+        assert world.objects["cup"].mass == pytest.approx(np.mean(default_atlas()["cup"].mass_kg))
+    finally:
+        world.close()
+
+
+def test_lift_of_upright_object_stays_within_5_degrees_and_the_limit():
+    res = run("cup", answer("cup"))
+    m = res.measurement
+    assert res.task.mode == "lift" and res.task.target_area == "box"
+    assert m.max_tilt_deg <= 5.0
+    assert 0.3 < m.peak_acceleration <= 1.1 * 1.5
+    assert m.in_target and not m.dropped and res.success
+    # the object was really carried: it ended on the box, 0.13 m above the table
+    assert m.final_position[2] == pytest.approx(TRACKING_BOX.center[2], abs=0.01)
+
+
+def test_a_lower_limit_gives_a_lower_measured_peak():
+    slow = run("cup", answer("cup", limit=0.8)).measurement.peak_acceleration
+    fast = run("cup", answer("cup", limit=3.0)).measurement.peak_acceleration
+    assert slow <= 0.88 < 1.5 < fast <= 3.3
+
+
+def test_push_keeps_contact_and_ends_in_the_target_area():
+    res = run("plate", answer("plate", mode="push", approach=(0.0, 1.0, 0.0)), to="corner")
+    m = res.measurement
+    assert res.task.mode == "push"
+    assert not m.contact_lost and not m.dropped
+    assert m.in_target, m.final_position
+    assert m.max_tilt_deg <= 5.0
+    # it slid: never left the table's height
+    assert m.final_position[2] == pytest.approx(TRACKING_TABLE.center[2], abs=0.01)
+
+
+def test_baseline_violates_tilt_or_acceleration_for_a_filled_cup():
+    res = run("cup", answer("cup"), baseline=True)
+    m = res.measurement
+    assert res.task.planner == "baseline" and res.task.mode == "lift"
+    assert m.max_tilt_deg > 5.0 or m.peak_acceleration > 1.1 * 1.5
+    assert not res.success
+
+
+def test_push_to_another_support_is_refused():
+    with pytest.raises(ConfigurationError, match="another support"):
+        run("plate", answer("plate", mode="push"), to="box")
+
+
+def test_unknown_target_area_is_refused():
+    with pytest.raises(ConfigurationError, match="no target area 'LA9'"):
+        memory_task(answer("cup"), to_area="LA9")
+
+
+def test_same_seed_same_run():
+    a = run("cup", answer("cup")).record
+    b = run("cup", answer("cup")).record
+    assert np.array_equal(np.asarray(a.position), np.asarray(b.position))
