@@ -15,7 +15,8 @@ Prints, for recordings of the demonstration generator:
 
 Goals: one 10 s action in under 1 ms of CPU; the pipeline within 30x of the
 baseline. CPU time is ``time.process_time`` (best of 3; the machines are noisy,
-so ratios are measured in the same run).
+so ratios are measured in the same run). BLAS runs on one thread, as in the
+``knowledge`` command line (:mod:`integration.blas_threads`).
 
 Run: ``python bench/bench_pipeline.py [--quick]``; ``--markdown FILE`` also writes
 the figures as a Markdown table.
@@ -109,6 +110,9 @@ def main() -> None:
     ap.add_argument("--quick", action="store_true", help="shorter logs")
     ap.add_argument("--markdown", metavar="FILE")
     args = ap.parse_args()
+    from integration.blas_threads import limit_blas_threads
+
+    limit_blas_threads(1)  # as the knowledge command line runs (integration.blas_threads)
     preset = get_preset("default")
     model = RotationClassifier.load_packaged(preset.rotation_model)
     scene = Scene(name="bench")

@@ -71,26 +71,6 @@ def test_certified_knn_equals_brute_force_on_hard_queries(packaged):
         np.testing.assert_array_equal(packaged.assign_symbols(s), packaged._symbols(s))
 
 
-def test_knn_on_one_blas_thread_equals_the_default_threads(packaged):
-    """The k-NN products run on one BLAS thread: the symbols (and the distances) are those
-    of numpy's default thread count."""
-    from knowledge.rotation.classifier import one_blas_thread
-
-    rng = np.random.default_rng(3)
-    w = packaged.train_windows_
-    queries = np.concatenate([rng.random((3000, 3)) * w.max(axis=0),
-                              w[rng.integers(0, len(w), 1000)]])
-    seqs = np.array_split(queries, 11)
-    default = np.concatenate([packaged._symbols(s) for s in seqs])  # the default BLAS threads
-    q = packaged._queries(queries)
-    with one_blas_thread():
-        one = np.concatenate([packaged._symbols(s) for s in seqs])
-        single = q @ packaged._w_aug
-    np.testing.assert_array_equal(one, default)
-    np.testing.assert_array_equal(single, q @ packaged._w_aug)
-    np.testing.assert_array_equal(packaged._symbols_many(seqs), default)
-
-
 def test_certified_knn_on_a_model_with_repeated_windows_and_ties():
     # 1-D windows on a coarse grid, many repeated: every query between two of them ties.
     windows = [0.0] * 20 + [0.25] * 3 + [0.5] * 3 + [0.75, 1.0]

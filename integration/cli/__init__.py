@@ -65,6 +65,19 @@ COMMANDS: dict[str, Callable[[argparse.Namespace], int]] = {
 }
 
 
+def console_main() -> int:
+    """The ``knowledge`` console script and ``python -m integration.cli``: :func:`main` on one BLAS thread.
+
+    The commands' matrix products are small, and a multi-threaded BLAS costs
+    more CPU than it saves (:mod:`integration.blas_threads`; an
+    ``OPENBLAS_NUM_THREADS`` in the environment wins).
+    """
+    from integration.blas_threads import limit_blas_threads
+
+    limit_blas_threads(1)
+    return main()
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``knowledge`` console script; returns the exit status.
 

@@ -2,6 +2,6 @@
 
 import sys
 
-from integration.cli import main
+from integration.cli import console_main
 
-sys.exit(main())
+sys.exit(console_main())

@@ -149,34 +149,6 @@ def _smooth(p: np.ndarray, floor: float) -> np.ndarray:
     return p / p.sum(axis=-1, keepdims=True)
 
 
-_BLAS_CONTROLLER = None
-
-
-def one_blas_thread():
-    """A context in which BLAS (numpy's matrix products) runs on one thread.
-
-    The k-NN products here are small (a few hundred windows against a few
-    thousand training windows): a multi-threaded BLAS spends more CPU on
-    waking and spinning its threads than on the product, several times the
-    single-threaded CPU time on a loaded 2-core machine (``bench/bench_pipeline.py``:
-    classification 16 ms -> 1 ms CPU). The results are the same: every output
-    element is one thread's dot product either way (``tests/test_fast_paths.py``
-    holds them equal). Uses ``threadpoolctl`` (scikit-learn's own thread-pool
-    control, a dependency of scikit-learn), its controller made once; without
-    it, a context that changes nothing.
-    """
-    global _BLAS_CONTROLLER
-    if _BLAS_CONTROLLER is None:
-        try:
-            from threadpoolctl import ThreadpoolController
-        except ImportError:  # pragma: no cover - scikit-learn always brings it
-            from contextlib import nullcontext
-
-            return nullcontext()
-        _BLAS_CONTROLLER = ThreadpoolController()
-    return _BLAS_CONTROLLER.limit(limits=1, user_api="blas")
-
-
 class RotationClassifier(ClassifierMixin, Estimator):
     """Two discrete HMMs deciding whether an action contains a rotation (tilt).
 
@@ -523,14 +495,6 @@ class RotationClassifier(ClassifierMixin, Estimator):
 
     def _symbols_many(self, seqs: list[np.ndarray]) -> np.ndarray:
         """Symbols of several sequences, concatenated, shape (sum W_i,); equal to :meth:`_symbols`.
-
-        The k-NN distance products run on one BLAS thread (:func:`one_blas_thread`).
-        """
-        with one_blas_thread():
-            return self._symbols_many_here(seqs)
-
-    def _symbols_many_here(self, seqs: list[np.ndarray]) -> np.ndarray:
-        """:meth:`_symbols_many` in the calling thread's BLAS setting.
 
         A shortcut (:meth:`_certified_symbols`) finds the nearest windows among
         the distinct training windows and keeps its answer where it provably
