@@ -68,20 +68,21 @@ from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
-from sqlalchemy import select
+from sqlalchemy import CompoundSelect, Select, bindparam, literal, null, select, union_all
 from sqlalchemy.orm import Session
 
-from knowledge.areas.geometry import membership_shapes, normalized_distances
+from knowledge.areas.geometry import area_index, membership_shapes, normalized_distances
 from knowledge.errors import ConfigurationError, UnknownNameError
 from knowledge.maps.object_container import ObjectContainer
 from knowledge.surprise.predictive import (
     _mixture_rate,
     _target_distribution,
+    connection_concentration,
     push_probability,
     rotation_rate,
     state_weights,
 )
-from working_memory.models import Action, SceneObject
+from working_memory.models import Action, AreaRow, EdgeRow, SceneObject
 from working_memory.models import Scene as SceneRow
 
 if TYPE_CHECKING:
@@ -96,6 +97,25 @@ logger = logging.getLogger(__name__)
 DEFAULT_MAX_AGE_S = 0.1
 #: Where an answer's handling knowledge comes from.
 ANSWER_PROVENANCES = ("observed", "transferred", "class", "atlas")
+
+
+def _statements() -> tuple[Select, CompoundSelect]:
+    """The two statements a scene is read with (built once: a first query only compiles them)."""
+    sc, ar, ob, ed = (m.__table__.c for m in (SceneRow, AreaRow, SceneObject, EdgeRow))
+    scene = select(sc.id, sc.name, sc.revision, sc.preset, sc.state).where(
+        sc.name == bindparam("name"))
+    scene_id = bindparam("scene_id")
+    parts = union_all(  # kind, row id, name, class, grasp, record
+        select(literal("a").label("kind"), ar.id, ar.label.label("name"), null().label("cls"),
+               null().label("grasp"), ar.data.label("data"))
+        .where(ar.scene_id == scene_id, ar.active.is_(True)),
+        select(literal("o"), ob.id, ob.name, ob.class_name, ob.grasp, ob.container)
+        .where(ob.scene_id == scene_id, ob.active.is_(True)),
+        select(literal("e"), ed.id, null(), null(), null(), ed.data).where(ed.scene_id == scene_id))
+    return scene, parts
+
+
+_SCENE_STATEMENT, _PARTS_STATEMENT = _statements()
 
 
 @dataclass(frozen=True)
@@ -218,6 +238,7 @@ class _SceneView:
     held: dict[str, int]
     checked: float
     answers: dict[tuple, PlannerAnswer] = field(default_factory=dict)
+    concentration: list[tuple[float, float]] | None = None  # of the connections' push rates
     peaks: dict[str, list[tuple[str | None, str | None, float]]] | None = None  # object -> actions
 
     def current_area(self, area: str | None) -> str | None:
@@ -286,8 +307,8 @@ class QueryService:
         def read() -> _SceneView:
             with Session(memory._reader) as s:
                 if view is not None:
-                    head = s.execute(select(SceneRow.id, SceneRow.revision)
-                                     .where(SceneRow.name == scene)).first()
+                    sc = SceneRow.__table__.c
+                    head = s.execute(select(sc.id, sc.revision).where(sc.name == scene)).first()
                     if head is not None and (int(head[0]), int(head[1])) == \
                             (view.scene_id, view.revision):
                         view.checked = now
@@ -301,24 +322,27 @@ class QueryService:
         return fresh
 
     def _load(self, s: Session, scene: str, now: float) -> _SceneView:
+        """The scene's knowledge in two statements: its row, then its areas, objects and edges."""
         from knowledge.areas.online import OnlineLocationAreas
         from knowledge.pipeline.presets import get_preset
 
-        memory = self.memory
-        row = memory._scene_row(s, scene)
-        parts = memory._stored_parts(s, row)
-        state = parts["state"]
+        row = s.execute(_SCENE_STATEMENT, {"name": scene}).first()
+        if row is None:
+            self.memory._scene_row(s, scene)  # raises, naming the known scenes
+        parts = s.execute(_PARTS_STATEMENT, {"scene_id": row.id}).all()
+        state = dict(row.state or {})
+        by_kind: dict[str, list] = {"a": [], "o": [], "e": []}
+        for part in sorted(parts, key=lambda p: (p[0], p[1])):  # each kind in id order
+            by_kind[part[0]].append(part)
+        records = sorted((dict(p[5]) for p in by_kind["a"]), key=lambda d: area_index(d["id"]))
         if "areas" in state:
-            areas = OnlineLocationAreas.from_dict({**state["areas"], "areas": parts["areas"]})
+            areas = OnlineLocationAreas.from_dict({**state["areas"], "areas": records})
         else:
             areas = OnlineLocationAreas()
         containers = {}
-        for record in parts["containers"]:
-            c = ObjectContainer.from_dict(record)
+        for p in by_kind["o"]:
+            c = ObjectContainer.from_dict(p[5])
             containers[c.object] = c
-        specs = {name: (cls, grasp) for name, cls, grasp in s.execute(
-            select(SceneObject.name, SceneObject.class_name, SceneObject.grasp)
-            .where(SceneObject.scene_id == row.id, SceneObject.active.is_(True)))}
         held = {str(o): len(rs) for o, rs in
                 dict((state.get("surprise") or {}).get("held") or {}).items()}
         return _SceneView(
@@ -327,7 +351,8 @@ class QueryService:
             shapes=membership_shapes(areas.areas_, **areas._membership_params()),
             centers={a.id: tuple(float(v) for v in a.center) for a in areas.areas_},
             aliases={str(a): str(b) for a, b in dict(state.get("aliases") or {}).items()},
-            containers=containers, specs=specs, edges=parts["edges"], held=held, checked=now)
+            containers=containers, specs={p[2]: (p[3], p[4]) for p in by_kind["o"]},
+            edges=[dict(p[5]) for p in by_kind["e"]], held=held, checked=now)
 
     # ----------------------------------------------------------- resolution
     @staticmethod
@@ -388,9 +413,18 @@ class QueryService:
         targets = tuple(Target(a, float(p), view.centers[a])
                         for a, p in sorted(dist.items(), key=lambda kv: (-kv[1], kv[0])))
 
+        # push_probability's connection level, its scene-wide concentration computed once a scene
+        p_object = push_probability(container, None, weights, params, scene)
+        if scene and view.concentration is None:
+            view.concentration = connection_concentration(scene, params)
+        concentration = view.concentration if scene else connection_concentration(scene, params)
+
         def p_push(end: str | None) -> float:
             conn = None if from_area is None or end is None else connections.get((from_area, end))
-            return push_probability(container, conn, weights, params, scene)
+            if conn is None or conn["count"] <= 0:
+                return p_object
+            return sum(cw * (conn["push"] + c * p_object) / (conn["count"] + c)
+                       for cw, c in concentration)
 
         if to_area is not None:
             push = p_push(to_area)
