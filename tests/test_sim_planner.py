@@ -104,3 +104,28 @@ def test_same_seed_same_run():
     a = run("cup", answer("cup")).record
     b = run("cup", answer("cup")).record
     assert np.array_equal(np.asarray(a.position), np.asarray(b.position))
+
+
+def test_every_concrete_packaged_class_has_a_shape():
+    atlas = default_atlas()
+    concrete = atlas.names(concrete=True)
+    assert len(concrete) > 20
+    assert [n for n in concrete if atlas[n].shape is None] == []
+    cup = atlas["cup"].shape
+    assert (cup.kind, cup.radius, cup.height) == ("cylinder", 0.04, 0.095)
+
+
+@pytest.mark.parametrize("shape, message", [
+    ("{kind: cylindre, radius: 0.04, height: 0.1}", "did you mean 'cylinder'"),
+    ("{kind: box, size: [40, 0.1, 0.1]}", "centimetres?"),
+    ("{kind: cylinder, radius: 0.04}", "missing 'height'"),
+    ("{kind: box, size: [0.1, 0.1]}", "expected [x, y, z]"),
+])
+def test_atlas_check_reports_a_bad_shape(tmp_path, shape, message):
+    from atlas import check_files
+
+    f = tmp_path / "thing.yaml"
+    f.write_text("classes:\n  thing:\n    shape: " + shape + "\n    default_state: a\n"
+                 "    states: {a: {max_acceleration: 1.0, allow_rotation: true}}\n")
+    errors = check_files([f])
+    assert len(errors) == 1 and message in str(errors[0]) and errors[0].line == 3

@@ -13,6 +13,7 @@ shared modules):
   (``replay``, ``show``), :mod:`~integration.cli.monitor_command` (``monitor``),
   :mod:`~integration.cli.transfer_command` (``transfer``),
   :mod:`~integration.cli.query_command` (``query``),
+  :mod:`~integration.cli.plan_command` (``plan``),
   :mod:`~integration.cli.history_commands`
   (``surprises``, ``revisions``, ``diff``, ``revert``), :mod:`~integration.cli.atlas_commands`,
   :mod:`~integration.cli.db_commands`: one module per command group, each
@@ -36,6 +37,7 @@ from integration.cli import (
     history_commands,
     memory_commands,
     monitor_command,
+    plan_command,
     query_command,
     transfer_command,
 )
@@ -56,6 +58,7 @@ COMMANDS: dict[str, Callable[[argparse.Namespace], int]] = {
     "monitor": monitor_command.monitor,
     "transfer": transfer_command.transfer,
     "query": query_command.query,
+    "plan": plan_command.plan,
     "surprises": history_commands.surprises,
     "revisions": history_commands.revisions,
     "diff": history_commands.diff,

@@ -177,6 +177,24 @@ def build_parser() -> argparse.ArgumentParser:
     _add_db(p)
     _add_common(p)
 
+    p = sub.add_parser("plan", help="move an object in a PyBullet simulation as the memory says "
+                                    "(or --baseline without it) and print what was measured")
+    p.add_argument("object", metavar="OBJECT", help="object name in the scene")
+    p.add_argument("--scene", metavar="NAME", required=True, help="scene name in the memory")
+    p.add_argument("--to", metavar="AREA",
+                   help="target Location Area (default: the most probable target from where it is)")
+    p.add_argument("--baseline", action="store_true",
+                   help="the baseline planner: no memory, one fixed profile and top grasp, "
+                        "always lift, no orientation constraint")
+    p.add_argument("--trace", metavar="FILE.csv",
+                   help="write the object's simulated trajectory as a CSV observation log")
+    p.add_argument("--seed", type=int, default=0,
+                   help="seed of the trial (start offset, yaw, mass, friction; default 0)")
+    p.add_argument("--gui", action="store_true",
+                   help="open PyBullet's window and run in real time (for a person watching)")
+    _add_db(p)
+    _add_common(p)
+
     p = sub.add_parser("monitor", help="learn a live observation log as it arrives "
                                        "(standard input or a file that grows)")
     p.add_argument("source", nargs="?", metavar="SOURCE",

@@ -131,6 +131,8 @@ class PlanAnswer:
     targets : tuple of dict
         ``{area, probability, center [x, y, z]}``, most probable first.
     revision : int or None
+    from_area : str or None
+        The area the object is in (not a target of its own).
     """
 
     scene: str
@@ -143,6 +145,7 @@ class PlanAnswer:
     grasp: str | None = None
     approach_vector: tuple[float, float, float] | None = None
     revision: int | None = None
+    from_area: str | None = None
 
     @classmethod
     def from_mapping(cls, d: Mapping[str, Any]) -> PlanAnswer:
@@ -154,7 +157,7 @@ class PlanAnswer:
                    targets=tuple(dict(t) for t in d.get("targets") or ()),
                    pickup_speed_limit=d.get("pickup_speed_limit"), grasp=d.get("grasp"),
                    approach_vector=None if av is None else tuple(float(v) for v in av),
-                   revision=d.get("revision"))
+                   revision=d.get("revision"), from_area=d.get("from_area"))
 
 
 @dataclass(frozen=True)
@@ -206,6 +209,9 @@ class Task:
 def choose_target(answer: Answer, to_area: str | None = None) -> Mapping[str, Any]:
     """The target of a task: ``to_area`` if given, else the answer's most probable target.
 
+    The area the object is in (the answer's ``from_area``, when it has one) is not
+    a target of its own: moving an object to where it stands is no task.
+
     Raises
     ------
     ConfigurationError
@@ -219,10 +225,12 @@ def choose_target(answer: Answer, to_area: str | None = None) -> Mapping[str, An
         known = ", ".join(t["area"] for t in targets) or "none"
         raise ConfigurationError(f"object {answer.object!r} has no target area {to_area!r} "
                                  f"(its targets: {known})")
-    if not targets:
+    here = getattr(answer, "from_area", None)
+    elsewhere = [t for t in targets if t["area"] != here]
+    if not elsewhere:
         raise ConfigurationError(f"object {answer.object!r} has no target area in scene "
-                                 f"{answer.scene!r}: nowhere to move it")
-    return max(targets, key=lambda t: float(t.get("probability") or 0.0))
+                                 f"{answer.scene!r} other than where it is: nowhere to move it")
+    return max(elsewhere, key=lambda t: float(t.get("probability") or 0.0))
 
 
 def memory_task(answer: Answer, *, to_area: str | None = None,

@@ -229,6 +229,39 @@ class SimWorld:
 
 # --------------------------------------------------------------------------- building
 
+def connect(gui: bool = False) -> tuple[object, int]:
+    """``import pybullet`` and connect a physics client, its banner kept off the terminal.
+
+    PyBullet's C code prints its build time when it is loaded; that would be a
+    stray line beside a command's one-line output or error, so file descriptors
+    1 and 2 point at ``/dev/null`` while it loads and connects.
+
+    Returns
+    -------
+    pybullet : module
+    client : int
+    """
+    import os
+    import sys
+
+    sys.stdout.flush()
+    sys.stderr.flush()
+    saved = [os.dup(1), os.dup(2)]
+    try:
+        with open(os.devnull, "w") as null:
+            os.dup2(null.fileno(), 1)
+            os.dup2(null.fileno(), 2)
+            import pybullet
+
+            client = pybullet.connect(pybullet.GUI if gui else pybullet.DIRECT)
+    finally:
+        os.dup2(saved[0], 1)
+        os.dup2(saved[1], 2)
+        for fd in saved:
+            os.close(fd)
+    return pybullet, client
+
+
 def _horizontal(surface: Surface) -> bool:
     return float(surface.normal[2]) > 0.99
 
@@ -354,10 +387,9 @@ def build_world(scene: Scene, placements: Sequence[ObjectPlacement], atlas: Atla
     ConfigurationError
         A class without a shape, no table to stand the robot at.
     """
-    import pybullet as pb
     import pybullet_data
 
-    client = pb.connect(pb.GUI if gui else pb.DIRECT)
+    pb, client = connect(gui)
     try:
         pb.resetSimulation(physicsClientId=client)
         pb.setTimeStep(TIME_STEP, physicsClientId=client)
@@ -433,6 +465,55 @@ def build_world(scene: Scene, placements: Sequence[ObjectPlacement], atlas: Atla
         world.step()
     world.t = 0.0
     return world
+
+
+@dataclass(frozen=True)
+class TrialPerturbation:
+    """How one seeded trial differs from the nominal world.
+
+    Attributes
+    ----------
+    offset : ndarray, shape (3,)
+        Start position offset, m (horizontal, within +-:data:`START_JITTER_M`).
+    yaw : float
+        Rotation of the object about z, rad (uniform in +-pi).
+    mass : float
+        kg, uniform in the Atlas class's mass range.
+    friction : float
+        Lateral friction, uniform in :data:`FRICTION_RANGE`.
+    """
+
+    offset: np.ndarray
+    yaw: float
+    mass: float
+    friction: float
+
+
+#: Half width of the square a trial's start position is drawn from, m.
+START_JITTER_M = 0.02
+#: Range of a trial's friction coefficient.
+FRICTION_RANGE = (0.4, 0.8)
+
+
+def draw_trial(seed: int, atlas: Atlas, class_name: str) -> TrialPerturbation:
+    """The perturbation of trial ``seed`` for an object of ``class_name`` (deterministic).
+
+    Parameters
+    ----------
+    seed : int
+    atlas : Atlas
+    class_name : str
+
+    Returns
+    -------
+    TrialPerturbation
+    """
+    rng = np.random.default_rng([int(seed), 11, 2])
+    lo, hi = atlas[class_name].mass_kg
+    offset = np.array([*rng.uniform(-START_JITTER_M, START_JITTER_M, 2), 0.0])
+    return TrialPerturbation(offset=offset, yaw=float(rng.uniform(-math.pi, math.pi)),
+                             mass=float(rng.uniform(lo, hi)),
+                             friction=float(rng.uniform(*FRICTION_RANGE)))
 
 
 def placements_for(scene: Scene, positions: Mapping[str, Sequence[float]], *,

@@ -1,0 +1,154 @@
+"""``knowledge plan`` (issue 11, section 2) on the demo's memory, and the robot's traces analysed."""
+
+from __future__ import annotations
+
+import json
+import shutil
+
+import numpy as np
+import pytest
+
+from integration.cli import main
+from integration.cli.analysis_commands import write_protocol_recordings
+from integration.experiment import PROTOCOLS, protocol_scene
+from integration.replay import replay
+from integration.sim.measurement import filtered_peak_acceleration, write_trace
+from knowledge.pipeline.presets import get_preset
+from knowledge.rotation.classifier import RotationClassifier
+from tests.test_sim_planner import answer, run
+from working_memory.store import WorkingMemory
+
+KEYS = ["scene", "object", "planner", "mode", "target_area", "max_acceleration_limit",
+        "allow_rotation", "peak_acceleration", "max_tilt_deg", "contact_lost", "dropped",
+        "final_position", "in_target", "success", "revision"]
+
+SCENE_YAML = """scene: tracking-lab
+surfaces:
+  - {name: table, center: [0.0, 0.0, 0.75], normal: [0, 0, 1], size: [1.6, 1.0]}
+  - {name: box, center: [-0.45, 0.15, 0.88], normal: [0, 0, 1], size: [0.3, 0.25]}
+objects:
+  cup: {class: cup, grasp: handle}
+  plate: {class: plate, grasp: rim}
+"""
+
+
+@pytest.fixture(scope="module")
+def demo_db(tmp_path_factory) -> str:
+    """The tracking protocol (seed 0) replayed into a SQLite memory, as ``knowledge demo`` does."""
+    out = tmp_path_factory.mktemp("plan_demo")
+    protocol = PROTOCOLS["tracking"](0)
+    paths = [str(p) for p in write_protocol_recordings(protocol, out)]
+    url = f"sqlite:///{out / 'demo.db'}"
+    with WorkingMemory(url) as memory:
+        replay(paths, protocol_scene(protocol), get_preset("default"),
+               RotationClassifier.load_packaged("default"), memory)
+    return url
+
+
+def plan(capsys, *argv: str) -> tuple[int, str, str]:
+    rc = main(["plan", *argv])
+    out, err = capsys.readouterr()
+    return rc, out, err
+
+
+def test_plan_prints_one_json_line_with_the_contract_keys(capsys, demo_db):
+    rc, out, err = plan(capsys, "cup-handle", "--scene", "tracking-lab", "--db", demo_db, "--json")
+    assert rc == 0, err
+    lines = out.splitlines()
+    assert len(lines) == 1 and err == ""
+    d = json.loads(lines[0])
+    assert list(d) == KEYS
+    assert d["planner"] == "memory" and d["scene"] == "tracking-lab"
+    with WorkingMemory(demo_db, create=False) as memory:
+        head = memory.scene_info("tracking-lab")["revision"]
+        a = memory.query("tracking-lab", "cup-handle", to_area=d["target_area"])
+    assert d["revision"] == head
+    assert d["target_area"] != "LA1"  # where the cup stands is no target
+    assert d["peak_acceleration"] <= 1.1 * d["max_acceleration_limit"]
+    assert d["success"] and d["in_target"] and a.mode == d["mode"] == "lift"
+
+
+def test_plan_baseline_and_to_area_and_human_line(capsys, demo_db):
+    rc, out, _ = plan(capsys, "cup-handle", "--scene", "tracking-lab", "--db", demo_db,
+                      "--to", "LA3", "--baseline", "--json")
+    d = json.loads(out)
+    assert rc == 0 and d["planner"] == "baseline" and d["target_area"] == "LA3"
+    assert d["mode"] == "lift" and d["max_tilt_deg"] > 5.0  # no orientation constraint
+    rc, out, _ = plan(capsys, "cup-handle", "--scene", "tracking-lab", "--db", demo_db, "--to", "LA3")
+    assert rc == 0 and len(out.splitlines()) == 1
+    assert out.startswith("tracking-lab cup-handle [memory]: lift to LA3") and "success" in out
+
+
+def test_plan_is_deterministic_under_a_seed(capsys, demo_db):
+    base = ["cup-side", "--scene", "tracking-lab", "--db", demo_db, "--json"]
+    one = plan(capsys, *base, "--seed", "3")[1]
+    assert plan(capsys, *base, "--seed", "3")[1] == one
+    other = json.loads(plan(capsys, *base, "--seed", "4")[1])
+    assert other["final_position"] != json.loads(one)["final_position"]
+
+
+@pytest.mark.parametrize("argv, message", [
+    (["nope", "--scene", "tracking-lab"], "no object 'nope' in scene 'tracking-lab'"),
+    (["cup-handle", "--scene", "nope"], "no scene 'nope'"),
+    (["cup-handle", "--scene", "tracking-lab", "--to", "LA9"], "no area 'LA9'"),
+])
+def test_plan_bad_input_is_one_line_exit_2(capsys, demo_db, argv, message):
+    rc, out, err = plan(capsys, *argv, "--db", demo_db)
+    assert rc == 2 and out == ""
+    assert len(err.splitlines()) == 1 and message in err and err.startswith("knowledge plan: error:")
+
+
+def test_plan_unknown_database_is_one_line(capsys, tmp_path):
+    rc, _, err = plan(capsys, "cup", "--scene", "s", "--db", f"sqlite:///{tmp_path / 'none.db'}")
+    assert rc == 2 and len(err.splitlines()) == 1
+
+
+def _analyze(capsys, tmp_path, trace) -> dict:
+    scene = tmp_path / "scene.yaml"
+    scene.write_text(SCENE_YAML)
+    capsys.readouterr()
+    assert main(["analyze", str(trace), "--scene", str(scene), "--json"]) == 0
+    lines = [json.loads(x) for x in capsys.readouterr().out.splitlines()]
+    actions = [x for x in lines if "mode" in x and "t_start" in x]
+    assert len(actions) == 1, lines
+    return actions[0]
+
+
+def test_trace_of_an_upright_lift_is_analysed_as_lift_without_rotation(capsys, tmp_path):
+    res = run("cup", answer("cup"))
+    path = tmp_path / "cup.csv"
+    write_trace(path, res.record, "cup", "handle")
+    a = _analyze(capsys, tmp_path, path)
+    assert (a["mode"], a["rotation"]) == ("lift", False)
+    assert a["end_area"] is not None or a["end_position"][2] == pytest.approx(0.88, abs=0.01)
+    # the pipeline's peak on the 60 Hz trace is the simulation's measured peak (240 Hz)
+    assert a["max_acceleration"] == pytest.approx(res.measurement.peak_acceleration, rel=0.05)
+
+
+def test_trace_of_a_push_is_analysed_as_push(capsys, tmp_path):
+    res = run("plate", answer("plate", mode="push", approach=(0.0, 1.0, 0.0)), to="corner")
+    path = tmp_path / "plate.csv"
+    write_trace(path, res.record, "plate", "rim")
+    a = _analyze(capsys, tmp_path, path)
+    assert (a["mode"], a["rotation"]) == ("push", False)
+
+
+def test_filtered_peak_is_the_extraction_filter():
+    """A constant-acceleration segment measures near that acceleration; noise-free steps."""
+    from knowledge.trajectories.trajectory import Trajectory
+
+    t = np.arange(0, 2.0, 1 / 240)
+    x = 0.5 * 1.2 * t ** 2
+    pos = np.column_stack([x, np.zeros_like(t), np.zeros_like(t)])
+    q = np.tile([0.0, 0.0, 0.0, 1.0], (len(t), 1))
+    assert filtered_peak_acceleration(Trajectory(t, pos, q)) == pytest.approx(1.2, rel=0.02)
+
+
+def test_demo_db_is_not_changed_by_plan(capsys, demo_db, tmp_path):
+    copy = tmp_path / "copy.db"
+    shutil.copy(demo_db.removeprefix("sqlite:///"), copy)
+    with WorkingMemory(f"sqlite:///{copy}", create=False) as memory:
+        before = memory.scene_info("tracking-lab")["revision"]
+    plan(capsys, "milk", "--scene", "tracking-lab", "--db", f"sqlite:///{copy}", "--json")
+    with WorkingMemory(f"sqlite:///{copy}", create=False) as memory:
+        assert memory.scene_info("tracking-lab")["revision"] == before
