@@ -81,7 +81,7 @@ from knowledge.records.scene import Scene
 from knowledge.records.segment import Segment
 from knowledge.rotation.classifier import RotationClassifier
 from knowledge.segmentation import segment_recording
-from knowledge.segmentation.motion import _motion_bouts
+from knowledge.segmentation.motion import _motion_bouts, standing_reference, stands_between
 from knowledge.segmentation.runs import bridge_runs, true_runs
 from knowledge.segmentation.smoothing import Smoothed, speeds
 from knowledge.trajectories.recording import Recording, TrackedBody
@@ -889,8 +889,52 @@ class Monitor:
                 newest = min(newest, buf.newest)
         return newest
 
-    def _is_final(self, s: Segment, method: str, available: float) -> bool:
-        """Whether later samples can no longer change segment ``s`` (see :func:`release_horizon`)."""
+    def _is_final(self, s: Segment, method: str, available: float,
+                  following: Segment | None = None) -> bool:
+        """Whether later samples can no longer change segment ``s``.
+
+        Seen whole (:meth:`_seen_whole`, :func:`release_horizon`), and for
+        ``"motion"`` not an action that goes on across a rest in mid-air
+        (:meth:`_put_down`); ``following`` is the object's next segment, if
+        one is seen.
+        """
+        if not self._seen_whole(s, method, available):
+            return False
+        return method != "motion" or available == math.inf or self._put_down(s, available, following)
+
+    def _put_down(self, s: Segment, available: float, following: Segment | None) -> bool:
+        """Whether no later motion can continue motion action ``s`` across a rest in mid-air.
+
+        The segmentation joins two motions when the object stood nowhere
+        between them (:func:`~knowledge.segmentation.motion.segment_by_motion`,
+        step 5). That cannot happen when ``s`` started over no scene surface
+        or not standing still (no standing height to compare with); when the
+        object's next segment is seen and seen whole (the segmentation has
+        cut between them on the samples that decide it); or when a sample
+        after ``s``'s release, before the next segment, whose speed is final
+        and at most ``speed_off_mps`` (in no motion bout: it lies between the
+        two motions) shows the object standing as it stood at ``s``'s start.
+        """
+        p = self.preset.segmentation
+        surfaces = self.scene.surfaces
+        if not surfaces:
+            return True
+        body_t, position = s.body.t, s.body.position
+        reference = standing_reference(body_t, position, s.start, surfaces, p)
+        if reference is None:
+            return True
+        if following is not None and self._seen_whole(following, method="motion", available=available):
+            return True
+        i0 = int(body_t.searchsorted(s.t_end - 2.0 * p.smooth_window_s))
+        i1 = following.start + 1 if following is not None else len(body_t)
+        t = body_t[i0:i1]
+        sm = Smoothed(t, position[i0:i1], p.smooth_window_s, p.max_dropout_s)
+        between = ((t >= s.t_end) & (t <= available - p.smooth_window_s)
+                   & (speeds(sm.velocity) <= p.speed_off_mps))
+        return stands_between(position[i0:i1][between], reference, surfaces)
+
+    def _seen_whole(self, s: Segment, method: str, available: float) -> bool:
+        """Whether later samples can no longer move segment ``s``'s release (see :func:`release_horizon`)."""
         if available == math.inf:
             return True
         body_t = s.body.t
@@ -932,7 +976,7 @@ class Monitor:
                         "on in later samples (to t=%.3f s); replaying the whole log would learn "
                         "one longer action", self.source, name, state.done_end, s.t_end)
                 continue
-            if not self._is_final(s, method, available):
+            if not self._is_final(s, method, available, segs[i + 1] if i + 1 < len(segs) else None):
                 return fresh, segs[i:]
             fresh.append(s)
             state.done_start, state.done_end = s.t_start, s.t_end
@@ -1160,6 +1204,11 @@ class Monitor:
                 continue
             state = self._objects.get(name, _ObjectState())
             keep = max(state.done_start - prm.margin_s, buf.newest - prm.keep_s)
+            if (method == "motion" and self.scene.surfaces
+                    and keep < state.done_end + prm.margin_s):
+                # never inside the last learned action: a part of it (from a rest in mid-air)
+                # would be segmented again and could be joined to the next one
+                keep = state.done_start - prm.margin_s
             if name in pending:
                 keep = min(keep, pending[name] - prm.margin_s)
             body = buf.body()

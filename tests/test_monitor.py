@@ -23,6 +23,7 @@ import subprocess
 import sys
 import threading
 import time
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -35,6 +36,7 @@ from integration.cli.errors import run_command
 from integration.cli.parser import build_parser
 from integration.demonstrations import continuous_log, continuous_log_scene
 from integration.demonstrations.continuous import CONTINUOUS_PLACES
+from integration.demonstrations.rig import KITCHEN_RIG
 from integration.monitor import (
     Monitor,
     MonitorParams,
@@ -214,6 +216,34 @@ def test_monitor_learns_what_replay_learns(tmp_path, model, how):
     assert status.complete and status.n_actions == status.actions_done == len(expected)
     # learned while the stream went on, not all at its end
     assert sum(t < stream_times[-1] for t in stream_times) >= len(got) // 2
+
+
+def test_motion_actions_held_still_in_mid_air_are_learned_whole_as_replay_learns_them(tmp_path, model):
+    """Tool rests (the object held still in mid-air up to 3 s, longer than the release horizon).
+
+    The segmentation joins the two motions of each (nobody lets go in mid-air); the monitor
+    must not learn the first as complete while the object hangs there.
+    """
+    rig = replace(KITCHEN_RIG, handover_fraction=0.0, relay_fraction=0.0, steady_fraction=0.0,
+                  tool_rest_fraction=0.6, tool_rest_s=(2.2, 3.0), dropout_rate_hz=0.0,
+                  duplicate_fraction=0.0)
+    rec, truth = continuous_log(2, 3, 120.0, with_grasp_flag=False, with_hands=False, rig=rig)
+    path = tmp_path / "tool-rests.csv"
+    write_csv_log(path, rec)
+    scene = continuous_log_scene(3)
+    expected, G_replay = _replayed(path, scene, model, f"sqlite:///{tmp_path / 'r.db'}")
+    rests = [a for a in truth if "tool-rest" in a.events]
+    assert len(rests) >= 5
+    assert 2.2 > release_horizon("motion", PRESET)
+    whole = [a for a in rests if sum(d["object"] == a.object and d["t_start"] < a.t_end
+                                     and d["t_end"] > a.t_start for d in expected) == 1]
+    assert len(whole) >= 0.8 * len(rests)  # one learned action each
+    got, G_monitor, summary, *_ = _monitored(read_chunks(io.StringIO(path.read_text(encoding="utf-8"))),
+                                             scene, model, f"sqlite:///{tmp_path / 'm.db'}",
+                                             source=str(path))
+    assert got == expected
+    _same_knowledge(G_replay, G_monitor)
+    assert summary.diverged == 0
 
 
 @pytest.mark.parametrize("how", ["grasped", "hands", "motion"])

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from knowledge.errors import ConfigurationError, RecordingError
-from knowledge.records.scene import ObjectSpec, Scene
+from knowledge.records.scene import ObjectSpec, Scene, Surface
 from knowledge.segmentation import (
     SegmentationParams,
     segment_by_grasp_flag,
@@ -460,6 +460,66 @@ def test_motion_is_independent_of_the_clock_origin():
     far = segment_by_motion(make_body(t + 1.7e9, p, noise=(0.001,) * 3))  # Unix stamps
     assert [(s.start, s.stop) for s in far] == [(s.start, s.stop) for s in near]
     assert len(near) == 1
+
+
+# A table under P0 (its top at P0's height: the tracked point stands 0 m above it) and the
+# floor beside it, which the scene does not list.
+TABLE = Surface("table", np.array([0.4, 0.0, 0.75]), np.array([0.0, 0.0, 1.0]), np.array([1.2, 0.8]))
+FLOOR_SPOT = np.array([1.3, -0.2, 0.0])
+
+
+def _held_in_mid_air(rate, hold_s=2.5, lift=0.15):
+    """Lift 3.0 .. 4.2 s, rest ``hold_s`` in the air ``lift`` m above the table, carry on and put down."""
+    t = np.arange(0.0, 12.0, 1.0 / rate)
+    moves = [(3.0, 1.2, [0.2, 0.0, lift]), (4.2 + hold_s, 1.2, [0.2, 0.05, -lift])]
+    return t, transports(t, moves), 4.2 + hold_s + 1.2
+
+
+@pytest.mark.parametrize("rate, noise, tol", [TRACKER, STEREO], ids=["tracker-50Hz", "stereo-30Hz"])
+def test_motion_a_rest_in_mid_air_above_a_surface_is_one_action(rate, noise, tol):
+    t, p, end = _held_in_mid_air(rate)
+    body = make_body(t, p, noise=noise, seed=8)
+    # Without surfaces 2.5 s of rest (longer than min_rest_s) splits the action ...
+    assert len(segment_by_motion(body)) == 2
+    # ... with the table under it the object stood nowhere between the motions: one action.
+    segs = segment_by_motion(body, surfaces=(TABLE,))
+    assert len(segs) == 1
+    assert abs(segs[0].t_start - 3.0) < tol and abs(segs[0].t_end - end) < tol
+    scene = Scene(name="kitchen", surfaces=(TABLE,))
+    assert len(segment_recording(Recording("r", {"cup": body}), scene)) == 1
+
+
+@pytest.mark.parametrize("where", ["table", "floor", "higher"])
+def test_motion_a_rest_where_the_object_stands_still_splits(where):
+    """Put down on the table, on the floor (no listed surface), or 4 cm higher where it then stays."""
+    t = np.arange(0.0, 14.0, 0.02)
+    if where == "floor":
+        moves = [(3.0, 1.5, FLOOR_SPOT - P0), (7.0, 1.5, P0 - FLOOR_SPOT + [0.1, 0.0, 0.0])]
+    elif where == "higher":  # onto something 4 cm high the scene does not list, and on it again
+        moves = [(3.0, 1.5, [0.3, 0.0, 0.04]), (7.0, 1.5, [-0.2, 0.2, 0.0])]
+    else:
+        moves = [(3.0, 1.5, [0.3, 0.0, 0.0]), (7.0, 1.5, [-0.2, 0.2, 0.0])]
+    body = make_body(t, transports(t, moves), noise=(0.001,) * 3, seed=9)
+    segs = segment_by_motion(body, surfaces=(TABLE,))
+    assert len(segs) == 2
+    assert np.ravel(spans(segs)) == pytest.approx([3.0, 4.5, 7.0, 8.5], abs=TOL_S)
+
+
+def test_motion_standing_tolerance_is_a_parameter():
+    t, p, _ = _held_in_mid_air(50.0, lift=0.03)  # held 3 cm above where it stood
+    body = make_body(t, p, noise=(0.001,) * 3, seed=10)
+    assert len(segment_by_motion(body, surfaces=(TABLE,))) == 1
+    loose = SegmentationParams(standing_tolerance_m=0.05)
+    assert len(segment_by_motion(body, loose, surfaces=(TABLE,))) == 2
+
+
+def test_motion_a_start_part_way_up_a_slow_lift_joins_nothing():
+    """A slow lift (below speed_on) before the carry: its start is no standing height."""
+    t = np.arange(0.0, 20.0, 0.02)
+    p = transports(t, [(2.0, 3.0, [0.0, 0.0, 0.05]), (5.0, 1.2, [0.3, 0.0, -0.05]),
+                       (9.0, 1.2, [-0.2, 0.2, 0.0]), (13.0, 1.2, [0.1, -0.2, 0.0])])
+    body = make_body(t, p, noise=(0.001,) * 3, seed=11)
+    assert len(segment_by_motion(body, surfaces=(TABLE,))) == 3
 
 
 # ---------------------------------------------------------------------------

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from functools import cache
 
 import numpy as np
 import pytest
@@ -338,3 +339,46 @@ def test_disabled_surprise_judges_nothing():
     assert k.container("cup").n_actions == 13
     # the Atlas prior (empty: rotation allowed) counts 3 pseudo-actions with rotation
     assert math.isclose(k.container("cup").rotation_fraction, (1 + 3) / (13 + 3))
+
+
+# ------------------------------------------- whole streams without a grasp column
+@cache
+def _learned_motion_stream(seed: int, kind: str | None):
+    """A benchmark stream without grasp column or hands, learned as ``knowledge analyze`` learns it."""
+    from integration.demonstrations.changes import changed_log, draw_change
+    from knowledge.pipeline.analysis import learn_features
+    from knowledge.pipeline.extraction import extract_features_batch
+    from knowledge.rotation.classifier import RotationClassifier
+    from knowledge.segmentation import segment_recording
+
+    preset = get_preset("default")
+    log = changed_log(seed, draw_change(seed, kind) if kind else None, "no-grasp")
+    feats = extract_features_batch(segment_recording(log.recording, log.scene, preset.segmentation),
+                                   preset, log.scene)
+    features = [sorted(feats, key=lambda f: (f.segment.t_start, f.object))]
+    analysis = learn_features(features, preset, RotationClassifier.load_packaged(preset.rotation_model),
+                              log.scene, priors=default_atlas().registration_prior)
+    return log, [r.to_json_dict() for r in analysis.records]
+
+
+def test_motion_only_actions_held_still_in_mid_air_raise_no_unknown_area():
+    """Tool rests (held still in mid-air 0.8-3 s) are one action each, not two ending between places."""
+    from integration.demonstrations.change_scoring import false_surprises
+
+    log, lines = _learned_motion_stream(100, None)
+    rests = [a for a in log.actions if "tool-rest" in a.events]
+    assert len(rests) >= 10
+    one = [a for a in rests if sum(d["object"] == a.object and d["t_start"] < a.t_end
+                                   and d["t_end"] > a.t_start for d in lines) == 1]
+    assert len(one) >= 0.9 * len(rests)
+    fs = false_surprises(lines, log.actions)
+    assert fs.n_actions >= 40
+    assert fs.by_kind["unknown_area"] == 0 and fs.per_100 < 1.0
+
+
+def test_motion_only_the_cup_on_the_floor_is_still_an_unknown_area_at_the_very_action():
+    from integration.demonstrations.change_scoring import score_change
+
+    log, lines = _learned_motion_stream(100, "new_place")
+    d = score_change(lines, log.actions, log.truth)
+    assert d.detected and d.delay == 0

@@ -307,6 +307,51 @@ def find_supports(points: np.ndarray, surfaces: Sequence[Surface], margin_m: flo
     return index, distance
 
 
+def may_stand(points: np.ndarray, height_m: float, tolerance_m: float, surfaces: Sequence[Surface],
+              margin_m: float = 0.05, below_tolerance_m: float = 0.03) -> np.ndarray:
+    """Whether an object that stands ``height_m`` above its support may be standing at each point.
+
+    (``height_m``: the distance along the normal of :func:`find_support`'s
+    surface of the object's tracked point -- a marker on it, not its bottom --
+    where it stood.)
+
+    A point may be a standing position when some scene surface under it (its
+    extent, plus ``margin_m``, contains the point's projection, and the point
+    is at most ``below_tolerance_m`` below it) is ``height_m +- tolerance_m``
+    below it -- the object stands there as it stood before -- or when no scene
+    surface is under it at all: the scene does not list every support (the
+    floor, or a cupboard it does not know), and an object resting there is
+    somewhere new, not in mid-air. A point above a known surface but not at
+    the object's standing height over any of them is held in mid-air (a tool
+    resting in a bowl while the hand keeps it).
+
+    Parameters
+    ----------
+    points : ndarray, shape (n, 3)
+        Positions of the tracked point, metres.
+    height_m : float
+        The object's standing height, metres.
+    tolerance_m : float
+        Metres.
+    surfaces : sequence of Surface
+    margin_m, below_tolerance_m : float
+        As for :func:`find_support`, metres.
+
+    Returns
+    -------
+    ndarray of bool, shape (n,)
+    """
+    points = np.asarray(points, float)
+    under = np.zeros(len(points), dtype=bool)
+    stands = np.zeros(len(points), dtype=bool)
+    for s in surfaces:
+        d = s.signed_distance(points)
+        mine = (d >= -below_tolerance_m) & s.contains_projection(points, margin_m)
+        under |= mine
+        stands |= mine & (np.abs(d - height_m) <= tolerance_m)
+    return stands | ~under
+
+
 def _along(values: np.ndarray, lengths: np.ndarray, normals: np.ndarray,
            which: np.ndarray) -> np.ndarray:
     """``normals[which[i]] @ values[:, r]`` for the samples r of range i, shape (M,).

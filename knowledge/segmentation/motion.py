@@ -1,9 +1,10 @@
 """Segmentation by the object's own motion (method ``"motion"``): rest -> motion -> rest.
 
-:func:`segment_by_motion` runs five named steps on the smoothed speed of the
+:func:`segment_by_motion` runs six named steps on the smoothed speed of the
 object's tracked point (:class:`~knowledge.segmentation.smoothing.Smoothed`):
 :func:`_motion_bouts`, :func:`_extension_limits`, :func:`_rest_levels`,
-:func:`_extend_to_rest` and :func:`_merge_across_short_rests`, then drops the
+:func:`_extend_to_rest`, :func:`_merge_across_short_rests` and, with the
+scene's support surfaces, :func:`_merge_across_held_rests`, then drops the
 candidates that fail :func:`~knowledge.segmentation.runs.is_action`.
 
 Indices are sample indices into the body's trajectory (``T`` samples); a bout
@@ -12,19 +13,23 @@ or action is a half-open range ``[start, stop)``; ``M`` is the number of bouts.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+
 import numpy as np
 
+from knowledge.features.support import find_support, may_stand, noise_sigma
+from knowledge.records.scene import Surface
 from knowledge.records.segment import Segment
 from knowledge.segmentation.params import SegmentationParams, resolve_params
 from knowledge.segmentation.runs import is_action, split_runs, true_runs
 from knowledge.segmentation.smoothing import Smoothed, speeds
 from knowledge.trajectories.recording import TrackedBody
 
-__all__ = ["segment_by_motion"]
+__all__ = ["segment_by_motion", "standing_reference", "stands_between"]
 
 
-def segment_by_motion(body: TrackedBody,
-                      params: SegmentationParams | None = None) -> list[Segment]:
+def segment_by_motion(body: TrackedBody, params: SegmentationParams | None = None,
+                      surfaces: Sequence[Surface] = ()) -> list[Segment]:
     """Actions as rest -> motion -> rest of the object's own trajectory.
 
     1. Smoothed speed (moving average over ``smooth_window_s`` seconds, then the
@@ -39,13 +44,26 @@ def segment_by_motion(body: TrackedBody,
        at most ``speed_off_mps``. Extensions stop at the neighbouring bouts and
        at gaps longer than ``max_dropout_s``.
     4. Bouts separated by a rest shorter than ``min_rest_s`` are merged.
-    5. Candidates failing ``min_duration_s`` / ``min_excursion_m`` are dropped.
+    5. With ``surfaces``: an action goes on across a rest in mid-air. Between
+       two motions the object must have stood somewhere -- at some sample
+       between them at its standing height above a scene surface under it
+       (:func:`standing_reference`: its height at the action's start rest,
+       within ``standing_tolerance_m``), or over no scene surface at all (a
+       support the scene does not list, such as the floor) -- or the two are
+       one action (:func:`_merge_across_held_rests`): nobody lets go of an
+       object in mid-air, it rested in a hand (a tool rested in a bowl, a
+       cup held still while the person looked away). Without surfaces, or
+       when the action starts over no scene surface, there is nothing to
+       compare with and no such merge.
+    6. Candidates failing ``min_duration_s`` / ``min_excursion_m`` are dropped.
 
     Parameters
     ----------
     body : TrackedBody
         The object; its ``grasped`` flag is ignored.
     params : SegmentationParams, optional
+    surfaces : sequence of Surface
+        The scene's support surfaces (step 5); empty: no step 5.
 
     Returns
     -------
@@ -77,7 +95,10 @@ def segment_by_motion(body: TrackedBody,
     extended = _extend_to_rest(speed_mps, bout_start, bout_stop, reach_start, reach_stop,
                                rest_before_mps, rest_after_mps)
     candidates = _merge_across_short_rests(smoothed.t, extended, piece, p.min_rest_s)
-    return [Segment(body.name, traj, start, stop, "motion") for start, stop in candidates
+    if surfaces:
+        candidates = _merge_across_held_rests(traj.t, traj.position, candidates, piece, bout_start,
+                                              bout_stop, surfaces, p)
+    return [Segment(body.name, traj, start, stop, "motion") for start, stop, _, _ in candidates
             if is_action(body.name, smoothed.position, smoothed.t, start, stop, p)]
 
 
@@ -270,17 +291,155 @@ def _merge_across_short_rests(t_s: np.ndarray, extended: list[tuple[int, int]],
 
     Returns
     -------
-    list of [start, stop]
-        The candidate actions, in order.
+    list of [start, stop, first, last]
+        The candidate actions, in order: ``[start, stop)`` and the indices of
+        their first and last bouts.
     """
     merged: list[list[int]] = []
     merged_piece = -1
-    for (start, stop), bout_piece in zip(extended, piece.tolist(), strict=True):
+    for bout, ((start, stop), bout_piece) in enumerate(zip(extended, piece.tolist(), strict=True)):
         if merged and bout_piece == merged_piece:
             previous = merged[-1]
             if start < previous[1] or t_s[start] - t_s[previous[1] - 1] < min_rest_s:
                 previous[1] = max(previous[1], stop)
+                previous[3] = bout
                 continue
-        merged.append([start, stop])
+        merged.append([start, stop, bout, bout])
         merged_piece = bout_piece
+    return merged
+
+
+def standing_reference(t_s: np.ndarray, position: np.ndarray, index: int,
+                       surfaces: Sequence[Surface], params: SegmentationParams, *,
+                       after: bool = False) -> tuple[float, float] | None:
+    """How high above its support the object stood at a rest next to an action, and how exactly.
+
+    The median position over the ``rest_window_s`` of rest ending at sample
+    ``index`` (the action's start; with ``after``, starting there: its end)
+    picks the scene surface under it
+    (:func:`~knowledge.features.support.find_support`); its height above
+    that surface is the object's standing height there (the tracked point is
+    a marker on the object, not its bottom). The tolerance is
+    ``standing_tolerance_m``, raised to ``rest_noise_factor`` times the
+    tracker's noise of that height over the rest
+    (:func:`~knowledge.features.support.noise_sigma`).
+
+    Parameters
+    ----------
+    t_s : ndarray, shape (T,)
+        Sample times, seconds.
+    position : ndarray, shape (T, 3)
+        Raw positions, metres.
+    index : int
+        The action's first sample (the last at rest before its motion), or
+        with ``after`` its last (the first at rest after it).
+    surfaces : sequence of Surface
+    params : SegmentationParams
+    after : bool
+        The rest after ``index`` instead of before it.
+
+    Returns
+    -------
+    (height_m, tolerance_m) or None
+        Metres; ``None`` when no scene surface is under the rest, or when its
+        height drifted by more than the tolerance over the rest (the
+        least-squares line through the heights; no standing object: the
+        boundary was found part-way along a slow lift or descent).
+    """
+    if after:
+        last = int(t_s.searchsorted(t_s[index] + params.rest_window_s, side="right"))
+        rest = position[index:last]
+    else:
+        first = int(t_s.searchsorted(t_s[index] - params.rest_window_s, side="left"))
+        rest = position[first:index + 1]
+    surface = find_support(np.median(rest, axis=0), surfaces)
+    if surface is None:
+        return None
+    heights = surface.signed_distance(rest)
+    tolerance = max(params.standing_tolerance_m, params.rest_noise_factor * noise_sigma(heights))
+    if len(rest) >= 3:  # the least-squares trend of the height over the rest
+        dt = t_s[index:last] if after else t_s[first:index + 1]
+        dt = dt - dt.mean()
+        drift = abs(float(dt @ (heights - heights.mean())) / float(dt @ dt)) * float(np.ptp(dt))
+        if drift > tolerance:
+            return None  # not standing still: the boundary lies part-way along a slow lift
+    return float(np.median(heights)), tolerance
+
+
+def stands_between(position: np.ndarray, reference: tuple[float, float] | None,
+                   surfaces: Sequence[Surface]) -> bool:
+    """Whether the object may have stood as at ``reference`` at one of these samples (step 5's test).
+
+    Parameters
+    ----------
+    position : ndarray, shape (n, 3)
+        Raw positions between two motions, metres.
+    reference : (float, float) or None
+        A standing height and its tolerance (:func:`standing_reference`),
+        metres; ``None`` (the rest was over no scene surface): nothing to
+        compare with, True.
+    surfaces : sequence of Surface
+
+    Returns
+    -------
+    bool
+        True when at one sample it was at that standing height above a scene
+        surface under it, or over no scene surface at all
+        (:func:`~knowledge.features.support.may_stand`).
+    """
+    if reference is None:
+        return True
+    return bool(may_stand(position, reference[0], reference[1], surfaces).any())
+
+
+def _merge_across_held_rests(t_s: np.ndarray, position: np.ndarray, candidates: list[list[int]],
+                             piece: np.ndarray, bout_start: np.ndarray, bout_stop: np.ndarray,
+                             surfaces: Sequence[Surface],
+                             params: SegmentationParams) -> list[list[int]]:
+    """Step 5: candidates joined across rests in mid-air, within one piece.
+
+    A candidate is joined to the action before it when, at every sample
+    between that action's last motion bout and its own first bout, the object
+    stood neither as it stood at that action's start nor as it stands after
+    the candidate's own motion (:func:`stands_between` against both
+    :func:`standing_reference`): a rest in mid-air is above where the object
+    came from and where it goes. Comparing with both ends keeps one wrong
+    reference -- a start found part-way up a slow lift, an object that
+    started on its side -- from joining actions: the object stands after the
+    first action as it stands after the next one.
+
+    Parameters
+    ----------
+    t_s : ndarray, shape (T,)
+        Sample times, seconds.
+    position : ndarray, shape (T, 3)
+        Raw positions, metres.
+    candidates : list of [start, stop, first, last]
+        From :func:`_merge_across_short_rests`.
+    piece : ndarray of int, shape (M,)
+        Each bout's piece.
+    bout_start, bout_stop : ndarray of int, shape (M,)
+        The bouts.
+    surfaces : sequence of Surface
+    params : SegmentationParams
+
+    Returns
+    -------
+    list of [start, stop, first, last]
+        The candidate actions, in order.
+    """
+    merged: list[list[int]] = []
+    reference: tuple[float, float] | None = None
+    for candidate in candidates:
+        start, stop, first, last = candidate
+        if merged and reference is not None and piece[first] == piece[merged[-1][3]]:
+            previous = merged[-1]
+            between = position[bout_stop[previous[3]]:bout_start[first]]
+            if not stands_between(between, reference, surfaces) and not stands_between(
+                    between, standing_reference(t_s, position, stop - 1, surfaces, params, after=True),
+                    surfaces):
+                previous[1], previous[3] = stop, last
+                continue
+        merged.append([start, stop, first, last])
+        reference = standing_reference(t_s, position, start, surfaces, params)
     return merged

@@ -56,6 +56,13 @@ class SegmentationParams:
     max_dropout_s : float
         Time gaps between consecutive samples up to this are bridged (the real dt
         is used); longer gaps split the trajectory. Seconds. Default 0.5 s.
+    standing_tolerance_m : float
+        ``motion`` with scene surfaces: the object stands on a surface when its
+        tracked point is as high above it as at the action's start rest, within
+        this (raised to ``rest_noise_factor`` times the tracker's noise of that
+        height); two motions with no standing sample between them are one
+        action (it rested in mid-air, held). Metres. Default 0.005 m (the
+        paper's contact tolerance of the pushed/lifted test).
     hold_test : {"rigid", "radius"}
         How :func:`~knowledge.segmentation.hands.segment_by_hands` decides that
         a hand holds the object: ``"rigid"`` (default), the hand and the object
@@ -140,6 +147,7 @@ class SegmentationParams:
     rest_window_s: float = 0.5
     min_rest_s: float = 0.8
     max_dropout_s: float = 0.5
+    standing_tolerance_m: float = 0.005
     hold_test: str = "rigid"
     hold_window_s: float = 0.5
     hold_offset_ratio: float = 0.3

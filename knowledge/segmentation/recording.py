@@ -20,7 +20,7 @@ import logging
 from collections.abc import Sequence
 from dataclasses import replace
 
-from knowledge.records.scene import Scene
+from knowledge.records.scene import Scene, Surface
 from knowledge.records.segment import Segment
 from knowledge.segmentation.grasp_flag import segment_by_grasp_flag
 from knowledge.segmentation.hands import segment_by_hands
@@ -35,7 +35,8 @@ __all__ = ["segment_body", "segment_recording"]
 
 
 def segment_body(body: TrackedBody, hands: Sequence[Trajectory] = (),
-                 params: SegmentationParams | None = None) -> list[Segment]:
+                 params: SegmentationParams | None = None,
+                 surfaces: Sequence[Surface] = ()) -> list[Segment]:
     """Segment one object by the best evidence it has.
 
     The grasp flag when ``body.grasped`` is set; else the tracked ``hands`` when
@@ -49,6 +50,9 @@ def segment_body(body: TrackedBody, hands: Sequence[Trajectory] = (),
     hands : sequence of Trajectory
         Tracked hands (world frame, metres); may be empty.
     params : SegmentationParams, optional
+    surfaces : sequence of Surface
+        The scene's support surfaces: the object's motion goes on across a
+        rest in mid-air (:func:`~knowledge.segmentation.motion.segment_by_motion`).
 
     Returns
     -------
@@ -60,7 +64,7 @@ def segment_body(body: TrackedBody, hands: Sequence[Trajectory] = (),
     elif hands:
         found = segment_by_hands(body, hands, params)
     else:
-        found = segment_by_motion(body, params)
+        found = segment_by_motion(body, params, surfaces)
     if body.grasp_type is not None:
         found = [replace(s, grasp=body.grasp_during(s.start, s.stop)) for s in found]
     return found
@@ -84,7 +88,8 @@ def segment_recording(recording: Recording, scene: Scene | None = None,
     list of Segment
         Sorted by ``t_start`` (then object name). Per object, the method is the
         grasp flag when the body has one; else the scene's hands present in the
-        recording; else the object's motion.
+        recording; else the object's motion (across rests in mid-air above the
+        scene's surfaces).
     """
     p = resolve_params(params)
     scene = scene if scene is not None else Scene()
@@ -100,7 +105,7 @@ def segment_recording(recording: Recording, scene: Scene | None = None,
     for name, body in recording.bodies.items():
         if not scene.is_object(name):
             continue
-        found = segment_body(body, hands, p)
+        found = segment_body(body, hands, p, scene.surfaces)
         logger.debug("%s: %d action(s) by %s", name, len(found),
                      found[0].method if found else "-")
         segments.extend(found)
