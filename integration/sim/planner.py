@@ -80,18 +80,25 @@ BASELINE_LIMITS = (1.0, 5.0, 50.0)
 DEFAULT_TARGET_RADIUS = 0.05
 #: Maximal torques of the Panda's joints, N m (arm) and finger forces, N.
 PANDA_FORCES = (87.0, 87.0, 87.0, 87.0, 12.0, 12.0, 12.0, 20.0, 20.0)
+#: Passes of the IK on the kinematic copy (each from the previous pass's solution).
+IK_PASSES = 4
 #: Time the object is left to settle after release, s.
 SETTLE_S = 0.5
 #: Height of the fingertips above the support while pushing, as a fraction of the object's height.
-PUSH_HEIGHT_FRACTION = 0.3
-#: Push taller objects fingers first (off: every object is pushed with the fingers down).
-PUSH_FINGERS_FIRST = False
-#: Objects lower than this are pushed with the fingers pointing down, m.
-FLAT_HEIGHT_M = 0.05
-#: Height of the fingertips above the support when pushing a taller object fingers first, m.
-PUSH_TIP_HEIGHT_M = 0.035
+PUSH_HEIGHT_FRACTION = 0.2
+#: ... within this range, m (low: the push's tipping moment is small).
+PUSH_HEIGHT_RANGE_M = (0.008, 0.015)
+#: Pitch of the pushing fingers forward from the vertical, degrees (objects taller than
+#: :data:`PUSH_FLAT_M`, whose rim the hand body behind the fingers would touch first).
+PUSH_PITCH_DEG = 15.0
+#: Objects at most this high are pushed with the fingers vertical, m.
+PUSH_FLAT_M = 0.05
+#: The slow approach to contact stops this far short of the planned gap, m.
+PUSH_TOUCH_M = 0.025
+#: Its limits: m/s, m/s^2, m/s^3.
+PUSH_CONTACT_LIMITS = (0.05, 0.5, 5.0)
 #: Distance the pusher starts behind the object's surface, m.
-PUSH_GAP_M = 0.03
+PUSH_GAP_M = 0.05
 
 
 class Answer(Protocol):
@@ -412,20 +419,41 @@ class _Runner:
 
     # ---------------------------------------------------------------- low level
     def ik(self, position: np.ndarray, orientation: np.ndarray | None) -> np.ndarray:
-        """Joint targets (9,) for a grasp-target pose; null-space arrays of 9 entries each."""
+        """Joint targets (9,) for a grasp-target pose; null-space arrays of 9 entries each.
+
+        Solved on the world's kinematic copy of the Panda, starting from the last
+        commanded configuration and repeated (at most :data:`IK_PASSES` times) until
+        the pose is within 0.5 mm and 0.1 degree.
+        """
+        pb, w = self.pb, self.w
+        q = self.q_prev.copy()
         rest = list(self.q_prev)
         rest[7:] = [self.fingers, self.fingers]
         kw = dict(lowerLimits=self.lower, upperLimits=self.upper, jointRanges=self.ranges,
-                  restPoses=rest, maxNumIterations=60, residualThreshold=1e-5,
-                  physicsClientId=self.w.client)
-        if orientation is None:
-            q = self.pb.calculateInverseKinematics(self.w.robot, PANDA_EE_LINK, position.tolist(), **kw)
-        else:
-            q = self.pb.calculateInverseKinematics(self.w.robot, PANDA_EE_LINK, position.tolist(),
-                                                   orientation.tolist(), **kw)
-        q = np.asarray(q, float)
-        if q.shape != (PANDA_DOF,):
-            raise RuntimeError(f"IK returned {q.shape[0]} values, expected {PANDA_DOF}")
+                  restPoses=rest, maxNumIterations=100, residualThreshold=1e-6,
+                  physicsClientId=w.ik_client)
+        joints = (*PANDA_ARM_JOINTS, *PANDA_FINGER_JOINTS)
+        for _ in range(IK_PASSES):
+            for j, v in zip(joints, q):
+                pb.resetJointState(w.ik_robot, j, float(v), physicsClientId=w.ik_client)
+            if orientation is None:
+                sol = pb.calculateInverseKinematics(w.ik_robot, PANDA_EE_LINK, position.tolist(), **kw)
+            else:
+                sol = pb.calculateInverseKinematics(w.ik_robot, PANDA_EE_LINK, position.tolist(),
+                                                    orientation.tolist(), **kw)
+            q = np.asarray(sol, float)
+            if q.shape != (PANDA_DOF,):
+                raise RuntimeError(f"IK returned {q.shape[0]} values, expected {PANDA_DOF}")
+            q = np.clip(q, self.lower, self.upper)
+            for j, v in zip(joints, q):
+                pb.resetJointState(w.ik_robot, j, float(v), physicsClientId=w.ik_client)
+            st = pb.getLinkState(w.ik_robot, PANDA_EE_LINK, computeForwardKinematics=True,
+                                 physicsClientId=w.ik_client)
+            err = float(np.linalg.norm(np.asarray(st[4]) - position))
+            ang = 0.0 if orientation is None else float(
+                (Rotation.from_quat(st[5]).inv() * Rotation.from_quat(orientation)).magnitude())
+            if err < 5e-4 and ang < math.radians(0.1):
+                break
         q[7:] = self.fingers
         return q
 
@@ -468,11 +496,15 @@ class _Runner:
 
     # ---------------------------------------------------------------- motions
     def line(self, start: np.ndarray, end: np.ndarray, limits: tuple[float, float, float],
-             orientation: np.ndarray | None, start_orientation: np.ndarray | None = None) -> None:
+             orientation: np.ndarray | None, start_orientation: np.ndarray | None = None,
+             yaw_change: float = 0.0) -> None:
         """Move the grasp target along a straight line, ``ruckig``-timed, one IK per step.
 
         ``orientation`` None: position-only IK. ``start_orientation``: slerp from it to
-        ``orientation`` along the line (free motions).
+        ``orientation`` along the line (free motions). ``yaw_change`` (rad): the hand turns
+        about the vertical through the grasp target, in proportion to the distance covered,
+        from ``orientation`` to that turned by ``yaw_change`` (no tilt: the grasp target is
+        on the object's axis).
         """
         length = float(np.linalg.norm(end - start))
         s = _profile(length, limits, self.w.time_step)
@@ -483,8 +515,11 @@ class _Runner:
         for si in s:
             pos = start + direction * si
             orn = orientation
+            frac = min(1.0, si / length) if length > 1e-9 else 1.0
             if slerp is not None:
-                orn = slerp([min(1.0, si / length) if length > 1e-9 else 1.0])[0].as_quat()
+                orn = slerp([frac])[0].as_quat()
+            elif yaw_change and orn is not None:
+                orn = (Rotation.from_euler("z", yaw_change * frac) * Rotation.from_quat(orn)).as_quat()
             self.step(self.ik(pos, orn))
 
     def set_fingers(self, opening: float, seconds: float = 0.3) -> None:
@@ -536,6 +571,11 @@ def _approach_world(task: Task, world: SimWorld, obj_pos: np.ndarray, obj_yaw: f
             Rotation.from_euler("z", obj_yaw + k * math.pi / 2).apply([1.0, 0.0, 0.0]) @ away))
         return Rotation.from_euler("z", obj_yaw + best * math.pi / 2).apply([1.0, 0.0, 0.0])
     return away
+
+
+def _bearing(point: np.ndarray, base: np.ndarray) -> float:
+    """Direction of a point from the robot's base about z, rad."""
+    return math.atan2(float(point[1] - base[1]), float(point[0] - base[0]))
 
 
 def _yaw(q: np.ndarray) -> float:
@@ -604,25 +644,34 @@ def _lift(r: _Runner, task: Task, obj_pos: np.ndarray, obj_yaw: float, target: n
     r.line(pre, grip, (APPROACH_SPEED, 1.0, 10.0), hand_q)
     r.set_fingers(min(0.04, min(shape.extent[:2]) / 2), 0.2)
     r.attach()
-    # carry: up to the safe height, across, down onto the target's support
+    # carry: up to the safe height, across, down onto the target's support; the offset of
+    # the hand from the object's frame as grasped (not as planned) puts it down on the target
     tops = [float(s.center[2]) for s in w.scene.surfaces if float(s.normal[2]) > 0.99]
     safe = max([obj_pos[2], target[2], *tops]) + CARRY_CLEARANCE_M
-    lift_to = grip + [0.0, 0.0, safe - obj_pos[2]]
-    offset = grip - obj_pos
+    held_at = w.object_pose(task.object)[0]
+    grip = w.ee_pose()[0]
+    lift_to = grip + [0.0, 0.0, safe - held_at[2]]
+    offset = grip - held_at
     above = target + offset + [0.0, 0.0, safe - target[2]]
     place = target + offset + [0.0, 0.0, 0.003]
     carry_q = hand_q if task.keep_orientation else None
     v, a, j = task.limits
+    # the hand keeps its bearing to the robot's base (it turns about the vertical, which
+    # does not tilt the object), so the wrist is not wound up on the way
+    turn = _bearing(above, w.base_position) - _bearing(lift_to, w.base_position)
+    turn = float((turn + math.pi) % (2 * math.pi) - math.pi)
     r.line(grip, lift_to, (min(v, task.pickup_speed), a, j), carry_q)
-    r.line(lift_to, above, (v, a, j), carry_q)
+    r.line(lift_to, above, (v, a, j), carry_q, yaw_change=turn)
+    if carry_q is not None:
+        carry_q = (Rotation.from_euler("z", turn) * Rotation.from_quat(carry_q)).as_quat()
     start = w.ee_pose()[0] if carry_q is None else above
     r.line(start, place, (min(v, task.pickup_speed), a, j), carry_q)
     r.wait(0.1)
     r.release()
     r.set_fingers(0.04, 0.2)
-    ee_p, _ = w.ee_pose()
-    ee_q = w.ee_pose()[1]
-    r.line(ee_p, ee_p - PREGRASP_M * d, (APPROACH_SPEED, 1.0, 10.0), ee_q)
+    ee_p, ee_q = w.ee_pose()
+    back = Rotation.from_quat(ee_q).apply([0.0, 0.0, 1.0])  # the hand's approach axis now
+    r.line(ee_p, ee_p - PREGRASP_M * back, (APPROACH_SPEED, 1.0, 10.0), ee_q)
 
 
 def _push(r: _Runner, task: Task, obj_pos: np.ndarray, target: np.ndarray) -> None:
@@ -635,30 +684,31 @@ def _push(r: _Runner, task: Task, obj_pos: np.ndarray, target: np.ndarray) -> No
         return
     u /= dist
     # The finger spread axis (the hand's y) across the push direction, so the two pads cradle
-    # the object (opened to less than its width). A flat object is pushed with the fingers
-    # pointing down; a taller one with the fingers pointing along the push, low, so that the
-    # fingertips (not the wider hand behind them) touch it, below its tipping height.
+    # the object (opened to less than its width); the fingers point down and forward, pitched
+    # by PUSH_PITCH_DEG, so that the fingertips lead and the wider hand body behind them stays
+    # clear of a tall object's rim. The tips push low (below the object's tipping height).
     half_depth = _half_depth(shape, u, _yaw(w.object_pose(task.object)[1]))
     width = min(shape.extent[:2])
-    if shape.height < FLAT_HEIGHT_M or not PUSH_FINGERS_FIRST:
-        hand = _frame(np.array([0.0, 0.0, -1.0]), u)
-        lead = 0.0
-        lift = max(0.012, PUSH_HEIGHT_FRACTION * shape.height) + _tip_offset(w)
-    else:
-        hand = _frame(u, np.array([0.0, 0.0, -1.0]))
-        lead = _tip_offset(w)
-        lift = PUSH_TIP_HEIGHT_M
+    pitch = math.radians(PUSH_PITCH_DEG if shape.height > PUSH_FLAT_M else 0.0)
+    fingers = np.array([0.0, 0.0, -math.cos(pitch)]) + math.sin(pitch) * u
+    tip_offset = _tip_offset(w)
+    hand = _frame(fingers, u)
     hand_q = _quat(hand)
-    behind = obj_pos - u * (half_depth + PUSH_GAP_M + lead) + [0.0, 0.0, lift]
+    tip_height = float(np.clip(PUSH_HEIGHT_FRACTION * shape.height, *PUSH_HEIGHT_RANGE_M))
+    tip = obj_pos - u * (half_depth + PUSH_GAP_M) + [0.0, 0.0, tip_height]
+    behind = tip - tip_offset * fingers
     high = behind + [0.0, 0.0, 0.12 + shape.height]
     ee_p, ee_q = w.ee_pose()
     r.fingers = float(np.clip(0.3 * width, 0.005, 0.03))
     r.line(ee_p, high, FREE_LIMITS, hand_q, start_orientation=ee_q)
     r.line(high, behind, (APPROACH_SPEED, 1.0, 10.0), hand_q)
     end = behind + u * (dist + PUSH_GAP_M)
+    # close the gap slowly, so the pads meet the object at walking pace and do not knock it
+    touch = behind + u * (PUSH_GAP_M - PUSH_TOUCH_M)
+    r.line(behind, touch, PUSH_CONTACT_LIMITS, hand_q)
     r.pushing = True
     v, a, j = task.limits
-    r.line(behind, end, (min(v, task.pickup_speed, 0.3), a, j), hand_q)
+    r.line(touch, end, (min(v, task.pickup_speed, 0.3), a, j), hand_q)
     r.pushing = False
     r.line(end, end - u * 0.03, (APPROACH_SPEED, 1.0, 10.0), hand_q)
     r.line(end - u * 0.03, end - u * 0.03 + [0.0, 0.0, 0.1], (APPROACH_SPEED, 1.0, 10.0), hand_q)

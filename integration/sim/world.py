@@ -139,6 +139,12 @@ class SimWorld:
     base_position : ndarray, shape (3,)
     base_yaw : float
         The robot's base pose: position of its base frame, m, and rotation about z, rad.
+    ik_client : int
+        A second physics client holding only a kinematic copy of the Panda (same base pose):
+        the IK is solved there from the last commanded configuration, so it iterates to
+        convergence without touching the simulated robot.
+    ik_robot : int
+        The copy's body id.
     time_step : float
         s.
     t : float
@@ -154,6 +160,8 @@ class SimWorld:
     robot: int
     base_position: np.ndarray
     base_yaw: float
+    ik_client: int = -1
+    ik_robot: int = -1
     time_step: float = TIME_STEP
     t: float = 0.0
     _closed: bool = field(default=False, repr=False)
@@ -163,6 +171,8 @@ class SimWorld:
         """Disconnect the physics client (idempotent)."""
         if not self._closed:
             self.pb.disconnect(physicsClientId=self.client)
+            if self.ik_client >= 0:
+                self.pb.disconnect(physicsClientId=self.ik_client)
             self._closed = True
 
     def __enter__(self) -> SimWorld:
@@ -456,7 +466,13 @@ def build_world(scene: Scene, placements: Sequence[ObjectPlacement], atlas: Atla
                                physicsClientId=client)
         for j, q in zip((*PANDA_ARM_JOINTS, *PANDA_FINGER_JOINTS), PANDA_READY):
             pb.resetJointState(robot, j, q, physicsClientId=client)
-        world = SimWorld(pb, client, scene, surfaces, tops, objects, robot, base, yaw)
+        ik_client = pb.connect(pb.DIRECT)
+        world = SimWorld(pb, client, scene, surfaces, tops, objects, robot, base, yaw,
+                         ik_client=ik_client)
+        pb.setAdditionalSearchPath(pybullet_data.getDataPath(), physicsClientId=ik_client)
+        world.ik_robot = pb.loadURDF("franka_panda/panda.urdf", base.tolist(),
+                                     pb.getQuaternionFromEuler([0.0, 0.0, yaw]), useFixedBase=True,
+                                     physicsClientId=ik_client)
     except BaseException:
         pb.disconnect(physicsClientId=client)
         raise
