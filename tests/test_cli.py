@@ -479,7 +479,8 @@ def test_demo_json(capsys, tmp_path, demo_objects):
     rc, out, err = run(capsys, "demo", "--out", tmp_path, "--json", "--db", db)
     assert rc == 0, err
     lines = json_lines(out)
-    actions = [o for o in lines if "object_container" not in o]
+    story = [o for o in lines if "story" in o]
+    actions = [o for o in lines if "object_container" not in o and "story" not in o]
     containers = [o for o in lines if "object_container" in o]
     assert len(demo_objects) == 5
     assert len(actions) == 90  # Table I: 18 sequences x 5 objects
@@ -503,18 +504,74 @@ def test_demo_json(capsys, tmp_path, demo_objects):
     rc, out, err = run(capsys, "demo", "--out", tmp_path, "--json", "--db", db)
     assert rc == 0, err
     again = json_lines(out)
-    assert [o for o in again if "object_container" not in o] == []
-    assert [o for o in again if "object_container" in o] == containers
-    # the second lab beside the demo's scene: the same layout moved, turned and scaled, which
-    # transfer seeds from the demo's scene (every place matched, every object by class)
+    assert [o for o in again if "object_container" not in o and "story" not in o] == []
+    # the second run's containers: as the first run left them, the cup with its 4 floor actions
+    later = {o["object_container"]: o for o in again if "object_container" in o}
+    for c in containers:
+        if c["object_container"] != "cup-handle":
+            assert later[c["object_container"]] == c
+        else:
+            assert later["cup-handle"]["n_actions"] == c["n_actions"] + 4
+    check_demo_story(story, tmp_path, first=True)
+    check_demo_story([o for o in again if "story" in o], tmp_path, first=False)
+    # the demo seeded the second lab (the same layout moved, turned and scaled): a transfer
+    # to it again is refused, and the demo's second run said it was there
     rc, out, err = run(capsys, "transfer", "tracking-lab", "--to",
                        tmp_path / "recordings" / "second-lab.yaml", "--db", db, "--json")
-    assert rc == 0, err
-    match, *areas = json_lines(out)
-    assert match["scene"] == "second-lab" and match["match"]["score"] >= 0.9
-    assert len(areas) == len({a["source_area"] for a in areas}) >= 3
-    assert abs(match["match"]["transform"]["scale"] - 1.15) < 0.01
-    assert abs(match["match"]["transform"]["yaw_deg"] - 30.0) < 0.5
+    assert rc == 2 and "second-lab" in err
+
+
+def check_demo_story(story, folder, *, first):
+    """The demo's story lines (``"story"`` kinds of docs/json.md) of a first or a second run."""
+    kinds = {o["story"] for o in story}
+    assert {"surprise", "hypothesis", "injected", "revision", "diff", "revert", "transfer", "plan",
+            "picture"} <= kinds, kinds
+    # the cup tilted: a rotation_change and its filled -> empty, confirmed
+    tilt = [o for o in story if o["story"] == "surprise" and o["kind"] == "rotation_change"]
+    assert tilt and tilt[0]["object"] == "cup-handle" and tilt[0]["hypothesis"]
+    (h,) = [o for o in story if o["story"] == "hypothesis" and o["id"] == tilt[0]["hypothesis"]]
+    assert (h["kind"], h["from"], h["to"], h["status"]) == ("state_change", "filled", "empty",
+                                                            "confirmed")
+    # the cup on the floor: unknown_area at the very action that made the new area
+    (inj,) = [o for o in story if o["story"] == "injected"]
+    assert inj["actions"] == 4 and inj["learned"] == (4 if first else 0)
+    assert inj["already_in_memory"] is (not first)
+    assert inj["center"][2] < 0.4 and inj["area"] not in ("LA1", "LA2", "LA3")
+    unknown = [o for o in story if o["story"] == "surprise" and o["kind"] == "unknown_area"]
+    assert len(unknown) == 1 and unknown[0]["object"] == "cup-handle"
+    assert inj["first_revision"] <= unknown[0]["revision"] <= inj["first_revision"] + 1
+    # a diff across a state change, a revert to before the floor (its area gone) and back
+    (diff,) = [o for o in story if o["story"] == "diff"]
+    (changed,) = [o for o in diff["objects"] if o["object"] == diff["object"]]
+    assert changed["state"]["before"] != changed["state"]["after"]
+    back, forth = [o for o in story if o["story"] == "revert"]
+    assert back["reverted_to"] == inj["first_revision"] - 1
+    assert forth["revision"] == back["revision"] + 1 and inj["area"] in forth["areas"]
+    if first:
+        assert inj["area"] not in back["areas"] and back["repeated"] and forth["repeated"]
+    else:
+        assert not forth["repeated"]  # shown, not repeated
+    # the transfer: every place matched, the layout's turn and scale
+    (tr,) = [o for o in story if o["story"] == "transfer"]
+    assert tr["scene"] == "second-lab" and tr["already_in_memory"] is (not first)
+    if first:
+        assert tr["match"]["score"] >= 0.9 and tr["areas"] >= 3
+        assert abs(tr["match"]["transform"]["scale"] - 1.15) < 0.01
+        assert abs(tr["match"]["transform"]["yaw_deg"] - 30.0) < 0.5
+    # the planner: memory and baseline per task; the upright-only one succeeds with the memory
+    plans = [o for o in story if o["story"] == "plan"]
+    assert len(plans) >= 2 and {p["planner"] for p in plans} == {"memory", "baseline"}
+    upright = [p for p in plans if not p["allow_rotation"]]
+    assert {p["planner"] for p in upright} == {"memory", "baseline"}
+    for p in upright:
+        if p["planner"] == "memory":
+            assert p["success"] and p["max_tilt_deg"] <= 5.0, p
+            assert p["peak_acceleration"] <= 1.1 * p["max_acceleration_limit"]
+        else:
+            assert not p["success"], p  # the baseline breaks the learned handling
+    (pic,) = [o for o in story if o["story"] == "picture"]
+    path = Path(pic["path"])
+    assert path.parent == Path(folder) and 20_000 < path.stat().st_size < 2_000_000
 
 
 def test_demo_text(capsys, tmp_path, demo_objects, monkeypatch):
@@ -530,6 +587,20 @@ def test_demo_text(capsys, tmp_path, demo_objects, monkeypatch):
         assert name in containers
     assert "LA1" in out
     assert list(tmp_path.glob("functionality-map-*.png"))
+    # the story's sections, in order
+    titles = [line for line in out.splitlines() if line.startswith("== ")]
+    assert [t.split(".")[0] for t in titles] == [f"== {i}" for i in range(1, 7)], titles
+    for word, title in zip(("Observe", "Learn", "surprised", "Revisions", "Transfer", "Plan"),
+                           titles):
+        assert word in title
+    surprised = out[out.index("== 3."):out.index("== 4.")]
+    assert "rotation_change" in surprised and "filled -> empty" in surprised
+    assert "unknown_area" in surprised and "new Location Area" in surprised
+    revisions = out[out.index("== 4."):out.index("== 5.")]
+    assert "knowledge diff tracking-lab" in revisions and "knowledge revert tracking-lab" in revisions
+    assert "match score" in out[out.index("== 5."):out.index("== 6.")]
+    planner = out[out.index("== 6."):]
+    assert " memory " in planner and " baseline " in planner and "planner-runs-" in planner
 
 
 # --------------------------------------------------------------------------- train-rotation

@@ -11,6 +11,7 @@ from __future__ import annotations
 import argparse
 import csv
 import logging
+import time
 from collections.abc import Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING
@@ -183,10 +184,17 @@ def second_lab(scene: Scene) -> Scene:
 
 
 def demo(args: argparse.Namespace) -> int:
-    """``knowledge demo``: generate, record, replay into the Working Memory, show."""
+    """``knowledge demo``: the whole story, in sections (the later ones: :mod:`integration.cli.demo_story`).
+
+    1. observe: generate the tracking protocol, write its CSV logs and scene files,
+       replay them into the Working Memory; 2. learn: the tables and the map's
+       pictures; 3.-6. surprised, revisions, transfer, plan
+       (:func:`integration.cli.demo_story.tell`).
+    """
     import yaml
 
     from atlas import default_atlas
+    from integration.cli.demo_story import Story, heading, tell
     from integration.experiment import PROTOCOLS, protocol_scene
     from integration.replay import replay
     from integration.scene_file import scene_to_dict
@@ -195,9 +203,12 @@ def demo(args: argparse.Namespace) -> int:
     from working_memory.engine import resolve_url
     from working_memory.store import WorkingMemory
 
+    started = time.monotonic()
     preset = get_preset(args.preset)
     out = output_dir(args.out, "the demo's pictures")
     rec_dir = output_dir(out / "recordings", "the demo's recordings")
+    if not args.json:
+        heading(1, "Observe: people handling five objects (the paper's tracking protocol, generated)")
     with Progress(2, "generating, writing", enabled=not args.json) as bar:
         protocol = PROTOCOLS["tracking"](args.seed)
         scene = protocol_scene(protocol)
@@ -205,8 +216,9 @@ def demo(args: argparse.Namespace) -> int:
         paths = write_protocol_recordings(protocol, rec_dir)
         scene_file = file_in(rec_dir, "scene.yaml")
         scene_file.write_text(yaml.safe_dump(scene_to_dict(scene), sort_keys=False))
+        second = second_lab(scene)
         second_file = file_in(rec_dir, "second-lab.yaml")
-        second_file.write_text(yaml.safe_dump(scene_to_dict(second_lab(scene)), sort_keys=False))
+        second_file.write_text(yaml.safe_dump(scene_to_dict(second), sort_keys=False))
         bar.update()
     if not args.json:
         print(f"Generated the paper's tracking protocol "
@@ -221,39 +233,50 @@ def demo(args: argparse.Namespace) -> int:
         G = memory.functionality_map(scene.name)
         info = memory.scene_info(scene.name)
         acceleration = memory.knowledge(scene.name).acceleration
-    pictures = export_map(G, out, f"functionality-map-{scene.name}",
-                          title=f"{scene.name} (revision {info['revision']})")
-    if args.json:
-        for a in summary.learned:
-            emit(a.record.to_json_dict())
-        for obj, c in sorted(G.graph["objects"].items()):
-            emit({"object_container": obj, **c})
-        return 0
+        pictures = export_map(G, out, f"functionality-map-{scene.name}",
+                              title=f"{scene.name} (revision {info['revision']})")
+        if args.json:
+            for a in summary.learned:
+                emit(a.record.to_json_dict())
+            for obj, c in sorted(G.graph["objects"].items()):
+                emit({"object_container": obj, **c})
+        else:
+            _print_learned(summary, url, preset.name, info, G, acceleration, pictures)
+        tell(Story(memory, scene, args, out, rec_dir), protocol, preset, model, second)
+    if not args.json:
+        print(f"\nThe whole story took {time.monotonic() - started:.0f} s. Try: knowledge show "
+              f"{scene.name} --db {url}   |   knowledge surprises {scene.name} --object cup-handle "
+              f"--db {url}\n     knowledge revisions {scene.name} --since 90 --db {url}   |   "
+              f"knowledge plan milk --scene {scene.name} --baseline --db {url}   |   "
+              f"knowledge show {second.name} --db {url}")
+    return 0
+
+
+def _print_learned(summary, url: str, preset: str, info: dict, G, acceleration,
+                   pictures: Sequence[Path]) -> None:
+    """Sections 1 (what the replay learned) and 2 (the tables and the map's pictures) in text."""
     if summary.learned:
         print(f"Replayed {plural(len(summary.learned), 'action')} into the Working Memory at {url} "
-              f"(preset {preset.name}, one transaction per action).")
+              f"(preset {preset}, one transaction per action).")
     n_known = len(summary.already_in_memory)
     if n_known:
         print(f"{plural(n_known, 'recording')} {'was' if n_known == 1 else 'were'} already in the "
               f"memory: nothing added.")
-    print(f"Scene {scene.name}: {plural(info['actions'], 'action')}, "
+    print(f"Scene {G.graph.get('scene')}: {plural(info['actions'], 'action')}, "
           f"{plural(info['areas'], 'Location Area')}, {plural(info['objects'], 'object')}, "
           f"revision {info['revision']}.")
     lines = [a.record.to_json_dict() for a in summary.learned]
-    print(f"The protocol changes how the objects are handled between its sequences (the "
-          f"later ones tilt them): {surprise_summary(lines)}.")
-    print_surprises(lines)
-    print()
+    if lines:
+        print(f"The protocol changes how the objects are handled between its sequences (the "
+              f"later ones tilt them): {surprise_summary(lines)}.")
+        print_surprises(lines)
+    from integration.cli.demo_story import heading
+
+    heading(2, "Learn: what the memory knows (tables, and the map's picture)")
     print_knowledge(G, acceleration)
     print()
     for p in pictures:
         print(f"wrote {p}")
-    print(f"\nTry: knowledge show {scene.name} --db {url}   |   knowledge show {scene.name} "
-          f"--revision 10 --db {url}\n     knowledge surprises {scene.name} --db {url}   |   "
-          f"knowledge revisions {scene.name} --since 50 --db {url}\n     "
-          f"knowledge transfer {scene.name} --to {second_file} --db {url}   (the same lab "
-          f"moved, turned and scaled)")
-    return 0
 
 
 def _read_labels(path: str) -> list[tuple[str, float, float, bool]]:

@@ -115,6 +115,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", metavar="DIR", default=".", help="where recordings and pictures go")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--preset", default="default")
+    p.add_argument("--gui", action="store_true",
+                   help="open PyBullet's window for the planner's runs (DIRECT otherwise)")
     _add_db(p)
     _add_common(p)
 

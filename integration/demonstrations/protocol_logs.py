@@ -25,12 +25,15 @@ __all__ = ["protocol_recordings"]
 GAP_S = 1.0
 
 
-def protocol_recordings(protocol: Protocol) -> tuple[dict[str, Recording], list[GroundTruthAction]]:
+def protocol_recordings(protocol: Protocol, *, start: float = 0.0,
+                        ) -> tuple[dict[str, Recording], list[GroundTruthAction]]:
     """One recording per object of ``protocol``, and the true actions on their clocks.
 
     Parameters
     ----------
     protocol : Protocol
+    start : float
+        Where each object's clock starts, s (a log that goes on after another).
 
     Returns
     -------
@@ -47,7 +50,7 @@ def protocol_recordings(protocol: Protocol) -> tuple[dict[str, Recording], list[
     actions: list[GroundTruthAction] = []
     for obj, demos in by_object.items():
         ts, ps, qs, gs = [], [], [], []
-        offset = 0.0
+        offset = float(start)
         for d in demos:
             tr = d.trajectory
             t0 = float(tr.t[0])

@@ -9,6 +9,7 @@ left the object (both tables happen to chain place to place).
 from __future__ import annotations
 
 import logging
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import NamedTuple
 
@@ -26,6 +27,7 @@ from integration.demonstrations.motion import ActionPlan, nominal_duration, synt
 from integration.demonstrations.rotations import yaw_rotation
 from integration.demonstrations.sensors import StereoCamera, TrackingSensor
 from integration.demonstrations.signals import smoothstep
+from knowledge.errors import ConfigurationError
 from knowledge.records.scene import ObjectSpec, Scene, Surface
 from knowledge.trajectories.recording import Recording, TrackedBody
 from knowledge.trajectories.trajectory import Trajectory
@@ -98,6 +100,12 @@ TRACKING_PLACES = {
     "corner": np.array([0.62, 0.34, TABLE_HEIGHT]),
 }
 _TRACKING_SURFACE = {"table-start": TRACKING_TABLE, "box": TRACKING_BOX, "corner": TRACKING_TABLE}
+#: A place on the floor beside the tracking table's right end (x 0.8 m), 0.3 m clear of it
+#: and on no surface of the scene: where the demo puts the cup (centre of the base), m.
+TRACKING_FLOOR = np.array([1.10, -0.15, 0.0])
+#: Where people aim at around :data:`TRACKING_FLOOR` (not a surface of the scene).
+_TRACKING_FLOOR_SURFACE = Surface("floor", TRACKING_FLOOR.copy(), np.array([0.0, 0.0, 1.0]),
+                                  np.array([0.3, 0.3]))
 
 #: Vision scene: a 1.0 x 0.7 m table seen from the robot's head camera at y < 0
 #: ("bottom" of the image = the near edge, "right" = +x). Places inset 0.12 m.
@@ -334,6 +342,62 @@ def _run(protocol: str, seed: int, models: list[ObjectModel], rows: list[tuple[i
     return tuple(demos)
 
 
+def _tracking_models(seed: int) -> list[ObjectModel]:
+    """The tracking protocol's object models, in :data:`TRACKING_OBJECTS` order, as ``seed`` draws them."""
+    rng = np.random.default_rng([seed, 1, 0, 0, 0])
+    return [tracking_object(name, rng) for name in TRACKING_OBJECTS]
+
+
+def tracking_sequences(seed: int, obj: str, specs: Sequence[SequenceSpec], *,
+                       places: Mapping[str, np.ndarray] | None = None,
+                       surfaces: Mapping[str, Surface] | None = None) -> tuple[Demonstration, ...]:
+    """More sequences of one object of the tracking protocol: the same object, person and tracker.
+
+    What the demo injects after the protocol (the cup put on the floor):
+    sequences with numbers after Table I's (``spec.sequence`` > 18) draw their
+    own streams ``[seed, 1, object, sequence, ...]``, so they never repeat one
+    of the protocol's. The first starts at its place as a person would have set
+    the object down there; the rest chain.
+
+    Parameters
+    ----------
+    seed : int
+        The protocol's seed (the object's model is the protocol's).
+    obj : str
+        One of :data:`TRACKING_OBJECTS`.
+    specs : sequence of SequenceSpec
+        Their ``sequence`` numbers must be above Table I's (19 on).
+    places, surfaces : mapping, optional
+        Place name to base position (m) and to the surface people aim at there;
+        default :data:`TRACKING_PLACES` and the protocol's surfaces, with
+        ``"floor"`` (:data:`TRACKING_FLOOR`, on no surface of the scene) added.
+
+    Returns
+    -------
+    tuple of Demonstration
+
+    Raises
+    ------
+    ConfigurationError
+        An unknown object or place, or a sequence number of Table I's.
+    """
+    if obj not in TRACKING_OBJECTS:
+        raise ConfigurationError(f"no tracking object {obj!r}; known: {', '.join(TRACKING_OBJECTS)}")
+    places = dict(places) if places is not None else {**TRACKING_PLACES, "floor": TRACKING_FLOOR}
+    surfaces = dict(surfaces) if surfaces is not None else {**_TRACKING_SURFACE,
+                                                           "floor": _TRACKING_FLOOR_SURFACE}
+    for spec in specs:
+        if spec.sequence <= len(TABLE_I):
+            raise ConfigurationError(f"sequence {spec.sequence} is one of Table I's (1..{len(TABLE_I)})")
+        for place in (spec.start_place, spec.end_place):
+            if place not in places or place not in surfaces:
+                raise ConfigurationError(f"no place {place!r}; known: {', '.join(sorted(places))}")
+    oi = TRACKING_OBJECTS.index(obj)
+    models = _tracking_models(seed)
+    rows = [(oi, spec.sequence, spec) for spec in specs]
+    return _run("tracking", seed, models, rows, places, surfaces, 0.015, False, TrackingSensor(), None)
+
+
 def tracking_protocol(seed: int = 0, *, ideal: bool = False) -> Protocol:
     """The tracking-data experiment: 5 objects x 18 sequences of Table I, 50 Hz marker tracking.
 
@@ -351,8 +415,7 @@ def tracking_protocol(seed: int = 0, *, ideal: bool = False) -> Protocol:
         90 demonstrations: ``milk``, ``spoon``, ``cup-handle``, ``cup-side``, ``vase``,
         each sequences 1..18.
     """
-    rng = np.random.default_rng([seed, 1, 0, 0, 0])
-    models = [tracking_object(name, rng) for name in TRACKING_OBJECTS]
+    models = _tracking_models(seed)
     rows = [(oi, spec.sequence, spec) for oi in range(len(models)) for spec in TABLE_I]
     demos = _run("tracking", seed, models, rows, TRACKING_PLACES, _TRACKING_SURFACE, 0.015, ideal,
                  TrackingSensor(), None)
