@@ -141,7 +141,7 @@ def planner_runs_figure(tasks: Sequence[tuple[str, Sequence[PlannedRun]]], *,
             ax.set_xlabel("time since grasp [s]")
             ax.grid(True, alpha=0.3)
             ax.set_xlim(left=0.0)
-            ax.legend(fontsize=8, loc="upper right")
+            ax.legend(fontsize=8, loc="best")
     if title:
         fig.suptitle(title, fontsize=12)
     return fig
