@@ -156,7 +156,7 @@ def report(rows: list[dict]) -> None:
                   f"{np.percentile(peaks, 95):>8.2f} "
                   f"{_share(rs, lambda r: r['peak_acceleration'] <= 1.1 * r['max_acceleration_limit']):>6.0f}% "
                   f"{np.percentile(tilts, 95):>8.1f} {_share(rs, lambda r: r['max_tilt_deg'] <= 5):>6.0f}% "
-                  f"{_share(rs, lambda r: not r['contact_lost']) if rs[0]['mode'] == 'push' or 'push' in label else float('nan'):>6.0f}% "
+                  f"{_share(rs, lambda r: not r['contact_lost']) if rs[0]['mode'] == 'push' else float('nan'):>6.0f}% "
                   f"{_share(rs, lambda r: r['in_target']):>6.0f}% {_share(rs, lambda r: r['dropped']):>6.0f}% "
                   f"{_share(rs, lambda r: r['success']):>6.0f}%  (n={len(rs)})")
     print("\nGoals (memory planner, tasks whose rotation is not allowed):")
