@@ -10,13 +10,16 @@ import pytest
 
 from integration.cli import main
 from integration.cli.analysis_commands import write_protocol_recordings
+from integration.demonstrations.protocols import TRACKING_PLACES
 from integration.experiment import PROTOCOLS, protocol_scene
 from integration.replay import replay
 from integration.sim.measurement import filtered_peak_acceleration, write_trace
 from knowledge.pipeline.presets import get_preset
+from knowledge.records.action import ActionRecord
 from knowledge.rotation.classifier import RotationClassifier
-from tests.test_sim_planner import answer, run
-from working_memory.store import WorkingMemory
+from knowledge.trajectories.trajectory import Trajectory
+from tests.test_sim_planner import SCENE, answer, run
+from working_memory.store import ObservedAction, WorkingMemory
 
 KEYS = ["scene", "object", "planner", "mode", "target_area", "max_acceleration_limit",
         "allow_rotation", "peak_acceleration", "max_tilt_deg", "contact_lost", "dropped",
@@ -79,12 +82,17 @@ def test_plan_baseline_and_to_area_and_human_line(capsys, demo_db):
     assert out.startswith("tracking-lab cup-handle [memory]: lift to LA3") and "success" in out
 
 
-def test_plan_is_deterministic_under_a_seed(capsys, demo_db):
+def test_plan_is_deterministic_under_a_seed(capsys, demo_db, tmp_path):
     base = ["cup-side", "--scene", "tracking-lab", "--db", demo_db, "--json"]
-    one = plan(capsys, *base, "--seed", "3")[1]
-    assert plan(capsys, *base, "--seed", "3")[1] == one
-    other = json.loads(plan(capsys, *base, "--seed", "4")[1])
-    assert other["final_position"] != json.loads(one)["final_position"]
+    runs = {}
+    for name, seed in (("one", "3"), ("again", "3"), ("other", "4")):
+        trace = tmp_path / f"{name}.csv"
+        runs[name] = (plan(capsys, *base, "--seed", seed, "--trace", str(trace))[1],
+                      trace.read_text())
+    assert runs["again"] == runs["one"]
+    # another seed starts the cup elsewhere (the drawn offset and yaw): its first sample differs
+    first = {k: v[1].splitlines()[1].split(",")[2:9] for k, v in runs.items()}
+    assert first["other"] != first["one"]
 
 
 @pytest.mark.parametrize("argv, message", [
@@ -152,3 +160,56 @@ def test_demo_db_is_not_changed_by_plan(capsys, demo_db, tmp_path):
     plan(capsys, "milk", "--scene", "tracking-lab", "--db", f"sqlite:///{copy}", "--json")
     with WorkingMemory(f"sqlite:///{copy}", create=False) as memory:
         assert memory.scene_info("tracking-lab")["revision"] == before
+
+
+#: A small memory's cup: lifted upright between the table's start place and the box, ending
+#: on the table (where ``plan`` starts it from).
+CUP_TRIPS = [("table-start", "box"), ("box", "table-start")] * 3
+
+
+def learn_small_lab(url: str) -> None:
+    """The tracking lab's surfaces and its cup, six hand-made upright lifts learned into ``url``."""
+    actions = []
+    for i, (a, b) in enumerate(CUP_TRIPS):
+        rng = np.random.default_rng(i)
+        s = TRACKING_PLACES[a] + rng.normal(0, 0.005, 3) * [1, 1, 0]
+        e = TRACKING_PLACES[b] + rng.normal(0, 0.005, 3) * [1, 1, 0]
+        rec = ActionRecord(object="cup", class_name="cup", t_start=10.0 * i, t_end=10.0 * i + 2.0,
+                           mode="lift", path="constrained", rotation=False, max_acceleration=1.2,
+                           pickup_speed=0.1, start_position=tuple(s), end_position=tuple(e),
+                           grasp="handle")
+        t = np.linspace(rec.t_start, rec.t_end, 20)
+        actions.append((rec, Trajectory(t, np.linspace(s, e, 20), np.tile([0.0, 0.0, 0.0, 1.0],
+                                                                           (20, 1)))))
+    with WorkingMemory(url) as memory:
+        memory.create_scene(SCENE)
+        st = memory.add_recording(SCENE.name, "e" * 64, source="synthetic", format="synthetic",
+                                  n_actions=len(actions))
+        memory.learn(SCENE.name, [ObservedAction(st.id, i, rec, traj)
+                                  for i, (rec, traj) in enumerate(actions)])
+
+
+def test_plan_runs_on_a_small_memory_on_sqlite_and_postgresql(capsys, db_url, tmp_path):
+    """The same memory learned on either database gives the same run, and it succeeds."""
+    learn_small_lab(db_url)
+    with WorkingMemory(db_url, create=False) as memory:
+        head = memory.scene_info(SCENE.name)["revision"]
+        G = memory.functionality_map(SCENE.name)
+        box = next(str(n) for n, d in G.nodes(data=True)
+                   if np.allclose(d["center"], TRACKING_PLACES["box"], atol=0.02))
+        a = memory.query(SCENE.name, "cup")
+    rc, out, err = plan(capsys, "cup", "--scene", SCENE.name, "--db", db_url, "--json")
+    assert rc == 0 and err == "", err
+    d = json.loads(out)
+    assert list(d) == KEYS and d["revision"] == head and d["planner"] == "memory"
+    # from the table the only other place is the box: lifted there as the memory answers
+    assert d["target_area"] == box and d["mode"] == a.mode == "lift"
+    assert d["max_acceleration_limit"] == pytest.approx(a.max_acceleration, abs=1e-4)
+    assert d["allow_rotation"] == a.allow_rotation
+    assert d["success"] and d["in_target"] and not d["dropped"]
+    assert d["peak_acceleration"] <= 1.1 * d["max_acceleration_limit"]
+    assert d["final_position"][2] == pytest.approx(TRACKING_PLACES["box"][2], abs=0.01)
+    # the database is only where the memory is kept: a SQLite copy of it gives the same line
+    reference = f"sqlite:///{tmp_path / 'reference.db'}"
+    learn_small_lab(reference)
+    assert plan(capsys, "cup", "--scene", SCENE.name, "--db", reference, "--json")[1] == out

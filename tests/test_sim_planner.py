@@ -6,7 +6,13 @@ import numpy as np
 import pytest
 
 from atlas import default_atlas
-from integration.demonstrations.protocols import TRACKING_BOX, TRACKING_PLACES, TRACKING_TABLE
+from integration.demonstrations.protocols import (
+    TRACKING_BOX,
+    TRACKING_FLOOR,
+    TRACKING_PLACES,
+    TRACKING_TABLE,
+)
+from integration.sim.from_memory import PlanSetup, run_trial, with_handling
 from integration.sim.planner import PlanAnswer, baseline_task, execute, memory_task
 from integration.sim.world import build_world, placements_for
 from knowledge.errors import ConfigurationError
@@ -88,6 +94,30 @@ def test_baseline_violates_tilt_or_acceleration_for_a_filled_cup():
     assert res.task.planner == "baseline" and res.task.mode == "lift"
     assert m.max_tilt_deg > 5.0 or m.peak_acceleration > 1.1 * 1.5
     assert not res.success
+
+
+def test_a_far_low_target_of_the_answer_moves_neither_the_base_nor_the_run():
+    """The base is placed from the start and the chosen target only, not every target."""
+    plan = PlanSetup(SCENE, TRACKING_PLACES["table-start"], answer("milk", rotation=True), {})
+    # the floor beside the table, 10 cm up, on no surface: out of the robot's reach
+    floor = {"area": "floor", "probability": 0.05, "center": (TRACKING_FLOOR + [0, 0, 0.1]).tolist()}
+    far = with_handling(plan.answer, targets=(*plan.answer.targets, floor))
+    bases = []
+
+    def trial(ans: PlanAnswer, baseline: bool = False):
+        def hook(world) -> None:
+            if not bases or bases[-1] is not world.base_position:
+                bases.append(world.base_position)
+        return run_trial(plan, seed=0, answer=ans, to_area="corner", baseline=baseline,
+                         step_hook=hook)
+
+    near_run, far_run = trial(plan.answer), trial(far)
+    assert len(bases) == 2 and np.array_equal(bases[0], bases[1])
+    assert far_run.task.target_area == "corner" and far_run.success and far_run.measurement.in_target
+    assert np.array_equal(far_run.measurement.final_position, near_run.measurement.final_position)
+    # the baseline stands where the memory planner stands, too
+    trial(far, baseline=True)
+    assert np.array_equal(bases[-1], bases[0])
 
 
 def test_push_to_another_support_is_refused():

@@ -32,7 +32,7 @@ from __future__ import annotations
 import argparse
 import logging
 import time
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -410,13 +410,6 @@ class PlanTask:
     to_area: str | None
 
 
-def _on_supports(targets: Sequence[Mapping[str, Any]], floor_area: str | None,
-                 ) -> tuple[Mapping[str, Any], ...]:
-    """The targets on the scene's support surfaces (not the floor's area, not below the tables)."""
-    return tuple(t for t in targets if t["area"] != floor_area
-                 and float(t["center"][2]) >= FLOOR_BELOW_M)
-
-
 def _reachable_target(answer: Answer, floor_area: str | None) -> str | None:
     """The most probable target other than where it stands and other than the floor (out of reach)."""
     here = getattr(answer, "from_area", None)
@@ -442,8 +435,7 @@ def plan_tasks(memory: WorkingMemory, scene: str, diff: Mapping[str, Any] | None
     if diff is not None:
         obj = diff["object"]
         ps = setup(memory, scene, obj)
-        # the world's robot stands where it reaches the answer's targets: the floor is out of reach
-        answer = with_handling(ps.answer, targets=_on_supports(ps.answer.targets, floor_area))
+        answer = ps.answer
         then = memory.functionality_map(scene, revision=int(diff["from"])).graph["objects"][obj]
         before = with_handling(answer, max_acceleration=float(then["acceleration_limit"]),
                                allow_rotation=bool(then["allow_rotation"]),
@@ -478,11 +470,8 @@ def plan_tasks(memory: WorkingMemory, scene: str, diff: Mapping[str, Any] | None
 
         obj, a, b, ans = pushed
         center = memory.functionality_map(scene).nodes[a]["center"]
-        answer = with_handling(PlanAnswer.from_mapping(ans.to_json_dict()),
-                               targets=_on_supports(ans.targets and [t.to_json_dict() for t in
-                                                                     ans.targets], floor_area))
-        ps = PlanSetup(stored_scene(memory, scene), np.asarray(center, float), answer,
-                       area_radii(memory, scene))
+        ps = PlanSetup(stored_scene(memory, scene), np.asarray(center, float),
+                       PlanAnswer.from_mapping(ans.to_json_dict()), area_radii(memory, scene))
         tasks.append(PlanTask(f"{obj} pushed {a} -> {b}", ps, ps.answer, b))
         note = f"Pushed object: {obj} from {a} to {b} (the memory's answer: push)."
     return tasks, note

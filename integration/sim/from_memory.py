@@ -130,6 +130,10 @@ def run_trial(plan: PlanSetup, *, seed: int, baseline: bool = False, to_area: st
               step_hook: Callable[[Any], None] | None = None) -> RunResult:
     """Build the world of one seeded trial and run the memory planner or the baseline in it.
 
+    The robot's base is placed (:func:`integration.sim.world.default_base_pose`) from
+    the object's start and the task's chosen target only, so the answer's other
+    targets do not move it (both planners stand at the same place).
+
     Parameters
     ----------
     plan : PlanSetup
@@ -153,12 +157,14 @@ def run_trial(plan: PlanSetup, *, seed: int, baseline: bool = False, to_area: st
                                 masses={ans.object: pert.mass},
                                 frictions={ans.object: pert.friction},
                                 yaws={ans.object: pert.yaw})
-    reach = np.array([plan.start, *(t["center"] for t in ans.targets)], float)
+    task = (baseline_task if baseline else memory_task)(ans, to_area=to_area, radii=plan.radii)
+    # the robot stands where it reaches this task's start and target: the answer's other
+    # targets (a floor area out of reach, say) must not move it away from them
+    reach = np.array([plan.start, task.target_center], float)
     world = build_world(plan.scene, placements, atlas, reach_points=reach, gui=gui,
                         surface_friction=pert.friction)
     try:
-        make = baseline_task if baseline else memory_task
-        return execute(world, make(ans, to_area=to_area, radii=plan.radii), step_hook=step_hook)
+        return execute(world, task, step_hook=step_hook)
     finally:
         world.close()
 
