@@ -6,6 +6,7 @@ what was expected. Only safe YAML loading is used.
 
 from __future__ import annotations
 
+import math
 import re
 from numbers import Real
 from pathlib import Path
@@ -14,11 +15,12 @@ from typing import Any
 import yaml
 
 from knowledge.errors import ConfigurationError, RecordingError
-from knowledge.records.scene import ObjectSpec, Scene, Surface
+from knowledge.records.scene import ObjectSpec, RobotBase, Scene, Surface
 
-_TOP_KEYS = {"scene", "gravity", "surfaces", "objects", "hands"}
+_TOP_KEYS = {"scene", "gravity", "surfaces", "objects", "hands", "robot"}
 _SURFACE_KEYS = {"name", "center", "normal", "size"}
 _OBJECT_KEYS = {"class", "grasp"}
+_ROBOT_KEYS = {"base", "yaw_deg"}
 
 #: A scene name: it names files (``analyze --export``), so no path separator, no ``..``.
 SCENE_NAME = re.compile(r"[A-Za-z0-9][A-Za-z0-9._-]{0,99}")
@@ -80,6 +82,10 @@ def _vector(value: Any, n: int) -> list[float] | None:
     if any(isinstance(v, bool) for v in value):
         return None
     return out
+
+
+def _finite(values: list[float] | None) -> list[float] | None:
+    return values if values is not None and all(math.isfinite(v) for v in values) else None
 
 
 def parse_scene(data: Any, source: str = "<scene>", root: yaml.Node | None = None) -> Scene:
@@ -168,8 +174,26 @@ def parse_scene(data: Any, source: str = "<scene>", root: yaml.Node | None = Non
     overlap = set(hands) & set(objects)
     if overlap:
         fail(("hands",), f"{sorted(overlap)[0]!r} is listed both as a hand and as an object")
+    robot = None
+    if data.get("robot") is not None:
+        raw = data["robot"]
+        if not isinstance(raw, dict):
+            fail(("robot",), f"expected a mapping {{base: [x, y, z], yaw_deg: θ}}, got {_plain(raw)}")
+        unknown = set(raw) - _ROBOT_KEYS
+        if unknown:
+            fail(("robot", sorted(map(str, unknown))[0]),
+                 f"unknown key; expected {', '.join(sorted(_ROBOT_KEYS))}")
+        if "base" not in raw:
+            fail(("robot",), "required: base, the robot base's position [x, y, z] in metres")
+        base = _finite(_vector(raw["base"], 3))
+        if base is None:
+            fail(("robot", "base"), f"expected 3 finite numbers in metres, got {_plain(raw['base'])}")
+        yaw = raw.get("yaw_deg", 0.0)
+        if isinstance(yaw, bool) or not isinstance(yaw, Real) or not math.isfinite(float(yaw)):
+            fail(("robot", "yaw_deg"), f"expected a finite number of degrees, got {_plain(yaw)}")
+        robot = RobotBase(base, math.radians(float(yaw)))
     return Scene(name=str(name), gravity=gravity, surfaces=tuple(surfaces), objects=objects,
-                 hands=tuple(hands))
+                 hands=tuple(hands), robot_base=robot)
 
 
 def load_scene(path: str | Path) -> Scene:
@@ -214,4 +238,6 @@ def scene_to_dict(scene: Scene) -> dict:
         }
     if scene.hands:
         out["hands"] = list(scene.hands)
+    if scene.robot_base is not None:
+        out["robot"] = scene.robot_base.to_dict()
     return out

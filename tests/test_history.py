@@ -28,7 +28,14 @@ from knowledge.records.action import ActionRecord
 from knowledge.records.scene import ObjectSpec, Scene
 from tests.test_memory_consistency import drifting_actions, observed
 from tests.test_replay import _dump, tracking_logs  # noqa: F401 - tracking_logs is a fixture
-from working_memory import Base, StoreError, alembic_config, current_revision, open_database
+from working_memory import (
+    Base,
+    StoreError,
+    alembic_config,
+    current_revision,
+    head_revision,
+    open_database,
+)
 from working_memory.store import ObservedAction, WorkingMemory
 
 SHELF = np.array([0.0, 0.0, 0.75])
@@ -158,9 +165,9 @@ def test_migration_0003_upgrades_a_0002_database_keeping_its_rows(db_url):
     finally:
         engine.dispose()
 
-    engine = open_database(db_url)  # upgrades
+    engine = open_database(db_url)  # upgrades (to the head: 0003, then 0004's robot base)
     try:
-        assert current_revision(engine) == "0003"
+        assert current_revision(engine) == head_revision()
         with engine.connect() as c:
             # the models are what the migrations make, on this database
             assert compare_metadata(MigrationContext.configure(c), Base.metadata) == []

@@ -138,7 +138,8 @@ def test_db_commands_and_default_url(tmp_path, capsys, monkeypatch):
     url = f"sqlite:///{tmp_path / 'fresh.db'}"
     assert main(["db", "current", "--db", url, "--json"]) == 0
     head = head_revision()
-    assert head == "0003"  # shipped: 0001 initial, 0002 action area indexes, 0003 surprises etc.
+    assert head == "0004"  # shipped: 0001 initial, 0002 action area indexes, 0003 surprises etc.,
+    # 0004 a scene's robot base
     assert json.loads(capsys.readouterr().out) == {"current": None, "head": head}
     assert main(["db", "upgrade", "--db", url, "--json"]) == 0
     assert json.loads(capsys.readouterr().out) == {"before": None, "after": head}

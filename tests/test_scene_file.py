@@ -39,6 +39,17 @@ def test_reads_every_field(tmp_path):
         ("scene: k\nobjects:\n  cup: {klass: cup}\n", "objects.cup.klass", 3),
         ("scene: k\nfloor: 3\n", "floor", 2),
         ("scene: k\nsurfaces: [\n", "invalid YAML", None),
+        ("scene: k\nrobot: {base: [0, 0], yaw_deg: 0}\n", "robot.base: expected 3 finite numbers", 2),
+        ("scene: k\nrobot:\n  base: [0, 0, 0, 1]\n", "robot.base: expected 3 finite numbers", 3),
+        ("scene: k\nrobot:\n  base: [0, x, 0.7]\n", "got [0, 'x', 0.7]", 3),
+        ("scene: k\nrobot:\n  base: [0, .nan, 0.7]\n", "robot.base", 3),
+        ("scene: k\nrobot:\n  base: [0, 0, 0.7]\n  yaw_deg: ninety\n",
+         "robot.yaw_deg: expected a finite number of degrees, got 'ninety'", 4),
+        ("scene: k\nrobot:\n  base: [0, 0, 0.7]\n  yaw_deg: true\n", "robot.yaw_deg", 4),
+        ("scene: k\nrobot:\n  base: [0, 0, 0.7]\n  yaw: 90\n",
+         "robot.yaw: unknown key; expected base, yaw_deg", 4),
+        ("scene: k\nrobot:\n  yaw_deg: 90\n", "robot: required: base", 3),
+        ("scene: k\nrobot: [0, 0, 0.7]\n", "robot: expected a mapping", 2),
     ],
 )
 def test_bad_scene_names_file_line_and_key(tmp_path, text, fragment, line):
@@ -63,6 +74,41 @@ def test_round_trip_through_dict(tmp_path):
     s2 = load_scene(g)
     assert s2.objects == s.objects and s2.hands == s.hands
     np.testing.assert_allclose(s2.surfaces[0].center, s.surfaces[0].center)
+
+
+def test_robot_base_is_read_in_metres_and_degrees(tmp_path):
+    import math
+
+    f = tmp_path / "scene.yaml"
+    f.write_text(GOOD + "robot: {base: [0.1, -0.62, 0.75], yaw_deg: 90}\n")
+    r = load_scene(f).robot_base
+    np.testing.assert_allclose(r.position, [0.1, -0.62, 0.75])
+    assert r.yaw_rad == pytest.approx(math.pi / 2) and r.yaw_deg == pytest.approx(90.0)
+    f.write_text("scene: k\nrobot:\n  base: [1, 2, 0]\n")  # yaw optional: facing +x
+    assert load_scene(f).robot_base.yaw_rad == 0.0
+    f.write_text(GOOD)  # no robot: the simulation's default placement
+    assert load_scene(f).robot_base is None
+    assert "robot" not in scene_to_dict(load_scene(f))
+
+
+def test_robot_base_round_trips_through_dict(tmp_path):
+    import yaml
+
+    f = tmp_path / "scene.yaml"
+    f.write_text(GOOD + "robot: {base: [0.1, -0.62, 0.75], yaw_deg: -37.5}\n")
+    s = load_scene(f)
+    d = scene_to_dict(s)
+    assert d["robot"] == {"base": [0.1, -0.62, 0.75], "yaw_deg": pytest.approx(-37.5)}
+    g = tmp_path / "again.yaml"
+    g.write_text(yaml.safe_dump(d, sort_keys=False))
+    s2 = load_scene(g)
+    np.testing.assert_allclose(s2.robot_base.position, s.robot_base.position)
+    assert s2.robot_base.yaw_rad == pytest.approx(s.robot_base.yaw_rad, abs=1e-12)
+    again = scene_to_dict(s2)
+    assert again["robot"]["base"] == d["robot"]["base"]
+    assert again["robot"]["yaw_deg"] == pytest.approx(d["robot"]["yaw_deg"], abs=1e-9)
+    assert {k: v for k, v in again.items() if k != "robot"} == \
+        {k: v for k, v in d.items() if k != "robot"}
 
 
 def test_missing_file_is_a_clear_error(tmp_path):

@@ -16,6 +16,7 @@ from integration.replay import replay
 from integration.sim.measurement import filtered_peak_acceleration, write_trace
 from knowledge.pipeline.presets import get_preset
 from knowledge.records.action import ActionRecord
+from knowledge.records.scene import Scene
 from knowledge.rotation.classifier import RotationClassifier
 from knowledge.trajectories.trajectory import Trajectory
 from tests.test_sim_planner import SCENE, answer, run
@@ -167,8 +168,12 @@ def test_demo_db_is_not_changed_by_plan(capsys, demo_db, tmp_path):
 CUP_TRIPS = [("table-start", "box"), ("box", "table-start")] * 3
 
 
-def learn_small_lab(url: str) -> None:
-    """The tracking lab's surfaces and its cup, six hand-made upright lifts learned into ``url``."""
+def learn_small_lab(url: str, scene: Scene = SCENE) -> None:
+    """The tracking lab's surfaces and its cup, six hand-made upright lifts learned into ``url``.
+
+    ``scene`` is the tracking lab's (:data:`tests.test_sim_planner.SCENE`), or a variant of it
+    (a robot base given).
+    """
     actions = []
     for i, (a, b) in enumerate(CUP_TRIPS):
         rng = np.random.default_rng(i)
@@ -182,10 +187,10 @@ def learn_small_lab(url: str) -> None:
         actions.append((rec, Trajectory(t, np.linspace(s, e, 20), np.tile([0.0, 0.0, 0.0, 1.0],
                                                                            (20, 1)))))
     with WorkingMemory(url) as memory:
-        memory.create_scene(SCENE)
-        st = memory.add_recording(SCENE.name, "e" * 64, source="synthetic", format="synthetic",
+        memory.create_scene(scene)
+        st = memory.add_recording(scene.name, "e" * 64, source="synthetic", format="synthetic",
                                   n_actions=len(actions))
-        memory.learn(SCENE.name, [ObservedAction(st.id, i, rec, traj)
+        memory.learn(scene.name, [ObservedAction(st.id, i, rec, traj)
                                   for i, (rec, traj) in enumerate(actions)])
 
 

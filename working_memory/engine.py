@@ -534,7 +534,7 @@ def _script_directory() -> ScriptDirectory:
 #: The newest schema revision this software ships (``working_memory/migrations/versions/``).
 #: Written out so that opening a memory that is up to date needs no Alembic import;
 #: a test holds it against the migration scripts' head.
-HEAD_REVISION = "0003"
+HEAD_REVISION = "0004"
 
 
 def head_revision() -> str:

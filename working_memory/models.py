@@ -120,6 +120,9 @@ class Scene(Base):
     id: Mapped[int] = mapped_column(primary_key=True)
     name: Mapped[str] = mapped_column(String(200), unique=True, nullable=False)
     gravity: Mapped[list[float] | None] = mapped_column(NullableJSON)
+    #: The scene file's ``robot:`` (``{"base": [x, y, z], "yaw_deg": θ}``), or ``None``:
+    #: the simulation's default placement (migration 0004).
+    robot_base: Mapped[dict[str, Any] | None] = mapped_column(NullableJSON)
     preset: Mapped[str] = mapped_column(
         String(50), nullable=False, default="default", server_default="default"
     )

@@ -99,7 +99,7 @@ from working_memory.models import (
 )
 from working_memory.models import Scene as SceneRow
 from working_memory.transfer import (
-    class_records,
+    robot_base_record,
     stored_scene,
     transfer_params,
     write_transferred,
@@ -354,7 +354,10 @@ class WorkingMemory:
         return self._retrying(read)
 
     def create_scene(self, scene: Scene, preset: str = "default") -> dict[str, Any]:
-        """Create a scene (its surfaces too), or check that the existing one matches.
+        """Create a scene (its surfaces and robot base too), or check that the existing one matches.
+
+        An existing scene keeps what it was created with: its surfaces, gravity and
+        robot base are not taken over from ``scene`` (only new objects are registered).
 
         Parameters
         ----------
@@ -387,6 +390,7 @@ class WorkingMemory:
                         .scalar_one_or_none()
                     if row is None:
                         row = SceneRow(name=scene.name, gravity=[float(v) for v in scene.gravity],
+                                       robot_base=robot_base_record(scene),
                                        preset=preset, revision=0, n_actions=0, state={})
                         s.add(row)
                         s.flush()
@@ -721,22 +725,46 @@ class WorkingMemory:
                            provenance=w.k.container(name).provenance)
 
     def _class_prior(self, s: Session, class_name: str | None, grasp: str | None, *,
-                     preset: str, exclude_scene: int | None) -> tuple[HandlingPrior | None,
-                                                                       ClassEvidence | None]:
-        """The prior of a new object of ``class_name``: class knowledge of the other scenes, else the Atlas."""
+                     preset: str, exclude_scene: int | None,
+                     records: Sequence[tuple[int, str, dict[str, Any]]] | None = None) \
+            -> tuple[HandlingPrior | None, ClassEvidence | None]:
+        """The prior of a new object of ``class_name``: class knowledge of the other scenes, else the Atlas.
+
+        ``records`` (:meth:`_pooled_records` of the class) are read when not given.
+        """
         from knowledge.transfer.class_knowledge import class_prior, pool_containers
 
         atlas_prior = self.atlas.registration_prior(class_name, grasp)
         if class_name is None:
             return atlas_prior, None
-        evidence = pool_containers(class_records(s, class_name, exclude_scene=exclude_scene))
+        if records is None:
+            records = self._pooled_records(s, class_name)
+        evidence = pool_containers((name, r) for sid, name, r in records if sid != exclude_scene)
         return class_prior(evidence, class_name, atlas_prior, grasp=grasp,
                            **_class_weighting(preset))
+
+    @staticmethod
+    def _pooled_records(s: Session, class_name: str) -> list[tuple[int, str, dict[str, Any]]]:
+        """``(scene id, scene name, container record)`` of the class's active objects.
+
+        In scene and object row order, as
+        :func:`~working_memory.transfer.class_records` reads them.
+        """
+        q = (select(SceneObject.scene_id, SceneRow.name, SceneObject.container)
+             .join(SceneRow, SceneObject.scene_id == SceneRow.id)
+             .where(SceneObject.class_name == class_name, SceneObject.active.is_(True))
+             .order_by(SceneObject.scene_id, SceneObject.id))
+        return [(int(sid), name, dict(c or {})) for sid, name, c in s.execute(q)]
 
     def class_prior(self, class_name: str | None, grasp: str | None = None, *,
                     scene: str | None = None, preset: str = "default") \
             -> tuple[HandlingPrior | None, ClassEvidence | None]:
         """What a new object of ``class_name`` would be registered with now (class knowledge or Atlas).
+
+        The class's records are kept in the process between calls while no
+        scene of the memory has a new revision (nor a scene come or gone):
+        each call checks that with one aggregate ``SELECT`` over the scenes'
+        rows, and reads the records again when anything moved on.
 
         Parameters
         ----------
@@ -757,13 +785,25 @@ class WorkingMemory:
             What the prior was pooled from; ``None``: the Atlas's prior
             (:mod:`knowledge.transfer.class_knowledge`).
         """
+        cache: dict[str, tuple[tuple, list]] = self.__dict__.setdefault("_class_records", {})
+
         def read() -> tuple[HandlingPrior | None, ClassEvidence | None]:
             with Session(self._reader) as s:
                 row = None if scene is None else s.execute(
-                    select(SceneRow).where(SceneRow.name == scene)).scalar_one_or_none()
+                    select(SceneRow.id, SceneRow.preset).where(SceneRow.name == scene)).first()
+                records = None
+                if class_name is not None:
+                    sc = SceneRow.__table__.c
+                    moved = tuple(s.execute(select(func.count(), func.max(sc.id),
+                                                   func.sum(sc.revision))).one())
+                    held = cache.get(class_name)
+                    if held is None or held[0] != moved:
+                        held = cache[class_name] = (moved, self._pooled_records(s, class_name))
+                    records = held[1]
                 return self._class_prior(s, class_name, grasp,
                                          preset=row.preset if row is not None else preset,
-                                         exclude_scene=None if row is None else int(row.id))
+                                         exclude_scene=None if row is None else int(row.id),
+                                         records=records)
 
         return self._retrying(read)
 

@@ -4,8 +4,9 @@ Used by :class:`working_memory.store.WorkingMemory` (``transfer``,
 ``most_similar_scene``, ``class_prior``):
 
 * :func:`stored_scene` - a scene of the memory as a
-  :class:`~knowledge.records.scene.Scene` (its surfaces, gravity and objects
-  as the store keeps them), the source side of a surface match;
+  :class:`~knowledge.records.scene.Scene` (its surfaces, gravity, objects and
+  robot base as the store keeps them), the source side of a surface match and
+  the simulation's world (``knowledge plan``);
 * :func:`class_records` - the Object Container records of one class in the
   other scenes, which :mod:`knowledge.transfer.class_knowledge` pools;
 * :func:`write_transferred` - a new scene's rows written from its seeded
@@ -28,7 +29,7 @@ from sqlalchemy import select
 from sqlalchemy.orm import Session
 
 from knowledge.formatting import plural
-from knowledge.records.scene import ObjectSpec, Scene, Surface
+from knowledge.records.scene import ObjectSpec, RobotBase, Scene, Surface
 from working_memory.history import transfer_changes
 from working_memory.models import Revision, SceneObject
 from working_memory.models import Scene as SceneRow
@@ -51,8 +52,14 @@ def _size(values: list[float | None] | None) -> np.ndarray:
                      for v in values])
 
 
+def robot_base_record(scene: Scene) -> dict[str, Any] | None:
+    """The ``scenes.robot_base`` value of a scene: its robot base as JSON, or ``None``."""
+    return None if scene.robot_base is None else scene.robot_base.to_dict()
+
+
 def stored_scene(s: Session, row: SceneRow) -> Scene:
-    """A stored scene as a :class:`Scene`: its surfaces (file order), gravity and active objects."""
+    """A stored scene as a :class:`Scene`: its surfaces (file order), gravity, active objects and
+    robot base (``None`` for a scene stored without one, or before migration 0004)."""
     surfaces = tuple(
         Surface(r.name, np.asarray(r.center, float), np.asarray(r.normal, float), _size(r.size))
         for r in s.execute(select(SurfaceRow).where(SurfaceRow.scene_id == row.id)
@@ -61,8 +68,9 @@ def stored_scene(s: Session, row: SceneRow) -> Scene:
         select(SceneObject.name, SceneObject.class_name, SceneObject.grasp)
         .where(SceneObject.scene_id == row.id, SceneObject.active.is_(True))
         .order_by(SceneObject.id))}
+    robot = None if row.robot_base is None else RobotBase.from_dict(row.robot_base)
     return Scene(name=row.name, gravity=np.asarray(row.gravity or [0.0, 0.0, -1.0], float),
-                 surfaces=surfaces, objects=objects)
+                 surfaces=surfaces, objects=objects, robot_base=robot)
 
 
 def class_records(s: Session, class_name: str, *, exclude_scene: int | None = None) \
@@ -128,7 +136,7 @@ def write_transferred(s: Session, target: Scene, preset: str, k: SceneKnowledge,
         The new scene's head revision (1).
     """
     row = SceneRow(name=target.name, gravity=[float(v) for v in target.gravity], preset=preset,
-                   revision=0, n_actions=0, state={})
+                   robot_base=robot_base_record(target), revision=0, n_actions=0, state={})
     s.add(row)
     s.flush()  # the row id; a concurrent creation of the same name fails here
     for surf in target.surfaces:

@@ -32,7 +32,7 @@ if TYPE_CHECKING:
 
 
 def stored_scene(memory: WorkingMemory, name: str) -> Scene:
-    """The scene ``name`` as the memory stores it (surfaces, gravity, objects).
+    """The scene ``name`` as the memory stores it (surfaces, gravity, objects, robot base).
 
     Raises
     ------
@@ -130,9 +130,11 @@ def run_trial(plan: PlanSetup, *, seed: int, baseline: bool = False, to_area: st
               step_hook: Callable[[Any], None] | None = None) -> RunResult:
     """Build the world of one seeded trial and run the memory planner or the baseline in it.
 
-    The robot's base is placed (:func:`integration.sim.world.default_base_pose`) from
-    the object's start and the task's chosen target only, so the answer's other
-    targets do not move it (both planners stand at the same place).
+    The robot's base stands where the stored scene puts it (``Scene.robot_base``, the
+    scene file's ``robot:``); without one it is placed
+    (:func:`integration.sim.world.default_base_pose`) from the object's start and the
+    task's chosen target only, so the answer's other targets do not move it. Both
+    planners stand at the same place.
 
     Parameters
     ----------
@@ -161,8 +163,10 @@ def run_trial(plan: PlanSetup, *, seed: int, baseline: bool = False, to_area: st
     # the robot stands where it reaches this task's start and target: the answer's other
     # targets (a floor area out of reach, say) must not move it away from them
     reach = np.array([plan.start, task.target_center], float)
-    world = build_world(plan.scene, placements, atlas, reach_points=reach, gui=gui,
-                        surface_friction=pert.friction)
+    robot = plan.scene.robot_base
+    base_pose = None if robot is None else (robot.position, robot.yaw_rad)
+    world = build_world(plan.scene, placements, atlas, reach_points=reach, base_pose=base_pose,
+                        gui=gui, surface_friction=pert.friction)
     try:
         return execute(world, task, step_hook=step_hook)
     finally:

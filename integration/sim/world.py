@@ -383,7 +383,9 @@ def build_world(scene: Scene, placements: Sequence[ObjectPlacement], atlas: Atla
         Points the robot must reach (default: the objects' positions), for
         :func:`default_base_pose`.
     base_pose : (position (3,), yaw), optional
-        The robot's base pose instead of the default at the table's edge.
+        The robot's base pose (world frame, m; yaw about z, rad, the base's x axis
+        is where it faces) instead of the default at the table's edge; ``plan`` passes
+        the scene's ``robot_base`` (the scene file's ``robot:``).
     gui : bool
         Open PyBullet's window (for a person watching); DIRECT otherwise.
     surface_friction : float

@@ -1,4 +1,4 @@
-"""What the module is told about a scene: surfaces, gravity, objects, hands.
+"""What the module is told about a scene: surfaces, gravity, objects, hands, the robot's base.
 
 Plain data; the YAML scene file (see ``interfaces.md``) is parsed in
 ``integration.scene_file``.
@@ -6,6 +6,7 @@ Plain data; the YAML scene file (see ``interfaces.md``) is parsed in
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -108,6 +109,52 @@ class ObjectSpec:
     grasp: str | None = None
 
 
+@dataclass(frozen=True, eq=False)
+class RobotBase:
+    """Where the scene file puts the robot's base (``robot: {base, yaw_deg}``).
+
+    Attributes
+    ----------
+    position : ndarray, shape (3,)
+        Origin of the base frame, metres, world frame.
+    yaw_rad : float
+        Rotation of the base frame about the world's z axis, rad; the base's x
+        axis (where the robot faces) is ``[cos yaw, sin yaw, 0]``.
+    """
+
+    position: np.ndarray
+    yaw_rad: float = 0.0
+
+    def __post_init__(self):
+        p = np.asarray(self.position, float).reshape(-1)
+        if p.shape != (3,) or not np.isfinite(p).all():
+            raise ConfigurationError(f"robot base must be 3 finite numbers, got {self.position!r}")
+        yaw = float(self.yaw_rad)
+        if not math.isfinite(yaw):
+            raise ConfigurationError(f"robot yaw must be a finite number, got {self.yaw_rad!r}")
+        object.__setattr__(self, "position", p)
+        object.__setattr__(self, "yaw_rad", yaw)
+
+    def __eq__(self, other: object) -> bool:
+        if not isinstance(other, RobotBase):
+            return NotImplemented
+        return bool(np.array_equal(self.position, other.position)) and self.yaw_rad == other.yaw_rad
+
+    @property
+    def yaw_deg(self) -> float:
+        """The yaw in degrees, as the scene file gives it."""
+        return math.degrees(self.yaw_rad)
+
+    def to_dict(self) -> dict:
+        """JSON-safe fields: ``base`` [x, y, z] (m) and ``yaw_deg`` (the scene file's ``robot:``)."""
+        return {"base": [float(v) for v in self.position], "yaw_deg": self.yaw_deg}
+
+    @classmethod
+    def from_dict(cls, d: dict) -> RobotBase:
+        """Inverse of :meth:`to_dict`."""
+        return cls(np.asarray(d["base"], float), math.radians(float(d.get("yaw_deg", 0.0))))
+
+
 @dataclass(frozen=True)
 class Scene:
     """A scene description.
@@ -123,6 +170,9 @@ class Scene:
         Empty means every tracked body that is not a hand is an object.
     hands : tuple of str
         Names of tracked hands; used to segment grasps, never treated as objects.
+    robot_base : RobotBase or None
+        Where the robot's base stands (the scene file's ``robot:``); ``None``: the
+        simulation's default placement at the table's edge.
     """
 
     name: str = "scene"
@@ -130,6 +180,7 @@ class Scene:
     surfaces: tuple[Surface, ...] = ()
     objects: dict[str, ObjectSpec] = field(default_factory=dict)
     hands: tuple[str, ...] = ()
+    robot_base: RobotBase | None = None
 
     def __post_init__(self):
         g = np.asarray(self.gravity, float).reshape(-1)
