@@ -22,16 +22,22 @@ same run:
   scenes; beside it, in the same run, opening the memory and one trivial
   ``SELECT`` of a scene's revision; also the first ``to_area`` query (it reads
   the scene's action peaks) and the first query of the never-handled object
-  (its class knowledge pooled over the other scenes).
+  (its class knowledge pooled over the other scenes: the baseline, every
+  container of the class read and decoded); beside it, in the same memory, the
+  never-handled object of a second scene, its scene already read: the class's
+  records are held by the memory (checked with one aggregate ``SELECT``), only
+  pooled again.
 
 Figures are printed as medians and ratios. Run: ``python bench/bench_query.py
 [--scenes 1000] [--repeat 20000] [--first 30] [--db URL] [--json]`` (default:
-a temporary SQLite file).
+a temporary SQLite file; a PostgreSQL ``--db`` names the server: the memory is
+made in a scratch database ``knowledge_bench_*`` there and dropped at the end).
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import copy
 import json
 import logging
@@ -45,6 +51,7 @@ from typing import Any
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
+from bench_replay import scratch_postgres  # noqa: E402  (bench/ is the script's folder)
 from sqlalchemy import insert, select  # noqa: E402
 from sqlalchemy.orm import Session  # noqa: E402
 
@@ -125,12 +132,16 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--scenes", type=int, default=1000)
     ap.add_argument("--repeat", type=int, default=20000, help="warm calls timed")
     ap.add_argument("--first", type=int, default=30, help="first queries timed (one scene each)")
-    ap.add_argument("--db", metavar="URL", help="an empty database (default: a temporary SQLite file)")
+    ap.add_argument("--db", metavar="URL", help="a PostgreSQL server (the memory goes in a scratch "
+                    "database there, dropped at the end) or an empty database (default: a "
+                    "temporary SQLite file)")
     ap.add_argument("--json", action="store_true")
     args = ap.parse_args(argv)
     logging.basicConfig(level=logging.WARNING)
-    with tempfile.TemporaryDirectory() as tmp:
+    with tempfile.TemporaryDirectory() as tmp, contextlib.ExitStack() as stack:
         url = args.db or f"sqlite:///{Path(tmp) / 'bench-query.db'}"
+        if url.startswith("postgres"):
+            url = stack.enter_context(scratch_postgres(url))("query")
         t0 = time.perf_counter()
         name = build(url, args.scenes)
         build_s = time.perf_counter() - t0
@@ -152,7 +163,8 @@ def main(argv: list[str] | None = None) -> int:
           f"first/SELECT {out['first_select_ratio']:.1f}")
     print(f"first to_area query (reads the action peaks): {out['first_edge_ms']:.2f} ms; first "
           f"query of an object never handled (class knowledge of {args.scenes - 1} other scenes): "
-          f"{out['first_class_ms']:.2f} ms")
+          f"{out['first_class_ms']:.2f} ms; in another scene, the class's records held by the "
+          f"memory: {out['first_class_held_ms']:.2f} ms")
     return 0
 
 
@@ -170,7 +182,7 @@ def measure(url: str, name: str, args: argparse.Namespace) -> dict[str, Any]:
         memory.query(name, "cup-handle", from_area="LA1", to_area="LA2")
         warm_edge = _median_us(lambda: memory.query(name, "cup-handle", from_area="LA1",
                                                     to_area="LA2"), args.repeat)
-    first, opening, select_ms, edge, cls = [], [], [], [], []
+    first, opening, select_ms, edge, cls, held = [], [], [], [], [], []
     step = max((args.scenes - 1) // max(args.first, 1), 1)
     scenes = [f"{name}-{i:04d}" for i in range(1, args.scenes, step)][:args.first] or [name]
     for scene in scenes:
@@ -186,7 +198,12 @@ def measure(url: str, name: str, args: argparse.Namespace) -> dict[str, Any]:
         t4 = time.perf_counter()
         memory.query(scene, "cup-new", from_area="LA1")
         t5 = time.perf_counter()
+        memory.query(name, "cup-handle", from_area="LA1")  # its scene read: only the class timed
+        t6 = time.perf_counter()
+        memory.query(name, "cup-new", from_area="LA1")
+        t7 = time.perf_counter()
         memory.close()
+        held.append((t7 - t6) * 1e3)
         opening.append((t1 - t0) * 1e3)
         first.append((t2 - t1) * 1e3)
         select_ms.append((t3 - t2) * 1e3)
@@ -199,7 +216,8 @@ def measure(url: str, name: str, args: argparse.Namespace) -> dict[str, Any]:
             "first_ms": med(first), "open_ms": med(opening), "select_ms": med(select_ms),
             "first_open_ratio": med(first) / med(opening),
             "first_select_ratio": med(first) / med(select_ms),
-            "first_edge_ms": med(edge), "first_class_ms": med(cls), "first_n": len(scenes)}
+            "first_edge_ms": med(edge), "first_class_ms": med(cls),
+            "first_class_held_ms": med(held), "first_n": len(scenes)}
 
 
 if __name__ == "__main__":

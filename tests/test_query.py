@@ -293,3 +293,49 @@ def test_cli_prints_the_same_answer_as_the_api(lab, capsys):
         code, out, err = _cli(["query", *argv, "--db", lab], capsys)
         assert code == 2 and out == ""
         assert len(err.strip().splitlines()) == 1 and reason in err, err
+
+
+def test_answers_are_the_same_from_a_fresh_memory_and_a_warm_one(demo, lab):
+    """The statement compiled once per dialect and the class records held between calls change no answer."""
+    import working_memory.query as query_module
+
+    def answers(url: str, scene: str) -> list[dict]:
+        with WorkingMemory(url) as memory:
+            k = memory.knowledge(scene)
+            areas = [None, *(a.id for a in k.areas.areas_)]
+            return [memory.query(scene, name, from_area=a, to_area=t).to_json_dict()
+                    for name in sorted(k.containers) for a in areas for t in areas]
+
+    for url, scene in ((demo, "tracking-lab"), (lab, "lab")):
+        warm = answers(url, scene)
+        query_module._COMPILED.clear()  # as in a process that never read a scene
+        assert answers(url, scene) == warm
+        assert json.loads(json.dumps(warm, allow_nan=False)) == warm
+
+
+def test_class_knowledge_held_between_calls_picks_up_another_writers_evidence(lab):
+    with WorkingMemory(lab) as planner, WorkingMemory(lab) as writer:
+        planner.create_scene(Scene(name="kitchen", objects={"box-9": ObjectSpec("box", "side")}))
+        _, before = planner.class_prior("box", "side", scene="kitchen")
+        held = planner._class_records["box"]
+        assert planner.class_prior("box", "side", scene="kitchen")[1] == before
+        assert planner._class_records["box"] is held  # not read again
+        assert before is not None and before.objects == (("lab", "box-1"),)
+        # another writer: more box actions in the lab, then a box in a scene of its own
+        learn_box(writer, pattern=[("table", "counter", "push", 0.6)] * 3, digest="e" * 64,
+                  first=300)
+        _, more = planner.class_prior("box", "side", scene="kitchen")
+        assert more.n_actions == before.n_actions + 3
+        writer.create_scene(Scene(name="garage", objects={"box-2": ObjectSpec("box", "side")}))
+        learn_box(writer, "garage", "box-2", pattern=PATTERN[:4], digest="f" * 64, first=400)
+        prior, pooled = planner.class_prior("box", "side", scene="kitchen")
+        assert pooled.objects == (("garage", "box-2"), ("lab", "box-1"))
+        assert pooled.n_actions == more.n_actions + 4
+        # the same as pooled afresh, without the held records
+        with WorkingMemory(lab) as fresh:
+            assert fresh.class_prior("box", "side", scene="kitchen") == (prior, pooled)
+        # the kitchen's box, answered from its class: a new reader sees the garage's box too
+        with WorkingMemory(lab) as reader:
+            box = reader.query("kitchen", "box-9")
+        assert (box.provenance, box.evidence) == ("class", 0)
+        assert box.max_acceleration == pytest.approx(prior.max_acceleration)

@@ -43,9 +43,10 @@ scene does not know, an unknown scene or area, and an object that has neither
 evidence nor an Atlas class are errors (one line), never a guess.
 
 **Warm answers and revisions.** The first query of a scene reads its
-knowledge in one read-only transaction (areas, Object Containers, map edges;
-the edge accelerations only at the first ``to_area`` query) and keeps it in
-the process; every answer is then computed once per question and served from
+knowledge in one read-only transaction, in one statement (the scene's row,
+areas, Object Containers, map edges; the edge accelerations only at the first
+``to_area`` query; compiled once per process and database dialect, so a newly
+opened memory does not compile it again) and keeps it in the process; every answer is then computed once per question and served from
 memory. Each answer names the ``revision`` it reflects. A query checks the
 scene's head revision in the store (one indexed ``SELECT``) when the last
 check of that scene is older than ``max_age_s`` (default
@@ -55,11 +56,14 @@ newer revision -- another writer's, or a revert -- makes it reload the scene.
 So an answer reflects the store as of at most ``max_age_s`` ago; a planner
 that must see every revision can pass ``max_age_s=0`` (a revision check per
 call, some 50-100 µs on SQLite). Class knowledge of objects without evidence
-is pooled again whenever the scene is reloaded.
+is pooled again whenever the scene is reloaded, from the class's container
+records that the memory holds between calls while no scene has a new revision
+(:meth:`~working_memory.store.WorkingMemory.class_prior`).
 """
 
 from __future__ import annotations
 
+import json
 import logging
 import math
 import time
@@ -68,7 +72,7 @@ from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
-from sqlalchemy import CompoundSelect, Select, bindparam, literal, null, select, union_all
+from sqlalchemy import CompoundSelect, bindparam, literal_column, null, select, union_all
 from sqlalchemy.orm import Session
 
 from knowledge.areas.geometry import area_index, membership_shapes, normalized_distances
@@ -99,23 +103,51 @@ DEFAULT_MAX_AGE_S = 0.1
 ANSWER_PROVENANCES = ("observed", "transferred", "class", "atlas")
 
 
-def _statements() -> tuple[Select, CompoundSelect]:
-    """The two statements a scene is read with (built once: a first query only compiles them)."""
+def _statement() -> CompoundSelect:
+    """The one statement a scene is read with: its row, then its areas, objects and edges.
+
+    Columns: kind (``s`` scene, ``a`` area, ``o`` object, ``e`` edge), row id,
+    name, class (the scene's preset), grasp, record (the scene's state),
+    revision (the scene's). The kinds are SQL literals, not parameters: the
+    only parameter is ``name``.
+    """
     sc, ar, ob, ed = (m.__table__.c for m in (SceneRow, AreaRow, SceneObject, EdgeRow))
-    scene = select(sc.id, sc.name, sc.revision, sc.preset, sc.state).where(
-        sc.name == bindparam("name"))
-    scene_id = bindparam("scene_id")
-    parts = union_all(  # kind, row id, name, class, grasp, record
-        select(literal("a").label("kind"), ar.id, ar.label.label("name"), null().label("cls"),
-               null().label("grasp"), ar.data.label("data"))
+    scene_id = select(sc.id).where(sc.name == bindparam("name")).scalar_subquery()
+    return union_all(
+        select(literal_column("'s'").label("kind"), sc.id, sc.name, sc.preset.label("cls"),
+               null().label("grasp"), sc.state.label("data"), sc.revision.label("revision"))
+        .where(sc.name == bindparam("name")),
+        select(literal_column("'a'"), ar.id, ar.label, null(), null(), ar.data, null())
         .where(ar.scene_id == scene_id, ar.active.is_(True)),
-        select(literal("o"), ob.id, ob.name, ob.class_name, ob.grasp, ob.container)
-        .where(ob.scene_id == scene_id, ob.active.is_(True)),
-        select(literal("e"), ed.id, null(), null(), null(), ed.data).where(ed.scene_id == scene_id))
-    return scene, parts
+        select(literal_column("'o'"), ob.id, ob.name, ob.class_name, ob.grasp, ob.container,
+               null()).where(ob.scene_id == scene_id, ob.active.is_(True)),
+        select(literal_column("'e'"), ed.id, null(), null(), null(), ed.data, null())
+        .where(ed.scene_id == scene_id))
 
 
-_SCENE_STATEMENT, _PARTS_STATEMENT = _statements()
+_STATEMENT = _statement()
+#: The statement compiled once per dialect (type, paramstyle, server version): a newly opened
+#: memory does not compile it again (SQLAlchemy's compiled cache belongs to one engine).
+_COMPILED: dict[tuple, tuple[str, tuple[str, ...] | None]] = {}
+
+
+def _read_scene(s: Session, name: str) -> list[tuple]:
+    """The rows of :func:`_statement` for scene ``name``, records decoded (one round trip).
+
+    Run as the driver's SQL on the session's connection: no compilation, and
+    SQLAlchemy's error handling (a lost connection is retried) as for any statement.
+    """
+    conn = s.connection()
+    dialect = conn.dialect
+    key = (type(dialect), dialect.paramstyle, dialect.server_version_info)
+    compiled = _COMPILED.get(key)
+    if compiled is None:
+        c = _STATEMENT.compile(dialect=dialect)
+        compiled = _COMPILED[key] = (str(c), tuple(c.positiontup) if c.positional else None)
+    sql, order = compiled
+    params: Any = {"name": name} if order is None else tuple(name for _ in order)
+    return [(*r[:5], json.loads(r[5]) if isinstance(r[5], (str, bytes)) else r[5], r[6])
+            for r in conn.exec_driver_sql(sql, params)]
 
 
 @dataclass(frozen=True)
@@ -322,18 +354,17 @@ class QueryService:
         return fresh
 
     def _load(self, s: Session, scene: str, now: float) -> _SceneView:
-        """The scene's knowledge in two statements: its row, then its areas, objects and edges."""
+        """The scene's knowledge in one statement: its row, areas, objects and edges."""
         from knowledge.areas.online import OnlineLocationAreas
         from knowledge.pipeline.presets import get_preset
 
-        row = s.execute(_SCENE_STATEMENT, {"name": scene}).first()
-        if row is None:
-            self.memory._scene_row(s, scene)  # raises, naming the known scenes
-        parts = s.execute(_PARTS_STATEMENT, {"scene_id": row.id}).all()
-        state = dict(row.state or {})
-        by_kind: dict[str, list] = {"a": [], "o": [], "e": []}
-        for part in sorted(parts, key=lambda p: (p[0], p[1])):  # each kind in id order
+        by_kind: dict[str, list] = {"s": [], "a": [], "o": [], "e": []}
+        for part in sorted(_read_scene(s, scene), key=lambda p: (p[0], p[1])):  # ids in order
             by_kind[part[0]].append(part)
+        if not by_kind["s"]:
+            self.memory._scene_row(s, scene)  # raises, naming the known scenes
+        _, scene_id, _, preset, _, state, revision = by_kind["s"][0]
+        state = dict(state or {})
         records = sorted((dict(p[5]) for p in by_kind["a"]), key=lambda d: area_index(d["id"]))
         if "areas" in state:
             areas = OnlineLocationAreas.from_dict({**state["areas"], "areas": records})
@@ -346,8 +377,8 @@ class QueryService:
         held = {str(o): len(rs) for o, rs in
                 dict((state.get("surprise") or {}).get("held") or {}).items()}
         return _SceneView(
-            name=row.name, scene_id=int(row.id), revision=int(row.revision),
-            params=get_preset(row.preset).surprise, ids=[a.id for a in areas.areas_],
+            name=scene, scene_id=int(scene_id), revision=int(revision),
+            params=get_preset(preset).surprise, ids=[a.id for a in areas.areas_],
             shapes=membership_shapes(areas.areas_, **areas._membership_params()),
             centers={a.id: tuple(float(v) for v in a.center) for a in areas.areas_},
             aliases={str(a): str(b) for a, b in dict(state.get("aliases") or {}).items()},
