@@ -72,7 +72,15 @@ from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
-from sqlalchemy import CompoundSelect, bindparam, literal_column, null, select, union_all
+from sqlalchemy import (
+    CompoundSelect,
+    Connection,
+    bindparam,
+    literal_column,
+    null,
+    select,
+    union_all,
+)
 from sqlalchemy.orm import Session
 
 from knowledge.areas.geometry import area_index, membership_shapes, normalized_distances
@@ -129,6 +137,18 @@ _STATEMENT = _statement()
 #: The statement compiled once per dialect (type, paramstyle, server version): a newly opened
 #: memory does not compile it again (SQLAlchemy's compiled cache belongs to one engine).
 _COMPILED: dict[tuple, tuple[str, tuple[str, ...] | None]] = {}
+
+
+def _autocommit(conn: Connection) -> Connection:
+    """``conn``, on PostgreSQL without ``BEGIN`` and ``ROLLBACK`` round trips.
+
+    A scene is read in one statement, which sees one snapshot of its own; the
+    head check before it needs none shared with it (the read names its revision).
+    SQLite's reads keep their deferred ``BEGIN``: it costs no round trip.
+    """
+    if conn.dialect.name == "postgresql":
+        conn.execution_options(isolation_level="AUTOCOMMIT")
+    return conn
 
 
 def _read_scene(s: Session, name: str) -> list[tuple]:
@@ -337,7 +357,7 @@ class QueryService:
         memory = self.memory
 
         def read() -> _SceneView:
-            with Session(memory._reader) as s:
+            with memory._reader.connect() as conn, Session(bind=_autocommit(conn)) as s:
                 if view is not None:
                     sc = SceneRow.__table__.c
                     head = s.execute(select(sc.id, sc.revision).where(sc.name == scene)).first()
