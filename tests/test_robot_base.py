@@ -143,9 +143,11 @@ def test_migration_0004_upgrades_a_0003_database_keeping_the_default_placement(d
         assert stored_scene(memory, SCENE.name).robot_base is None
         assert memory.scene_info(SCENE.name)["actions"] == 6  # the learned rows are kept
         ps, result, (pos, yaw) = _panda_base_in_pybullet(memory)
-    # null: the default placement, from the start and the chosen target
-    default, default_yaw = default_base_pose(ps.scene, np.array([ps.start,
-                                                                 result.task.target_center]))
+    # null: the default placement, from the start, the chosen target and the work surfaces' areas
+    from integration.sim.from_memory import reach_points
+
+    default, default_yaw = default_base_pose(ps.scene, reach_points(
+        ps.scene, ps.start, result.task.target_center, [t["center"] for t in ps.answer.targets]))
     np.testing.assert_allclose(pos, default, atol=1e-6)
     assert yaw == pytest.approx(default_yaw, abs=1e-4)
     assert result.success

@@ -159,3 +159,19 @@ def test_atlas_check_reports_a_bad_shape(tmp_path, shape, message):
                  "    states: {a: {max_acceleration: 1.0, allow_rotation: true}}\n")
     errors = check_files([f])
     assert len(errors) == 1 and message in str(errors[0]) and errors[0].line == 3
+
+
+def test_the_default_base_reaches_the_work_surfaces_areas_not_the_floor():
+    """reach_points: the start, the task's target and the answer's targets on a support; a
+    target on no support (the floor) is left out, one above a surface's extent too."""
+    from integration.demonstrations import tracking_protocol
+    from integration.experiment import protocol_scene
+    from integration.sim.from_memory import reach_points
+
+    scene = protocol_scene(tracking_protocol(0))
+    start, target = np.array([0.08, -0.05, 0.75]), np.array([0.62, 0.34, 0.75])
+    box = np.array([-0.45, 0.15, 0.88])
+    floor = np.array([1.08, -0.15, 0.10])
+    beside = np.array([2.5, 0.0, 0.75])  # at the table's height, off its extent
+    got = reach_points(scene, start, target, [box, floor, target, beside])
+    np.testing.assert_array_equal(got, np.array([start, target, box, target]))

@@ -9,7 +9,7 @@ from the scene as the memory stores it, with O where the memory last saw it
 
 from __future__ import annotations
 
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
@@ -125,6 +125,42 @@ def setup(memory: WorkingMemory, scene: str, obj: str, *, to_area: str | None = 
     return PlanSetup(sc, seen[obj], PlanAnswer.from_mapping(answer.to_json_dict()), radii)
 
 
+#: A target counts as on a support when its centre lies this close to the surface's plane, m.
+ON_SUPPORT_M = 0.05
+
+
+def reach_points(scene: Scene, start: np.ndarray, target: np.ndarray,
+                 targets: Sequence[Sequence[float]]) -> np.ndarray:
+    """The points the robot's default base must reach: the start, the task's target, the work surfaces' areas.
+
+    A robot stands at one place for a scene's work, not per task: the answer's
+    targets that lie on a support surface of the scene (within its extent and
+    :data:`ON_SUPPORT_M` of its plane) are where it works, and place it as
+    every task sees it (a push needs the robot behind the object, which the
+    start and target alone do not give). Targets on no support (the floor an
+    object was once put on) are out of its work and left out.
+
+    Parameters
+    ----------
+    scene : Scene
+    start, target : array_like, shape (3,)
+        The object's start and the task's target centre, world frame, m.
+    targets : sequence of array_like, shape (3,)
+        The answer's target centres.
+
+    Returns
+    -------
+    ndarray, shape (n, 3)
+    """
+    points = [np.asarray(start, float), np.asarray(target, float)]
+    for c in targets:
+        c = np.asarray(c, float)
+        if any(abs(float(surface.signed_distance(c[None])[0])) <= ON_SUPPORT_M
+               and bool(surface.contains_projection(c[None])[0]) for surface in scene.surfaces):
+            points.append(c)
+    return np.array(points, float)
+
+
 def run_trial(plan: PlanSetup, *, seed: int, baseline: bool = False, to_area: str | None = None,
               answer: Answer | None = None, gui: bool = False, atlas=None,
               step_hook: Callable[[Any], None] | None = None) -> RunResult:
@@ -132,9 +168,10 @@ def run_trial(plan: PlanSetup, *, seed: int, baseline: bool = False, to_area: st
 
     The robot's base stands where the stored scene puts it (``Scene.robot_base``, the
     scene file's ``robot:``); without one it is placed
-    (:func:`integration.sim.world.default_base_pose`) from the object's start and the
-    task's chosen target only, so the answer's other targets do not move it. Both
-    planners stand at the same place.
+    (:func:`integration.sim.world.default_base_pose`) from :func:`reach_points`: the
+    object's start, the task's target and the answer's targets on a support surface
+    (a target on no support, the floor, does not move it). Both planners stand at the
+    same place.
 
     Parameters
     ----------
@@ -160,9 +197,8 @@ def run_trial(plan: PlanSetup, *, seed: int, baseline: bool = False, to_area: st
                                 frictions={ans.object: pert.friction},
                                 yaws={ans.object: pert.yaw})
     task = (baseline_task if baseline else memory_task)(ans, to_area=to_area, radii=plan.radii)
-    # the robot stands where it reaches this task's start and target: the answer's other
-    # targets (a floor area out of reach, say) must not move it away from them
-    reach = np.array([plan.start, task.target_center], float)
+    reach = reach_points(plan.scene, plan.start, task.target_center,
+                         [t["center"] for t in ans.targets])
     robot = plan.scene.robot_base
     base_pose = None if robot is None else (robot.position, robot.yaw_rad)
     world = build_world(plan.scene, placements, atlas, reach_points=reach, base_pose=base_pose,
