@@ -99,6 +99,7 @@ from working_memory.models import (
 )
 from working_memory.models import Scene as SceneRow
 from working_memory.transfer import (
+    class_records,
     robot_base_record,
     stored_scene,
     transfer_params,
@@ -730,7 +731,7 @@ class WorkingMemory:
             -> tuple[HandlingPrior | None, ClassEvidence | None]:
         """The prior of a new object of ``class_name``: class knowledge of the other scenes, else the Atlas.
 
-        ``records`` (:meth:`_pooled_records` of the class) are read when not given.
+        ``records`` (:func:`~working_memory.transfer.class_records` of the class) are read when not given.
         """
         from knowledge.transfer.class_knowledge import class_prior, pool_containers
 
@@ -738,23 +739,10 @@ class WorkingMemory:
         if class_name is None:
             return atlas_prior, None
         if records is None:
-            records = self._pooled_records(s, class_name)
+            records = class_records(s, class_name)
         evidence = pool_containers((name, r) for sid, name, r in records if sid != exclude_scene)
         return class_prior(evidence, class_name, atlas_prior, grasp=grasp,
                            **_class_weighting(preset))
-
-    @staticmethod
-    def _pooled_records(s: Session, class_name: str) -> list[tuple[int, str, dict[str, Any]]]:
-        """``(scene id, scene name, container record)`` of the class's active objects.
-
-        In scene and object row order, as
-        :func:`~working_memory.transfer.class_records` reads them.
-        """
-        q = (select(SceneObject.scene_id, SceneRow.name, SceneObject.container)
-             .join(SceneRow, SceneObject.scene_id == SceneRow.id)
-             .where(SceneObject.class_name == class_name, SceneObject.active.is_(True))
-             .order_by(SceneObject.scene_id, SceneObject.id))
-        return [(int(sid), name, dict(c or {})) for sid, name, c in s.execute(q)]
 
     def class_prior(self, class_name: str | None, grasp: str | None = None, *,
                     scene: str | None = None, preset: str = "default") \
@@ -798,7 +786,7 @@ class WorkingMemory:
                                                    func.sum(sc.revision))).one())
                     held = cache.get(class_name)
                     if held is None or held[0] != moved:
-                        held = cache[class_name] = (moved, self._pooled_records(s, class_name))
+                        held = cache[class_name] = (moved, class_records(s, class_name))
                     records = held[1]
                 return self._class_prior(s, class_name, grasp,
                                          preset=row.preset if row is not None else preset,

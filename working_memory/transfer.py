@@ -73,30 +73,26 @@ def stored_scene(s: Session, row: SceneRow) -> Scene:
                  surfaces=surfaces, objects=objects, robot_base=robot)
 
 
-def class_records(s: Session, class_name: str, *, exclude_scene: int | None = None) \
-        -> list[tuple[str, dict[str, Any]]]:
+def class_records(s: Session, class_name: str) -> list[tuple[int, str, dict[str, Any]]]:
     """The Object Container records of class ``class_name`` in the memory's scenes.
 
     Parameters
     ----------
     s : Session
     class_name : str
-    exclude_scene : int, optional
-        Row id of a scene left out (the one the new object is registered in:
-        class knowledge is what was learned *elsewhere*).
 
     Returns
     -------
-    list of (scene name, container record)
-        Of the active objects, in scene and object row order.
+    list of (scene row id, scene name, container record)
+        Of the active objects, in scene and object row order (the caller leaves
+        out the scene a new object is registered in: class knowledge is what
+        was learned *elsewhere*).
     """
-    q = (select(SceneRow.name, SceneObject.container)
+    q = (select(SceneObject.scene_id, SceneRow.name, SceneObject.container)
          .join(SceneRow, SceneObject.scene_id == SceneRow.id)
          .where(SceneObject.class_name == class_name, SceneObject.active.is_(True))
          .order_by(SceneObject.scene_id, SceneObject.id))
-    if exclude_scene is not None:
-        q = q.where(SceneObject.scene_id != int(exclude_scene))
-    return [(name, dict(c or {})) for name, c in s.execute(q)]
+    return [(int(sid), name, dict(c or {})) for sid, name, c in s.execute(q)]
 
 
 def write_transferred(s: Session, target: Scene, preset: str, k: SceneKnowledge, *, source: str,

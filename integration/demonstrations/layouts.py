@@ -6,7 +6,8 @@ built to another scale, with other objects of the same classes. This module
 makes that second kitchen from a generated one, with its ground truth:
 
 * :class:`LayoutChange` - the similarity transform ``x' = s Rz(yaw) x + t``
-  (world frame, metres) that carries the source layout into the target;
+  (world frame, metres; a :class:`~knowledge.transfer.similarity.SimilarityTransform`)
+  that carries the source layout into the target;
 * :func:`draw_layout_change` - a seeded one (turn up to 45 degrees either way,
   scale 0.75-1.3, a shift of up to 2 m);
 * :func:`moved_scene`, :func:`moved_recording`, :func:`moved_actions` - the
@@ -24,7 +25,7 @@ log shows turn exactly.
 from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass, field, replace
+from dataclasses import replace
 
 import numpy as np
 from scipy.spatial.transform import Rotation
@@ -33,6 +34,7 @@ from knowledge.errors import ConfigurationError
 from knowledge.records.scene import ObjectSpec, Scene, Surface
 from knowledge.trajectories.recording import Recording, TrackedBody
 from knowledge.trajectories.trajectory import Trajectory
+from knowledge.transfer.similarity import SimilarityTransform
 
 from .continuous import GroundTruthAction
 
@@ -40,55 +42,28 @@ __all__ = ["LayoutChange", "draw_layout_change", "moved_scene", "moved_recording
            "moved_actions", "renamed_objects", "dissimilar_scene"]
 
 
-@dataclass(frozen=True)
-class LayoutChange:
+class LayoutChange(SimilarityTransform):
     """A similarity transform of a whole layout: ``x' = scale * Rz(yaw_rad) @ x + translation_m``.
 
-    Attributes
+    :class:`knowledge.transfer.similarity.SimilarityTransform` (what a transfer
+    estimates), made with the yaw first, plus :meth:`turn_orientations` for a
+    log's body orientations.
+
+    Parameters
     ----------
     yaw_rad : float
         Turn about the world's vertical (z) axis, radians, counter-clockwise seen from above.
     scale : float
         Uniform scale, > 0.
-    translation_m : ndarray, shape (3,)
-        Shift after turning and scaling, metres, world frame.
+    translation_m : array_like, shape (3,), optional
+        Shift after turning and scaling, metres, world frame (default none).
     """
 
-    yaw_rad: float = 0.0
-    scale: float = 1.0
-    translation_m: np.ndarray = field(default_factory=lambda: np.zeros(3))
+    def __init__(self, yaw_rad: float = 0.0, scale: float = 1.0,
+                 translation_m: np.ndarray | None = None):
+        super().__init__(scale, yaw_rad, np.zeros(3) if translation_m is None else translation_m)
 
-    def __post_init__(self):
-        t = np.asarray(self.translation_m, dtype=float).reshape(-1)
-        if t.shape != (3,) or not np.isfinite(t).all():
-            raise ConfigurationError(f"translation_m: expected 3 finite numbers (m), got {self.translation_m!r}")
-        if not (np.isfinite(self.scale) and self.scale > 0):
-            raise ConfigurationError(f"scale: expected a positive number, got {self.scale!r}")
-        if not np.isfinite(self.yaw_rad):
-            raise ConfigurationError(f"yaw_rad: expected a finite number, got {self.yaw_rad!r}")
-        object.__setattr__(self, "translation_m", t)
-
-    @property
-    def rotation(self) -> Rotation:
-        """The turn as a :class:`scipy.spatial.transform.Rotation`."""
-        return Rotation.from_euler("z", float(self.yaw_rad))
-
-    def apply(self, points: np.ndarray) -> np.ndarray:
-        """Carry points through the transform.
-
-        Parameters
-        ----------
-        points : array_like, shape (n, 3) or (3,)
-            World frame, metres.
-
-        Returns
-        -------
-        ndarray, the shape of ``points``
-        """
-        p = np.asarray(points, dtype=float)
-        return self.scale * (p @ self.rotation.as_matrix().T) + self.translation_m
-
-    def turn(self, orientation_xyzw: np.ndarray) -> np.ndarray:
+    def turn_orientations(self, orientation_xyzw: np.ndarray) -> np.ndarray:
         """Turn body-to-world orientations with the layout.
 
         Parameters
@@ -102,7 +77,7 @@ class LayoutChange:
             ``Rz(yaw) * q`` (xyzw); scaling does not change an orientation.
         """
         q = np.array(orientation_xyzw, dtype=float)  # a writable copy (scipy wants one)
-        return (self.rotation * Rotation.from_quat(q)).as_quat()
+        return (Rotation.from_euler("z", self.yaw_rad) * Rotation.from_quat(q)).as_quat()
 
 
 def draw_layout_change(seed: int, *, max_yaw_deg: float = 45.0,
@@ -160,7 +135,7 @@ def moved_scene(scene: Scene, change: LayoutChange, *, name: str,
         format has no surface orientation), normals turned; gravity and hands as before.
     """
     rename = dict(rename or {})
-    surfaces = tuple(Surface(s.name, change.apply(s.center), change.rotation.apply(s.normal),
+    surfaces = tuple(Surface(s.name, change.apply(s.center), change.turn(s.normal),
                              np.where(np.isfinite(s.size), s.size * change.scale, s.size))
                      for s in scene.surfaces)
     objects = {rename.get(o, o): ObjectSpec(spec.class_name, spec.grasp)
@@ -193,7 +168,7 @@ def moved_recording(recording: Recording, change: LayoutChange,
     for name, body in recording.bodies.items():
         new = rename.get(name, name)
         tr = body.trajectory
-        moved = Trajectory(tr.t.copy(), change.apply(tr.position), change.turn(tr.orientation),
+        moved = Trajectory(tr.t.copy(), change.apply(tr.position), change.turn_orientations(tr.orientation),
                            name=new)
         bodies[new] = TrackedBody(new, moved, body.grasped, body.grasp_type)
     return Recording(source or f"{recording.source}:moved", bodies, list(recording.issues))
