@@ -339,3 +339,30 @@ def test_class_knowledge_held_between_calls_picks_up_another_writers_evidence(la
             box = reader.query("kitchen", "box-9")
         assert (box.provenance, box.evidence) == ("class", 0)
         assert box.max_acceleration == pytest.approx(prior.max_acceleration)
+
+
+def test_the_database_cuts_only_what_a_query_does_not_read(demo):
+    """The scene's read leaves out the split windows and the surprise state, nothing else."""
+    from sqlalchemy import select
+    from sqlalchemy.orm import Session
+
+    from working_memory import models
+    from working_memory.query import _UNREAD_AREA_FIELDS, _query_state, _read_scene
+
+    with WorkingMemory(demo) as memory, Session(memory.engine) as s:
+        rows = _read_scene(s, "tracking-lab")
+        scene = s.execute(select(models.Scene).where(models.Scene.name == "tracking-lab")
+                          ).scalar_one()
+        stored = {r.id: r.data for r in s.execute(select(models.AreaRow).where(
+            models.AreaRow.scene_id == scene.id, models.AreaRow.active.is_(True))).scalars()}
+        state = dict(scene.state)
+    (scene_row,) = [r for r in rows if r[0] == "s"]
+    assert scene_row[5] == _query_state(state)
+    assert scene_row[5]["params"] == state["areas"]["params"]
+    assert scene_row[5]["held"] == state["surprise"]["held"]
+    assert {k for k in state if k not in ("areas", "aliases")}  # there was more to leave out
+    areas = {r[1]: r[5] for r in rows if r[0] == "a"}
+    assert sorted(areas) == sorted(stored) and len(areas) >= 2
+    for i, record in stored.items():
+        assert any(k in record for k in _UNREAD_AREA_FIELDS)
+        assert areas[i] == {k: v for k, v in record.items() if k not in _UNREAD_AREA_FIELDS}

@@ -73,17 +73,26 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from sqlalchemy import (
+    JSON,
     CompoundSelect,
     Connection,
     bindparam,
+    cast,
+    func,
     literal_column,
     null,
     select,
     union_all,
 )
+from sqlalchemy.dialects.postgresql import JSONB
 from sqlalchemy.orm import Session
 
-from knowledge.areas.geometry import area_index, membership_shapes, normalized_distances
+from knowledge.areas.geometry import (
+    LocationArea,
+    area_index,
+    membership_shapes,
+    normalized_distances,
+)
 from knowledge.errors import ConfigurationError, UnknownNameError
 from knowledge.maps.object_container import ObjectContainer
 from knowledge.surprise.predictive import (
@@ -111,21 +120,65 @@ DEFAULT_MAX_AGE_S = 0.1
 ANSWER_PROVENANCES = ("observed", "transferred", "class", "atlas")
 
 
-def _statement() -> CompoundSelect:
+#: Fields of an area record that a query does not read: the split window (issue 8's
+#: ``recent_points``, ``reservoir`` in older records), about 40 % of a scene's bytes.
+_UNREAD_AREA_FIELDS = ("recent_points", "reservoir")
+
+
+def _query_state(state: Any) -> Any:
+    """The parts of a scene's state record that a query reads: ``{"params", "aliases", "held"}``.
+
+    ``params`` are the online Location Areas' hyper-parameters (``None``: the
+    scene has learned no area yet), ``held`` the surprise state's actions held
+    by open hypotheses, per object. Where the database cannot select them (a
+    dialect other than SQLite and PostgreSQL) the whole record is read and cut here.
+    """
+    state = dict(state or {})
+    return {"params": (state.get("areas") or {}).get("params") if "areas" in state else None,
+            "aliases": state.get("aliases"), "held": (state.get("surprise") or {}).get("held")}
+
+
+def _statement(dialect: str) -> CompoundSelect:
     """The one statement a scene is read with: its row, then its areas, objects and edges.
 
     Columns: kind (``s`` scene, ``a`` area, ``o`` object, ``e`` edge), row id,
     name, class (the scene's preset), grasp, record (the scene's state),
     revision (the scene's). The kinds are SQL literals, not parameters: the
-    only parameter is ``name``.
+    only parameter is ``name``. On SQLite and PostgreSQL the database leaves out
+    what a query does not read (:func:`_query_state`, :data:`_UNREAD_AREA_FIELDS`):
+    fewer bytes sent and decoded.
     """
     sc, ar, ob, ed = (m.__table__.c for m in (SceneRow, AreaRow, SceneObject, EdgeRow))
     scene_id = select(sc.id).where(sc.name == bindparam("name")).scalar_subquery()
+
+    def text(constant: str) -> Any:  # an SQL string literal: the statement's only bound
+        return literal_column(f"'{constant}'")  # parameter stays ``name``
+
+    state: Any = sc.state
+    area: Any = ar.data
+    if dialect == "postgresql":
+        def get(*path: str) -> Any:
+            out: Any = sc.state
+            for key in path:
+                out = out.op("->")(text(key))
+            return out
+
+        state = func.json_build_object(text("params"), get("areas", "params"),
+                                       text("aliases"), get("aliases"),
+                                       text("held"), get("surprise", "held"))
+        unread = ", ".join(f"'{k}'" for k in _UNREAD_AREA_FIELDS)
+        area = cast(cast(ar.data, JSONB).op("-")(literal_column(f"ARRAY[{unread}]")), JSON)
+    elif dialect == "sqlite":
+        state = func.json_object(
+            text("params"), func.json_extract(sc.state, text("$.areas.params")),
+            text("aliases"), func.json_extract(sc.state, text("$.aliases")),
+            text("held"), func.json_extract(sc.state, text("$.surprise.held")))
+        area = func.json_remove(ar.data, *(text(f"$.{k}") for k in _UNREAD_AREA_FIELDS))
     return union_all(
         select(literal_column("'s'").label("kind"), sc.id, sc.name, sc.preset.label("cls"),
-               null().label("grasp"), sc.state.label("data"), sc.revision.label("revision"))
+               null().label("grasp"), state.label("data"), sc.revision.label("revision"))
         .where(sc.name == bindparam("name")),
-        select(literal_column("'a'"), ar.id, ar.label, null(), null(), ar.data, null())
+        select(literal_column("'a'"), ar.id, ar.label, null(), null(), area, null())
         .where(ar.scene_id == scene_id, ar.active.is_(True)),
         select(literal_column("'o'"), ob.id, ob.name, ob.class_name, ob.grasp, ob.container,
                null()).where(ob.scene_id == scene_id, ob.active.is_(True)),
@@ -133,7 +186,6 @@ def _statement() -> CompoundSelect:
         .where(ed.scene_id == scene_id))
 
 
-_STATEMENT = _statement()
 #: The statement compiled once per dialect (type, paramstyle, server version): a newly opened
 #: memory does not compile it again (SQLAlchemy's compiled cache belongs to one engine).
 _COMPILED: dict[tuple, tuple[str, tuple[str, ...] | None]] = {}
@@ -162,12 +214,17 @@ def _read_scene(s: Session, name: str) -> list[tuple]:
     key = (type(dialect), dialect.paramstyle, dialect.server_version_info)
     compiled = _COMPILED.get(key)
     if compiled is None:
-        c = _STATEMENT.compile(dialect=dialect)
+        c = _statement(dialect.name).compile(dialect=dialect)
         compiled = _COMPILED[key] = (str(c), tuple(c.positiontup) if c.positional else None)
     sql, order = compiled
     params: Any = {"name": name} if order is None else tuple(name for _ in order)
-    return [(*r[:5], json.loads(r[5]) if isinstance(r[5], (str, bytes)) else r[5], r[6])
+    rows = [(*r[:5], json.loads(r[5]) if isinstance(r[5], (str, bytes)) else r[5], r[6])
             for r in conn.exec_driver_sql(sql, params)]
+    if dialect.name not in ("postgresql", "sqlite"):  # the database did not cut the records
+        rows = [(*r[:5], _query_state(r[5]), r[6]) if r[0] == "s" else
+                (*r[:5], {k: v for k, v in r[5].items() if k not in _UNREAD_AREA_FIELDS}, r[6])
+                if r[0] == "a" else r for r in rows]
+    return rows
 
 
 @dataclass(frozen=True)
@@ -385,22 +442,21 @@ class QueryService:
             self.memory._scene_row(s, scene)  # raises, naming the known scenes
         _, scene_id, _, preset, _, state, revision = by_kind["s"][0]
         state = dict(state or {})
-        records = sorted((dict(p[5]) for p in by_kind["a"]), key=lambda d: area_index(d["id"]))
-        if "areas" in state:
-            areas = OnlineLocationAreas.from_dict({**state["areas"], "areas": records})
-        else:
-            areas = OnlineLocationAreas()
+        areas = sorted((LocationArea.from_dict(p[5]) for p in by_kind["a"]),
+                       key=lambda a: area_index(a.id))
+        membership = OnlineLocationAreas()._membership_params()
+        params = dict(state.get("params") or {})
+        membership.update((k, params[k]) for k in membership if k in params)
         containers = {}
         for p in by_kind["o"]:
             c = ObjectContainer.from_dict(p[5])
             containers[c.object] = c
-        held = {str(o): len(rs) for o, rs in
-                dict((state.get("surprise") or {}).get("held") or {}).items()}
+        held = {str(o): len(rs) for o, rs in dict(state.get("held") or {}).items()}
         return _SceneView(
             name=scene, scene_id=int(scene_id), revision=int(revision),
-            params=get_preset(preset).surprise, ids=[a.id for a in areas.areas_],
-            shapes=membership_shapes(areas.areas_, **areas._membership_params()),
-            centers={a.id: tuple(float(v) for v in a.center) for a in areas.areas_},
+            params=get_preset(preset).surprise, ids=[a.id for a in areas],
+            shapes=membership_shapes(areas, **membership),
+            centers={a.id: tuple(float(v) for v in a.center) for a in areas},
             aliases={str(a): str(b) for a, b in dict(state.get("aliases") or {}).items()},
             containers=containers, specs={p[2]: (p[3], p[4]) for p in by_kind["o"]},
             edges=[dict(p[5]) for p in by_kind["e"]], held=held, checked=now)
