@@ -14,9 +14,20 @@ Prints, for recordings of the demonstration generator:
 * the CPU time of one 10 s action at 50 Hz through the pipeline.
 
 Goals: one 10 s action in under 1 ms of CPU; the pipeline within 30x of the
-baseline. CPU time is ``time.process_time`` (best of 3; the machines are noisy,
-so ratios are measured in the same run). BLAS runs on one thread, as in the
-``knowledge`` command line (:mod:`integration.blas_threads`).
+baseline. CPU time is ``time.process_time``: the mean per call over a trial of
+at least :data:`MIN_TRIAL_S` of CPU (enough calls of the 0.05 ms numpy pass to
+be read well above the clock's and the scheduler's granularity), best of
+:data:`TRIALS` trials, the same for the pipeline and for the baseline. The
+baseline is measured before and after the pipeline and the faster figure is
+kept, so that neither side of a ratio gets the quieter moment of a noisy
+machine (ratios are measured in the same run). BLAS runs on one thread, as in
+the ``knowledge`` command line (:mod:`integration.blas_threads`).
+
+The table also says how much of the one-object pipeline's CPU time is the
+kernel's (system time) and how many pages it faults in per run: the C library
+returns freed memory to the system after each run, so a run touches its
+~5 MB of temporaries afresh (see ``MALLOC_TRIM_THRESHOLD_`` in glibc's
+``mallopt``).
 
 Run: ``python bench/bench_pipeline.py [--quick]``; ``--markdown FILE`` also writes
 the figures as a Markdown table.
@@ -25,6 +36,7 @@ the figures as a Markdown table.
 from __future__ import annotations
 
 import argparse
+import resource
 import time
 
 import numpy as np
@@ -46,15 +58,45 @@ from knowledge.trajectories.trajectory import Trajectory
 RATIO_GOAL = 30.0
 
 
-def cpu_time(fn, repeat: int) -> float:
-    """Best-of-3 mean CPU seconds per call of ``fn`` over ``repeat`` calls."""
-    best = np.inf
-    for _ in range(3):
+#: Trials per measurement (the best is kept) and the least CPU time of one trial.
+TRIALS = 5
+MIN_TRIAL_S = 0.02
+
+
+def cpu_time(fn, trials: int = TRIALS, min_trial_s: float = MIN_TRIAL_S) -> float:
+    """Mean CPU seconds per call of ``fn``: best of ``trials`` trials of at least ``min_trial_s`` each.
+
+    The number of calls per trial is calibrated once (doubled from one call
+    until a trial lasts ``min_trial_s``), so a 0.05 ms function gets hundreds
+    of calls a trial and a 50 ms one a single call.
+    """
+    repeat = 1
+    while True:
+        t0 = time.process_time()
+        for _ in range(repeat):
+            fn()
+        spent = time.process_time() - t0
+        if spent >= min_trial_s:
+            break
+        repeat = max(2 * repeat, int(repeat * 1.2 * min_trial_s / max(spent, 1e-6)))
+    best = spent / repeat
+    for _ in range(trials - 1):
         t0 = time.process_time()
         for _ in range(repeat):
             fn()
         best = min(best, (time.process_time() - t0) / repeat)
     return best
+
+
+def kernel_share(fn, repeat: int = 10) -> tuple[float, float]:
+    """Minor page faults per call of ``fn`` and the system part of its CPU time (0..1)."""
+    fn()
+    a = resource.getrusage(resource.RUSAGE_SELF)
+    for _ in range(repeat):
+        fn()
+    b = resource.getrusage(resource.RUSAGE_SELF)
+    cpu = (b.ru_utime - a.ru_utime) + (b.ru_stime - a.ru_stime)
+    return (b.ru_minflt - a.ru_minflt) / repeat, (b.ru_stime - a.ru_stime) / cpu if cpu > 0 else 0.0
 
 
 def baseline(recording) -> None:
@@ -129,11 +171,13 @@ def main() -> None:
     before = Pipeline(preset, scene, model, areas, classes, extract=per_action)
 
     rows, worst = [], 0.0
+    faults, system = kernel_share(lambda: pipe.run(single))
     for label, rec in (("1 object", single), ("20 objects interleaved", many)):
         n = sum(len(b.trajectory) for b in rec.bodies.values())
-        t_base = cpu_time(lambda rec=rec: baseline(rec), 20)
-        t_pipe = cpu_time(lambda rec=rec: pipe.run(rec), 3)
-        t_before = cpu_time(lambda rec=rec: before.run(rec), 1)
+        t_base = cpu_time(lambda rec=rec: baseline(rec))
+        t_pipe = cpu_time(lambda rec=rec: pipe.run(rec))
+        t_before = cpu_time(lambda rec=rec: before.run(rec))
+        t_base = min(t_base, cpu_time(lambda rec=rec: baseline(rec)))
         n_actions = pipe.run(rec)
         worst = max(worst, t_pipe / t_base)
         rows.append((f"pipeline, {label} ({n} samples, {n_actions} actions)",
@@ -144,30 +188,35 @@ def main() -> None:
 
     # Where the one-object log's time goes.
     segs = pipe.segments(single)
-    t_base = cpu_time(lambda: baseline(single), 20)
     feats = extract_features_batch(segs, preset, scene)
-    parts = (("segmentation", lambda: pipe.segments(single), 5),
-             ("extraction, batched", lambda: extract_features_batch(segs, preset, scene), 5),
-             ("extraction, per action", lambda: per_action(segs, preset, scene), 1),
+    parts = (("segmentation", lambda: pipe.segments(single)),
+             ("extraction, batched", lambda: extract_features_batch(segs, preset, scene)),
+             ("extraction, per action", lambda: per_action(segs, preset, scene)),
              ("classification (rotation HMMs, acceleration class, Location Area)",
-              lambda: pipe.classify(feats), 5),
-             ("of which the rotation HMMs", lambda: model.predict(rotation_sequences(feats, preset)), 5))
-    for label, fn, repeat in parts:
-        t = cpu_time(fn, repeat)
+              lambda: pipe.classify(feats)),
+             ("of which the rotation HMMs", lambda: model.predict(rotation_sequences(feats, preset))))
+    t_base = cpu_time(lambda: baseline(single))
+    times = [(label, cpu_time(fn)) for label, fn in parts]
+    t_base = min(t_base, cpu_time(lambda: baseline(single)))
+    for label, t in times:
         rows.append((f"1 object: {label}", f"{1e3 * t:.2f} ms", f"{1e3 * t_base:.3f} ms",
                      f"{t / t_base:.1f}x"))
+    rows.append(("1 object: pipeline's page faults per run, system share of its CPU time "
+                 "(while its ratio above was measured; now)",
+                 f"{faults:,.0f} faults, {100 * system:.0f} % system; "
+                 "{:,.0f} faults, {:.0f} % system".format(*kernel_share(lambda: pipe.run(single))), "", ""))
 
     body, tr = one_action_body()
 
     def one_action():
         pipe.classify(extract_features_batch(segment_by_grasp_flag(body, preset.segmentation), preset, scene))
 
-    t_action = cpu_time(one_action, 200)
+    t_action = cpu_time(one_action)
     t_action_base = cpu_time(lambda: (np.diff(tr.t), np.diff(tr.position, axis=0),
-                                      np.diff(tr.orientation, axis=0)), 2000)
+                                      np.diff(tr.orientation, axis=0)))
     seg = Segment("cup", tr, 50, 550, "grasped")
-    t_extract = cpu_time(lambda: extract_features_batch([seg], preset, scene), 200)
-    t_extract_one = cpu_time(lambda: extract_features(seg, preset, scene), 200)
+    t_extract = cpu_time(lambda: extract_features_batch([seg], preset, scene))
+    t_extract_one = cpu_time(lambda: extract_features(seg, preset, scene))
     rows.append(("one 10 s action at 50 Hz (segment + extract + classify), CPU", f"{1e3 * t_action:.3f} ms",
                  f"{1e3 * t_action_base:.4f} ms", f"{t_action / t_action_base:.0f}x"))
     rows.append(("of which extraction (batch of one)", f"{1e3 * t_extract:.3f} ms", "", ""))
