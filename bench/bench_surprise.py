@@ -22,9 +22,10 @@ Scored by :mod:`integration.demonstrations.change_scoring`:
 * run time: reading (parse, segment, measure) against learning without
   surprises and with them, in the same run.
 
-Seeds: ``--tune`` runs the tuning seeds 100-104 (where the lead chooses the
-surprise thresholds); by default the held-out seeds 200-209, where nothing
-was tuned. ``--set NAME=VALUE`` overrides a ``SurpriseParams`` field of the
+Seeds: ``--tune`` runs the tuning seeds 100-104, 200-209 and 300-309 (where
+the thresholds and the model's parameters were chosen; 200-209 and 300-309
+were held out in earlier rounds); by default the held-out seeds 400-409, where
+nothing was tuned. ``--set NAME=VALUE`` overrides a ``SurpriseParams`` field of the
 preset; ``--sweep NAME=V1,V2,...`` learns every stream once per value (the
 streams are read once), for sweeping a threshold.
 
@@ -71,8 +72,8 @@ from integration.demonstrations.changes import (
     write_changed_log,
 )
 
-TUNING_SEEDS = (100, 101, 102, 103, 104)
-HELD_OUT_SEEDS = tuple(range(200, 210))
+TUNING_SEEDS = (100, 101, 102, 103, 104, *range(200, 210), *range(300, 310))
+HELD_OUT_SEEDS = tuple(range(400, 410))
 #: False surprises per 100 actions, at most (tracking and vision are the issue's;
 #: the marker rig's other variants are held to the tracking goal).
 FALSE_GOAL = {"tracking": 1.0, "vision": 2.0, "offset-hands": 1.0, "no-grasp": 1.0}
@@ -343,7 +344,7 @@ def report(results: list[StreamResult], labels: list[str], variants: list[str], 
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--tune", action="store_true", help="the tuning seeds 100-104 (default: held out 200-209)")
+    ap.add_argument("--tune", action="store_true", help="the tuning seeds 100-104, 200-209, 300-309 (default: held out 400-409)")
     ap.add_argument("--seeds", help="comma-separated seeds (overrides --tune)")
     ap.add_argument("--variants", default=",".join(VARIANTS), help=f"of {', '.join(VARIANTS)}")
     ap.add_argument("--kinds", default=",".join(CHANGE_KINDS), help=f"of {', '.join(CHANGE_KINDS)}")

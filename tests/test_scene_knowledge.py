@@ -116,7 +116,7 @@ def test_knowledge_round_trip_learns_on_identically():
         acceleration_state=k.acceleration.to_dict(),
         containers=[c.to_dict() for c in k.containers.values()],
         edges=[d for _, _, d in k.graph.edges(data=True)], n_actions=k.n_actions,
-        unassigned_actions=k.graph.graph["unassigned_actions"])
+        unassigned_actions=k.graph.graph["unassigned_actions"], surprise_state=k.surprise_state())
     for i, (s, e) in enumerate(pairs[half:], start=half):
         a, b = k.learn(record(i, s, e)), copy.learn(record(i, s, e))
         assert a.record == b.record

@@ -218,12 +218,15 @@ def test_much_faster_supports_the_state_with_the_higher_limit():
 
 
 TABLE_2 = np.array([0.6, 0.5, 0.75])
+HIGH_SHELF = np.array([0.0, 0.0, 1.1])
 
 
 def _kitchen(rng, n_others: int = 3, n_rounds: int = 12, push_every=(4, 4, 4),
-             cycle=((SHELF, TABLE), (TABLE, SHELF), (SHELF, TABLE_2), (TABLE_2, SHELF))) -> SceneKnowledge:
-    """The cup, lifted along ``cycle``, and ``n_others`` objects that people push now and then
-    between two table places."""
+             cycle=((HIGH_SHELF, TABLE), (TABLE, HIGH_SHELF), (HIGH_SHELF, TABLE_2), (TABLE_2, HIGH_SHELF))
+             ) -> SceneKnowledge:
+    """The cup, lifted along ``cycle`` (by default to and from a shelf above the table, where it
+    cannot be pushed), and ``n_others`` objects that people push now and then between two table
+    places."""
     k = _scene()
     names = [f"jar{j}" for j in range(n_others)]
     for name in names:
@@ -241,16 +244,19 @@ def _kitchen(rng, n_others: int = 3, n_rounds: int = 12, push_every=(4, 4, 4),
 
 
 def test_a_first_push_where_people_push_is_no_surprise():
-    """The scene's other objects are pushed a quarter of the time: the cup's first push is ordinary."""
+    """The scene's other objects are pushed a quarter of the time: the cup's first push is ordinary.
+
+    The cup was only ever lifted to and from a shelf above the table, where it could not have
+    been pushed: its twelve lifts say nothing of how often it is pushed on the table."""
     rng = np.random.default_rng(11)
     k = _kitchen(rng)
     cup = k.container("cup")
-    assert cup.n_actions == 12 and mode_counts(cup) == (0, 12)
+    assert cup.n_actions == 12 and mode_counts(cup) == (0, 0)
     params = k.preset.surprise
     weights = state_weights(cup, params)
     p_scene = push_probability(cup, None, weights, params, scene=list(k.containers.values()))
     p_alone = push_probability(cup, None, weights, params)
-    assert p_scene > 5 * p_alone and -math.log2(p_scene) < 3.0
+    assert p_scene > 3 * p_alone and -math.log2(p_scene) < 3.0
     u = k.learn(_action(1000, TABLE, TABLE_2, mode="push", rng=rng))  # a connection the cup never used
     assert u.surprises == []
 
@@ -296,10 +302,12 @@ def test_a_sustained_speed_up_is_a_surprise_within_three_actions():
 
 
 def test_one_extreme_peak_among_ordinary_ones_confirms_nothing():
+    """A knock 16 times the usual peak is a surprise (past the Bonferroni factor of the four runs
+    looked at), but the next ordinary actions refute what it suggested."""
     rng = np.random.default_rng(14)
     k = _scene()
     _peaks(k, 20, rng)
-    peak = _trip(k, 20, rng, acc=12.0, spread=0.0)
+    peak = _trip(k, 20, rng, acc=16.0, spread=0.0)
     assert "acceleration_change" in [s.kind for s in peak.surprises]
     after = _peaks(k, 6, rng, start=21)
     hypotheses = [h for u in [peak, *after] for h in u.hypotheses]

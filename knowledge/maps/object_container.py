@@ -80,6 +80,41 @@ MIN_ACCELERATION = 1e-2
 EXACT_ACCELERATIONS = 128
 #: Where an Object Container's evidence started from (module docstring).
 PROVENANCES = ("observed", "atlas", "transferred", "class")
+#: Largest height difference between an action's start and end, m, at which the
+#: object could have been pushed (a push slides it along the surface it stands on).
+LEVEL_TOLERANCE = 0.05
+#: Smallest horizontal distance between an action's start and end, m, at which it
+#: could have been a push: one that puts the object back where it was is no trip.
+PUSH_DISTANCE = 0.10
+
+
+def path_key(mode: str, path: str) -> str:
+    """Key of :attr:`ObjectContainer.log_acceleration_by_path`: ``"lift arbitrary"``."""
+    return f"{mode} {path}"
+
+
+def is_level(action: ActionRecord) -> bool:
+    """Whether the action could have been a push: it ends at its start's height, elsewhere.
+
+    Within :data:`LEVEL_TOLERANCE` of the start's height and at least
+    :data:`PUSH_DISTANCE` from it (horizontally). A push slides an object
+    along one support surface to another place; a trip from the table to a
+    shelf (or the floor), or one that puts the object back where it was, can
+    only be a lift, so it says nothing of how often the object is pushed where
+    it could be.
+    """
+    s, e = action.start_position, action.end_position
+    return (abs(float(e[2]) - float(s[2])) <= LEVEL_TOLERANCE
+            and math.hypot(float(e[0]) - float(s[0]), float(e[1]) - float(s[1])) >= PUSH_DISTANCE)
+
+
+def level_count(counts: Mapping[str, int]) -> int:
+    """Actions of a connection's counts that could have been pushes.
+
+    ``counts["level"]`` (at least its pushes); records written before it was
+    kept count every action.
+    """
+    return max(int(counts.get("level", counts["count"])), int(counts.get("push", 0)))
 
 
 def connection_key(start: str, end: str) -> str:
@@ -128,15 +163,23 @@ class ObjectContainer:
         Atlas prior set by :meth:`set_prior`.
     connections : dict of str to dict
         The object's connections in this state: ``"LA1>LA3"`` (start and end
-        area ids as learned) -> ``{"count", "push", "arbitrary", "rotation"}``
-        action counts. The Functionality Map holds the same counts summed over
-        the object's states; these are what the object's expectation in its
+        area ids as learned) -> ``{"count", "push", "arbitrary", "rotation", "level"}``
+        action counts (``level``: could have been pushed, :func:`is_level`;
+        records written before it was kept lack it and count every action,
+        :func:`level_count`). The Functionality Map holds the same counts summed
+        over the object's states; these are what the object's expectation in its
         current state rests on (:mod:`knowledge.surprise.predictive`).
     log_acceleration : tuple of 3 floats
         ``(n, mean, m2)`` of ``ln(max_acceleration / (1 m/s^2))`` over the
         actions (Welford's running moments; ``m2`` is the sum of squared deviations).
     log_acceleration_by_mode : dict of str to tuple of 3 floats
         The same per mode (``"lift"``, ``"push"``): a push is gentler than a lift.
+    log_acceleration_by_path : dict of str to tuple of 3 floats
+        The same per mode and path shape, ``"lift constrained"``,
+        ``"lift arbitrary"``, ... (:func:`path_key`): an arbitrary movement
+        peaks higher than one carried along a line or curve. Records written
+        before it was kept have none; the actions they counted are then in
+        their mode's moments only.
     provenance : str
         Where the evidence started from, one of :data:`PROVENANCES` (module docstring).
     transferred_actions : int
@@ -181,6 +224,7 @@ class ObjectContainer:
         self.connections: dict[str, dict[str, int]] = {}
         self.log_acceleration: tuple[float, float, float] = (0.0, 0.0, 0.0)
         self.log_acceleration_by_mode: dict[str, tuple[float, float, float]] = {}
+        self.log_acceleration_by_path: dict[str, tuple[float, float, float]] = {}
         self.provenance = "observed"
         self.transferred_actions = 0
         self._table = np.zeros((int(n_acceleration_classes), 2), dtype=int)
@@ -245,13 +289,19 @@ class ObjectContainer:
         self.log_acceleration = _welford(self.log_acceleration, x)
         self.log_acceleration_by_mode[action.mode] = _welford(
             self.log_acceleration_by_mode.get(action.mode, (0.0, 0.0, 0.0)), x)
+        key = path_key(action.mode, action.path)
+        self.log_acceleration_by_path[key] = _welford(
+            self.log_acceleration_by_path.get(key, (0.0, 0.0, 0.0)), x)
         return self
 
     def _count_connection(self, action: ActionRecord, rotated: bool) -> None:
         if action.start_area is None or action.end_area is None:
             return
         c = self.connections.setdefault(connection_key(action.start_area, action.end_area),
-                                        {"count": 0, "push": 0, "arbitrary": 0, "rotation": 0})
+                                        {"count": 0, "push": 0, "arbitrary": 0, "rotation": 0, "level": 0})
+        if "level" not in c:  # kept from a record without it: its actions all counted as pushable
+            c["level"] = c["count"]
+        c["level"] += int(is_level(action))
         c["count"] += 1
         c["push"] += int(action.mode == "push")
         c["arbitrary"] += int(action.path == "arbitrary")
@@ -259,6 +309,8 @@ class ObjectContainer:
 
     def connection_counts(self, area_of=None) -> dict[tuple[str, str], dict[str, int]]:
         """:attr:`connections` by ``(start, end)``, area ids mapped through ``area_of``.
+
+        Every connection has ``"level"`` (an older record's without it: its ``count``).
 
         Parameters
         ----------
@@ -271,8 +323,8 @@ class ObjectContainer:
             s, t = key.split(">", 1)
             if area_of is not None:
                 s, t = area_of(s) or s, area_of(t) or t
-            into = out.setdefault((s, t), dict.fromkeys(counts, 0))
-            for name, v in counts.items():
+            into = out.setdefault((s, t), {})
+            for name, v in {**counts, "level": counts.get("level", counts["count"])}.items():
                 into[name] = into.get(name, 0) + int(v)
         return out
 
@@ -484,7 +536,9 @@ class ObjectContainer:
         ``acceleration_sketch`` (:meth:`LogHistogram.to_dict` of the per-action
         maxima), ``prior`` (:meth:`HandlingPrior.to_dict` or ``None``),
         ``acceleration_limit``, ``evidence``, ``provenance`` and
-        ``transferred_actions`` (module docstring).
+        ``transferred_actions`` (module docstring), ``connections``, and the
+        peak moments ``log_acceleration``, ``log_acceleration_by_mode`` and
+        ``log_acceleration_by_path``.
         """
         return {
             "object": self.object,
@@ -502,6 +556,8 @@ class ObjectContainer:
             "log_acceleration": [float(v) for v in self.log_acceleration],
             "log_acceleration_by_mode": {m: [float(v) for v in t] for m, t in
                                          sorted(self.log_acceleration_by_mode.items())},
+            "log_acceleration_by_path": {m: [float(v) for v in t] for m, t in
+                                         sorted(self.log_acceleration_by_path.items())},
             "provenance": self.provenance,
             "transferred_actions": int(self.transferred_actions),
         }
@@ -566,6 +622,9 @@ class ObjectContainer:
             oc.log_acceleration_by_mode = {
                 str(m): tuple(float(v) for v in t)  # type: ignore[misc]
                 for m, t in dict(d.get("log_acceleration_by_mode") or {}).items()}
+            oc.log_acceleration_by_path = {
+                str(m): tuple(float(v) for v in t)  # type: ignore[misc]
+                for m, t in dict(d.get("log_acceleration_by_path") or {}).items()}
             # records written before provenance was kept: an Atlas prior, else observed
             oc.provenance = str(d.get("provenance") or ("atlas" if oc.prior is not None else "observed"))
             if oc.provenance not in PROVENANCES:

@@ -66,11 +66,10 @@ from knowledge.surprise.predictive import (
     PropertyScore,
     RecentAction,
     SurpriseParams,
-    acceleration_predictive,
     acceleration_score,
     log_peak,
     mode_score,
-    pooled_scale,
+    peak_predictive,
 )
 
 logger = logging.getLogger(__name__)
@@ -295,7 +294,7 @@ class HypothesisTracker:
             return
         bits = score.single if score.single is not None else score.score
         mine = self.recent.setdefault(record.object, [])
-        mine.append(RecentAction(record.mode, log_peak(record), float(bits)))
+        mine.append(RecentAction(record.mode, log_peak(record), float(bits), record.path))
         del mine[:-keep]
 
     def _open(self, record: ActionRecord, judgement: ActionJudgement, first: PropertyScore,
@@ -372,8 +371,7 @@ class HypothesisTracker:
             return SUPPORTS if record.path == h.observed else CONTRADICTS
         # again far in the same tail of the old expectation: half the surprise threshold
         if container is not None:
-            scale = pooled_scale(scene, record.mode, self.params) if scene else None
-            t = acceleration_predictive(container, self.params, record.mode, scale_prior=scale)
+            t = peak_predictive(container, self.params, record.mode, record.path, scene or [])
             tail, direction = t.tail(log_peak(record))
             bits = -math.log2(max(tail, 1e-300))
         else:

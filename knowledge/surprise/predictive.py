@@ -33,24 +33,31 @@ evidence gives wide predictions and no surprise.
   connection the object has used, its counts there come first, with the
   object-level predictive as a prior of weight ``edge_weight``.
 * **Mode: the scene above the object** (:func:`push_probability`). Three
-  Beta-binomial levels, connection within object within scene: the other
-  objects' pushes with a concentration learned from how alike the objects
-  are pushed (:func:`scene_push_prior`) are pseudo-counts of the object's
-  rate, and the object's rate is the prior of each connection's with a
-  concentration learned from how alike each object's connections are pushed
-  (:func:`connection_concentration`). And runs (:func:`mode_score`): the same
-  unusual mode on consecutive actions is scored by the surprisal of the run.
-* **Peak acceleration** (:func:`acceleration_score`). A Normal-Inverse-Gamma
-  model of ``ln(max_acceleration)`` per mode whose scale prior is the scene's
-  pooled scale of people's peaks (:func:`pooled_scale`); one action alone is
-  scored by a heavy-tailed Student-t (``peak_dof``), runs of the last
-  ``sequence_actions`` actions by the predictive of their summed residual
-  from the actions before them; the score is the surprisal of the upper tail
-  of the most surprising of them, Bonferroni-bounded (a gentler action than
-  expected scores at most 1 bit: no hazard, no surprise).
+  Beta-binomial levels, connection within object within scene, counting only
+  the actions that could have been pushes (along one surface to another
+  place, :func:`~knowledge.maps.object_container.is_level`; any other is
+  predicted a lift): the other objects' pushes with a concentration learned
+  from how alike they are pushed (:func:`scene_push_prior`, robust: with
+  probability ``own_habit_weight`` the object is handled its own way) are
+  pseudo-counts of the object's rate, and the object's rate is the prior of
+  each connection's with a concentration learned from how alike each
+  object's connections are pushed (:func:`connection_concentration`). And
+  runs (:func:`mode_score`): the same unusual mode on consecutive actions is
+  scored by the surprisal of the run.
+* **Peak acceleration** (:func:`acceleration_score`). A hierarchical model of
+  ``ln(max_acceleration)`` (:func:`peak_predictive`): the object's level per
+  mode (Normal-Inverse-Gamma), the path shape's offset shared by the scene's
+  objects (:func:`path_offsets`), and people's variation with the path
+  shape's scale pooled over the scene (:func:`pooled_scale`); one action
+  alone is scored by a heavy-tailed Student-t (``peak_dof``), runs of the
+  last ``sequence_actions`` actions by the predictive of their summed
+  residual from the actions before them; the score is the surprisal of the
+  upper tail of the most surprising of them, Bonferroni-bounded (a gentler
+  action than expected scores at most 1 bit: no hazard, no surprise).
 
 The thresholds were chosen on generated streams of seeds 100-104 (and one look
-at 200-209) and are reported on seeds 300-309 (``bench/bench_surprise.py``).
+at 200-209), the model's own parameters on seeds 100-104, 200-209 and 300-309;
+they are reported on seeds 400-409 (``bench/bench_surprise.py``).
 """
 
 from __future__ import annotations
@@ -62,7 +69,7 @@ from typing import TYPE_CHECKING, Any
 
 from knowledge.errors import ConfigurationError
 from knowledge.maps.handling_prior import HandlingPrior
-from knowledge.maps.object_container import MIN_ACCELERATION, ObjectContainer
+from knowledge.maps.object_container import MIN_ACCELERATION, ObjectContainer, is_level, level_count
 from knowledge.records.action import ActionRecord
 from knowledge.statistics import log_beta, student_t_sf
 from knowledge.surprise.events import SurpriseEvent
@@ -78,6 +85,8 @@ PRIORITY = ("unknown_area", "mode_change", "rotation_change", "unexpected_target
             "acceleration_change", "path_change")
 #: At most this many areas are listed in a target's ``expected`` (the rest is ``"other"``).
 MAX_LISTED_AREAS = 5
+#: Running moments ``(n, mean, m2)`` of log peaks.
+Moments = tuple[float, float, float]
 
 
 @dataclass(frozen=True)
@@ -126,6 +135,9 @@ class SurpriseParams:
         peak alone: people's peaks have heavy tails (a hurried grab, a knock),
         so one extreme peak is less news than a Normal says; runs are judged
         with the predictive's own degrees of freedom.
+    own_habit_weight : float
+        Prior probability that an object is not pushed like the scene's
+        other objects (:func:`scene_push_prior`; 0: always like them).
     """
 
     enabled: bool = True
@@ -145,10 +157,11 @@ class SurpriseParams:
     acceleration_prior_dof: float = 2.0
     confirm_support: int = 2
     confirm_window: int = 3
-    sequence_actions: int = 3
-    scene_scale_dof: float = 4.0
-    run_clip: float = 3.0
+    sequence_actions: int = 4
+    scene_scale_dof: float = 8.0
     peak_dof: float = 4.0
+    run_clip: float = 3.0
+    own_habit_weight: float = 0.2
 
     def __post_init__(self):
         for name in ("unknown_area_bits", "target_bits", "mode_bits", "path_bits",
@@ -169,6 +182,9 @@ class SurpriseParams:
             raise ConfigurationError(
                 f"surprise parameters: expected integers 1 <= confirm_support <= confirm_window, "
                 f"got {self.confirm_support!r} and {self.confirm_window!r}")
+        v = self.own_habit_weight
+        if isinstance(v, bool) or not isinstance(v, (int, float)) or not 0.0 <= v < 1.0:
+            raise ConfigurationError(f"surprise parameter own_habit_weight must be in [0, 1), got {v!r}")
         if isinstance(self.sequence_actions, bool) or not isinstance(self.sequence_actions, int) \
                 or self.sequence_actions < 1:
             raise ConfigurationError(f"surprise parameter sequence_actions must be an integer >= 1, "
@@ -274,11 +290,27 @@ def push_rate(prior: HandlingPrior, params: SurpriseParams) -> float:
 
 
 def mode_counts(container: ObjectContainer) -> tuple[int, int]:
-    """``(pushed, actions)`` of the container's counted connections."""
+    """``(pushed, could have been pushed)`` of the container's counted connections.
+
+    The second is the actions that started and ended at one height
+    (:func:`~knowledge.maps.object_container.level_count`): a trip to a
+    shelf is lifted whatever the object's habit, so only level actions say
+    how often it is pushed.
+    """
     push = n = 0
     for c in container.connections.values():
         push += int(c["push"])
-        n += int(c["count"])
+        n += level_count(c)
+    return push, n
+
+
+def _not_level(container: ObjectContainer) -> tuple[int, int]:
+    """``(pushed, actions)`` of the container's actions that did not start and end at one height."""
+    push = n = 0
+    for c in container.connections.values():
+        lv = level_count(c)
+        n += int(c["count"]) - lv
+        push += max(int(c["push"]) - lv, 0)
     return push, n
 
 
@@ -324,67 +356,105 @@ def _mixture_rate(k: int, n: int, weights: Mapping[str, float], states: Mapping[
 CONCENTRATIONS = tuple(0.5 * 2.0 ** i for i in range(11))  # 0.5 .. 512
 
 
-def scene_push_prior(container: ObjectContainer,
-                     scene: Sequence[ObjectContainer]) -> list[tuple[float, float, float]]:
+def scene_push_prior(container: ObjectContainer, scene: Sequence[ObjectContainer],
+                     own: tuple[float, float] = (0.5, 0.5),
+                     own_weight: float = 0.0) -> list[tuple[float, float, float]]:
     """What the scene's other objects say of how often this object is pushed.
 
     A Beta-binomial level above the object: each object's push rate is drawn
     from ``Beta(c m, c (1 - m))`` around the scene's rate ``m`` (the other
     objects' pushes, ``(K + 1/2) / (N + 1)``), with a concentration ``c`` that
     is learned: its posterior over :data:`CONCENTRATIONS` (uniform prior in
-    ``ln c``) from the Beta-binomial likelihood of every object's counts.
+    ``ln c``) from the Beta-binomial likelihood of the other objects' counts.
     Objects pushed alike give a large ``c``: a first push of an object that
-    happened not to be pushed yet is not improbable where pushes are common;
-    objects pushed very differently give a small one, and the object's own
-    habit counts.
+    happened not to be pushed yet is not improbable where pushes are common.
+
+    The level is robust: with prior probability ``own_weight`` the object is
+    handled its own way, not like the others (its rate drawn from its own
+    prior ``own`` alone). Each component is weighted by how well it explains
+    the object's own counts (their Beta-binomial marginal likelihood under
+    ``own`` plus the component's pseudo-counts), so an object never pushed in
+    a dozen actions where the others are pushed a quarter of the time is
+    mostly its own, and its first pushes are news; one pushed like the others
+    is predicted like them.
+
+    Parameters
+    ----------
+    container : ObjectContainer
+    scene : sequence of ObjectContainer
+    own : (float, float)
+        The object's own prior pseudo-counts ``(pushes, lifts)``.
+    own_weight : float
+        Prior probability (0 <= ... < 1) that the object is not pushed like the others.
 
     Returns
     -------
     list of (float, float, float)
-        ``(weight, pseudo-pushes, pseudo-lifts)`` per concentration (weights
-        sum to 1); ``[(1, 0, 0)]`` (no pseudo-counts) without other objects
-        with evidence.
+        ``(weight, pseudo-pushes, pseudo-lifts)`` per component (weights sum
+        to 1; the object's own one has no pseudo-counts); ``[(1, 0, 0)]``
+        without other objects with evidence.
     """
-    own = mode_counts(container)
+    k, n = mode_counts(container)
     others = [mode_counts(c) for c in scene if c.object != container.object]
-    others = [(k, n) for k, n in others if n > 0]
+    others = [(ko, no) for ko, no in others if no > 0]
     if not others:
         return [(1.0, 0.0, 0.0)]
-    big_k, big_n = sum(k for k, _ in others), sum(n for _, n in others)
+    big_k, big_n = sum(ko for ko, _ in others), sum(no for _, no in others)
     m = (big_k + 0.5) / (big_n + 1.0)
-    everyone = [*others, own] if own[1] > 0 else others
-    logs = []
+    a0, b0 = own
+    logs, comps = [], []
     for c in CONCENTRATIONS:
         a, b = c * m, c * (1.0 - m)
-        logs.append(sum(_beta_binomial_log(k, n, a, b) for k, n in everyone))
+        fit = sum(_beta_binomial_log(ko, no, a, b) for ko, no in others)
+        logs.append(fit)
+        comps.append((a, b))
     top = max(logs)
     z = sum(math.exp(v - top) for v in logs)
-    return [(math.exp(v - top) / z, c * m, c * (1.0 - m)) for v, c in zip(logs, CONCENTRATIONS, strict=True)]
+    out_logs = [math.log(max(1.0 - own_weight, 1e-300)) + (v - top) - math.log(z)
+                + _beta_binomial_log(k, n, a0 + a, b0 + b) for v, (a, b) in zip(logs, comps, strict=True)]
+    if own_weight > 0:
+        out_logs.append(math.log(own_weight) + _beta_binomial_log(k, n, a0, b0))
+        comps.append((0.0, 0.0))
+    top = max(out_logs)
+    z = sum(math.exp(v - top) for v in out_logs)
+    return [(math.exp(v - top) / z, a, b) for v, (a, b) in zip(out_logs, comps, strict=True)]
 
 
 def push_probability(container: ObjectContainer, connection: Mapping[str, int] | None,
                      weights: Mapping[str, float], params: SurpriseParams,
-                     scene: Sequence[ObjectContainer] = ()) -> float:
+                     scene: Sequence[ObjectContainer] = (), *, level: bool = True) -> float:
     """Predictive probability that the object's next action on ``connection`` is a push.
 
     Three levels: the scene (:func:`scene_push_prior`), the object (its pushes
-    over all its connections, with the Atlas states' pseudo-counts ``w pi_s``
+    over all its level connections, with the Atlas states' pseudo-counts ``w pi_s``
     mixed by ``weights`` and the scene's ``c m`` as priors), and the
-    connection (its own counts, the object's predictive as their prior of
-    weight ``edge_weight``).
+    connection (its own level counts, the object's predictive as their prior
+    with a learned concentration, :func:`connection_concentration`). All
+    count only the actions that started and ended at one height
+    (:func:`mode_counts`). An action that does not (``level=False``: from the
+    table to a shelf) is predicted a lift: Jeffreys' ``(k + 1/2) / (n + 1)``
+    on the object's other such actions.
     """
+    if not level:
+        k_up, n_up = _not_level(container)
+        return (k_up + 0.5) / (n_up + 1.0)
     states = container.prior.states() if container.prior is not None else {}
     w = container.prior.weight if container.prior is not None else 0.0
     k, n = mode_counts(container)
+    if weights and w > 0:
+        rate = sum(weights[s] * push_rate(states[s], params) for s in weights)
+        own = (w * rate, w * (1.0 - rate))
+    else:
+        own = (0.5, 0.5)
     p = 0.0
-    for cw, a, b in scene_push_prior(container, scene):
+    for cw, a, b in scene_push_prior(container, scene, own, params.own_habit_weight):
         if weights and w > 0:
             p += cw * sum(weights[s] * (k + w * push_rate(states[s], params) + a) / (n + w + a + b)
                           for s in weights)
         else:
             p += cw * (k + 0.5 + a) / (n + 1.0 + a + b)
-    if connection is not None and connection["count"] > 0:
-        p = sum(cw * (connection["push"] + c * p) / (connection["count"] + c)
+    if connection is not None and level_count(connection) > 0:
+        p = sum(cw * (connection["push"] + c * p) / (level_count(connection) + c)
                 for cw, c in connection_concentration(scene, params))
     return p
 
@@ -412,8 +482,8 @@ def connection_concentration(scene: Sequence[ObjectContainer],
         if n == 0:
             continue
         q = (k + 0.5) / (n + 1.0)
-        groups.append((q, [(int(c["push"]), int(c["count"])) for c in cont.connections.values()
-                           if c["count"] > 0]))
+        groups.append((q, [(int(c["push"]), level_count(c)) for c in cont.connections.values()
+                           if level_count(c) > 0]))
     if not groups:
         return [(1.0, params.edge_weight)]
     logs = []
@@ -443,7 +513,7 @@ def mode_score(action: ActionRecord, container: ObjectContainer, connection: Map
     pushes are common is little news; the second and third in a row of an
     object that was never pushed are.
     """
-    p_push = push_probability(container, connection, weights, params, scene)
+    p_push = push_probability(container, connection, weights, params, scene, level=is_level(action))
     pushed = action.mode == "push"
     single = _bits(p_push if pushed else 1 - p_push)
     score, support = single, 1
@@ -579,18 +649,123 @@ def pooled_scale(containers: Iterable[ObjectContainer], mode: str | None,
     (float, float)
         The scale (ln units) and the degrees of freedom it counts for.
     """
-    d0, s0 = params.acceleration_prior_dof, params.acceleration_prior_scale
-    ss, dof = d0 * s0 * s0, d0
+    groups: list[Moments] = []
     for c in containers:
         if mode is None:
-            groups = list(c.log_acceleration_by_mode.values())
+            groups.extend(c.log_acceleration_by_mode.values())
         else:
-            groups = [c.log_acceleration_by_mode.get(mode, (0.0, 0.0, 0.0))]
-        for n, _, m2 in groups:
-            if n >= 2:
-                ss += m2
-                dof += n - 1
+            groups.append(c.log_acceleration_by_mode.get(mode, (0.0, 0.0, 0.0)))
+    return _pooled(groups, params)
+
+
+def _combine(a: Moments, b: Moments) -> Moments:
+    """``(n, mean, m2)`` of the union of two samples (Chan et al.)."""
+    n = a[0] + b[0]
+    if n <= 0:
+        return (0.0, 0.0, 0.0)
+    delta = b[1] - a[1]
+    return (n, a[1] + delta * b[0] / n, a[2] + b[2] + delta * delta * a[0] * b[0] / n)
+
+
+def _without(total: Moments, part: Moments) -> Moments:
+    """``(n, mean, m2)`` of ``total`` with the sample ``part`` taken out (inverse of :func:`_combine`)."""
+    n = total[0] - part[0]
+    if n < 0.5:
+        return (0.0, 0.0, 0.0)
+    mean = (total[0] * total[1] - part[0] * part[1]) / n
+    return (n, mean, max(total[2] - part[2] - (part[1] - mean) ** 2 * part[0] * n / total[0], 0.0))
+
+
+def path_groups(container: ObjectContainer, mode: str,
+                remove: Sequence[tuple[str, str | None, float]] = ()) -> dict[str | None, Moments]:
+    """The object's log-peak moments of ``mode`` per path shape.
+
+    ``None`` holds the actions of the mode whose path the container does not
+    know (a record written before the per-path moments were kept).
+    ``remove``: ``(mode, path, ln peak)`` of actions to take out.
+    """
+    groups: dict[str | None, Moments] = {}
+    for key, m in container.log_acceleration_by_path.items():
+        mm, _, path = key.partition(" ")
+        if mm == mode and m[0] > 0:
+            groups[path] = m
+    known: Moments = (0.0, 0.0, 0.0)
+    for m in groups.values():
+        known = _combine(known, m)
+    rest = _without(container.log_acceleration_by_mode.get(mode, (0.0, 0.0, 0.0)), known)
+    if rest[0] > 0:
+        groups[None] = rest
+    for m, path, x in remove:
+        if m != mode:
+            continue
+        key = path if path in groups else None
+        if key in groups:
+            groups[key] = _unwelford(groups[key], x)
+    return {k: v for k, v in groups.items() if v[0] > 0}
+
+
+def path_offsets(scene: Iterable[ObjectContainer], mode: str) -> dict[str, float]:
+    """How much higher each path shape peaks than a constrained one, ``ln`` units, pooled over the scene.
+
+    Per object, the difference of its mean log peaks of the path and of its
+    constrained actions of ``mode``, weighted ``n_p n_c / (n_p + n_c)`` (the
+    precision of the difference) and shrunk towards 0 by one such weight:
+    people move arbitrarily with more verve, by the same factor for every object.
+
+    Returns
+    -------
+    dict of str to float
+        Path -> offset (``"constrained"``: 0); a path no object shows both ways is missing (0).
+    """
+    num: dict[str, float] = {}
+    den: dict[str, float] = {}
+    for c in scene:
+        groups = path_groups(c, mode)
+        base = groups.get("constrained")
+        if base is None:
+            continue
+        for path, m in groups.items():
+            if path is None or path == "constrained":
+                continue
+            w = m[0] * base[0] / (m[0] + base[0])
+            num[path] = num.get(path, 0.0) + w * (m[1] - base[1])
+            den[path] = den.get(path, 0.0) + w
+    out = {path: num[path] / (den[path] + 1.0) for path in num}
+    out["constrained"] = 0.0
+    return out
+
+
+def _pooled(groups: Iterable[Moments], params: SurpriseParams) -> tuple[float, float]:
+    """The within-group scale of ``groups`` pooled with the Atlas-level prior, and its weight (dof)."""
+    d0, s0 = params.acceleration_prior_dof, params.acceleration_prior_scale
+    ss, dof = d0 * s0 * s0, d0
+    for n, _, m2 in groups:
+        if n >= 2:
+            ss += m2
+            dof += n - 1
     return math.sqrt(ss / dof), min(dof, max(params.scene_scale_dof, d0))
+
+
+def _nig(moments: Moments, centre: float, scale_prior: tuple[float, float]) -> StudentT:
+    """Normal-Inverse-Gamma posterior predictive: ``kappa_0 = 1`` at ``centre``, scale ``(s, nu)``."""
+    n, mean, m2 = moments
+    kappa0, a0 = 1.0, 0.5 * scale_prior[1]
+    b0 = a0 * scale_prior[0] ** 2
+    kappa = kappa0 + n
+    mu = (kappa0 * centre + n * mean) / kappa
+    a = a0 + 0.5 * n
+    b = b0 + 0.5 * m2 + kappa0 * n * (mean - centre) ** 2 / (2 * kappa)
+    return StudentT(dof=2 * a, loc=mu, scale=math.sqrt(b * (kappa + 1) / (a * kappa)))
+
+
+def _centre(container: ObjectContainer, n: float, mean: float, n_all: float, mean_all: float) -> float:
+    if n > 0:
+        return mean
+    if n_all > 0:
+        return mean_all
+    if container.prior is not None:
+        return math.log(container.prior.max_acceleration / 2.0)
+    return math.log(2.0)
 
 
 def acceleration_predictive(container: ObjectContainer, params: SurpriseParams,
@@ -604,7 +779,7 @@ def acceleration_predictive(container: ObjectContainer, params: SurpriseParams,
     people's peaks (:func:`pooled_scale`) where given, else
     ``acceleration_prior_scale`` with ``acceleration_prior_dof``; centred on
     the evidence's mean (on ``ln(prior.max_acceleration / 2)`` before any
-    evidence, else ``ln 2``).
+    evidence, else ``ln 2``). :func:`peak_predictive` is the same per path shape.
 
     Parameters
     ----------
@@ -617,23 +792,58 @@ def acceleration_predictive(container: ObjectContainer, params: SurpriseParams,
         ``(mode, ln peak)`` of actions of the container to leave out.
     """
     (n, mean, m2), (n_all, mean_all, _) = _moments(container, mode, remove)
-    if mode is not None and n == 0 and n_all > 0:
-        mean = mean_all
     if scale_prior is None:
         scale_prior = (params.acceleration_prior_scale, params.acceleration_prior_dof)
-    kappa0, a0 = 1.0, 0.5 * scale_prior[1]
-    b0 = a0 * scale_prior[0] ** 2
-    if n > 0 or (mode is not None and n_all > 0):
-        mu0 = mean
-    elif container.prior is not None:
-        mu0 = math.log(container.prior.max_acceleration / 2.0)
+    return _nig((n, mean, m2), _centre(container, n, mean, n_all, mean_all), scale_prior)
+
+
+def peak_predictive(container: ObjectContainer, params: SurpriseParams, mode: str, path: str | None,
+                    scene: Sequence[ObjectContainer], *,
+                    remove: Sequence[tuple[str, str | None, float]] = ()) -> StudentT:
+    """The predictive of the next ``ln(max_acceleration)`` of an action of ``mode`` and ``path``.
+
+    A hierarchical model: an action's log peak is the object's level for the
+    mode, plus the path shape's offset shared by the scene's objects
+    (:func:`path_offsets`: arbitrary movements peak higher), plus people's
+    variation with the scale of that path shape pooled over the scene's
+    objects (within object and path, :func:`pooled_scale` per path). The
+    object's level is the Normal-Inverse-Gamma posterior of its actions of the
+    mode with their offsets taken off, so a constrained carry is predicted by
+    the object's constrained carries and its arbitrary movements alike, and
+    neither widens the other's spread.
+
+    Parameters
+    ----------
+    container : ObjectContainer
+    params : SurpriseParams
+    mode : {"lift", "push"}
+    path : {"constrained", "arbitrary"} or None
+        ``None``: a path the offsets do not know (offset 0, the mode's scale).
+    scene : sequence of ObjectContainer
+        The scene's containers (every object and state).
+    remove : sequence of (str, str or None, float)
+        ``(mode, path, ln peak)`` of actions of the container to leave out.
+
+    Returns
+    -------
+    StudentT
+    """
+    offsets = path_offsets(scene, mode) if scene else {"constrained": 0.0}
+    level: Moments = (0.0, 0.0, 0.0)
+    for p, (n_p, mean_p, m2_p) in path_groups(container, mode, remove).items():
+        level = _combine(level, (n_p, mean_p - offsets.get(p, 0.0) if p is not None else mean_p, m2_p))
+    every = container.log_acceleration
+    for _, _, x in remove:
+        every = _unwelford(every, x)
+    if scene:
+        if path is None:
+            scale = pooled_scale(scene, mode, params)
+        else:
+            scale = _pooled((path_groups(c, mode).get(path, (0.0, 0.0, 0.0)) for c in scene), params)
     else:
-        mu0 = math.log(2.0)
-    kappa = kappa0 + n
-    mu = (kappa0 * mu0 + n * mean) / kappa
-    a = a0 + 0.5 * n
-    b = b0 + 0.5 * m2 + kappa0 * n * (mean - mu0) ** 2 / (2 * kappa)
-    return StudentT(dof=2 * a, loc=mu, scale=math.sqrt(b * (kappa + 1) / (a * kappa)))
+        scale = (params.acceleration_prior_scale, params.acceleration_prior_dof)
+    t = _nig(level, _centre(container, level[0], level[1], every[0], every[1]), scale)
+    return StudentT(t.dof, t.loc + offsets.get(path, 0.0), t.scale) if path is not None else t
 
 
 @dataclass(frozen=True)
@@ -647,20 +857,25 @@ class RecentAction:
         ``ln(max(max_acceleration, MIN_ACCELERATION))``, as its container counts it.
     mode_bits : float
         Surprisal of its mode when it was judged (alone).
+    path : str or None
+        Its path shape (``None``: kept before paths were, judged without one).
     """
 
     mode: str
     log_acceleration: float
     mode_bits: float
+    path: str | None = None
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-safe, exact."""
-        return {"mode": self.mode, "x": float(self.log_acceleration), "mode_bits": float(self.mode_bits)}
+        return {"mode": self.mode, "x": float(self.log_acceleration), "mode_bits": float(self.mode_bits),
+                "path": self.path}
 
     @classmethod
     def from_dict(cls, d: Mapping[str, Any]) -> RecentAction:
         """Inverse of :meth:`to_dict`."""
-        return cls(str(d["mode"]), float(d["x"]), float(d["mode_bits"]))
+        path = d.get("path")
+        return cls(str(d["mode"]), float(d["x"]), float(d["mode_bits"]), None if path is None else str(path))
 
 
 def log_peak(action: ActionRecord) -> float:
@@ -675,8 +890,8 @@ def acceleration_score(action: ActionRecord, container: ObjectContainer, params:
 
     Each run of the last ``r = 1 .. sequence_actions`` actions (this one last)
     is predicted from the object's actions before the run: every action of it
-    by the Student-t predictive of its mode (:func:`acceleration_predictive`,
-    the scale's prior pooled over the scene's objects), and their summed
+    by the Student-t predictive of its mode and path shape (:func:`peak_predictive`:
+    the path's offset and scale pooled over the scene's objects), and their summed
     residual by the predictive of a sum (the noise of each plus the common
     uncertainty of the mean). The score is the surprisal of the upper tail of
     the most surprising run, times the number of runs looked at (a Bonferroni
@@ -702,10 +917,8 @@ def acceleration_score(action: ActionRecord, container: ObjectContainer, params:
         ``support``: the actions of the most surprising run that are each in the
         upper tail by at least half the threshold (this one included).
     """
-    scales = {m: pooled_scale(scene, m, params) for m in {action.mode, *(r.mode for r in recent)}} \
-        if scene else {}
     x = log_peak(action)
-    single = acceleration_predictive(container, params, action.mode, scale_prior=scales.get(action.mode))
+    single = peak_predictive(container, params, action.mode, action.path, scene)
     single = StudentT(min(single.dof, params.peak_dof), single.loc, single.scale)  # people's peaks vary
     tail, direction = single.tail(x)
     support = 1
@@ -717,12 +930,12 @@ def acceleration_score(action: ActionRecord, container: ObjectContainer, params:
         earlier = list(recent)[-(params.sequence_actions - 1):] if params.sequence_actions > 1 else []
         for r in range(2, len(earlier) + 2):
             window = earlier[len(earlier) - (r - 1):]
-            removed = [(w.mode, w.log_acceleration) for w in window]
+            removed = [(w.mode, w.path, w.log_acceleration) for w in window]
             resid, noise, common, dof = 0.0, 0.0, 0.0, math.inf
             singles = []
-            for m, xi in [*removed, (action.mode, x)]:
-                t = acceleration_predictive(container, params, m, scale_prior=scales.get(m), remove=removed)
-                kappa = 1.0 + _moments(container, m, removed)[0][0]
+            for m, path, xi in [*removed, (action.mode, action.path, x)]:
+                t = peak_predictive(container, params, m, path, scene, remove=removed)
+                kappa = 1.0 + _moments(container, m, [(rm, rx) for rm, _, rx in removed])[0][0]
                 sigma = t.scale / math.sqrt(1.0 + 1.0 / kappa)  # the noise; the rest is the mean's
                 resid += min(xi - t.loc, params.run_clip * t.scale)  # one peak is no sustained shift
                 noise += sigma * sigma
@@ -819,7 +1032,7 @@ def judge_action(action: ActionRecord, container: ObjectContainer | None,
     scores["mode_change"] = mode_score(action, container, connection, weights, params,
                                        scene=scene, recent=recent)
     k_arb = sum(int(c["arbitrary"]) for c in container.connections.values())
-    p_arb = (k_arb + 0.5) / (mode_counts(container)[1] + 1.0)
+    p_arb = (k_arb + 0.5) / (sum(int(c["count"]) for c in container.connections.values()) + 1.0)
     if connection is not None and connection["count"] > 0:
         p_arb = (connection["arbitrary"] + params.edge_weight * p_arb) / (connection["count"]
                                                                            + params.edge_weight)

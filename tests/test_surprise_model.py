@@ -1,0 +1,182 @@
+"""The hierarchical parts of the expectation: where an object could have been pushed, objects
+handled their own way, and peak accelerations per path shape (knowledge/surprise, knowledge/maps)."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+from atlas import default_atlas
+from knowledge.maps.object_container import ObjectContainer, is_level, level_count
+from knowledge.maps.scene_knowledge import SceneKnowledge
+from knowledge.pipeline.learning import register_object
+from knowledge.pipeline.presets import get_preset
+from knowledge.records.action import ActionRecord
+from knowledge.surprise import predictive as pred
+
+TABLE = np.array([0.6, 0.0, 0.75])
+TABLE_2 = np.array([0.6, 0.5, 0.75])
+HIGH_SHELF = np.array([0.0, 0.0, 1.1])
+
+
+def _action(i: int, start, end, *, obj="cup", mode="lift", path="constrained", acc=1.0,
+            rng: np.random.Generator, spread: float = 0.15) -> ActionRecord:
+    return ActionRecord(object=obj, class_name="cup", t_start=10.0 * i, t_end=10.0 * i + 3,
+                        mode=mode, path=path, rotation=False,
+                        max_acceleration=acc * float(np.exp(rng.normal(0, spread))), pickup_speed=0.2,
+                        start_position=tuple(map(float, start)), end_position=tuple(map(float, end)),
+                        grasp="medium_wrap")
+
+
+def _scene(names=("cup",)) -> SceneKnowledge:
+    k = SceneKnowledge("kitchen", get_preset("default"))
+    for name in names:
+        register_object(k, name, "cup", "handle", default_atlas().registration_prior)
+    return k
+
+
+# ------------------------------------------------------------------ level
+def test_only_an_action_along_one_surface_to_another_place_could_have_been_a_push():
+    rng = np.random.default_rng(1)
+    assert is_level(_action(0, TABLE, TABLE_2, rng=rng))
+    assert not is_level(_action(0, TABLE, HIGH_SHELF, rng=rng))  # up to the shelf: lifted
+    assert not is_level(_action(0, TABLE, TABLE + [0.03, 0.0, 0.0], rng=rng))  # put back where it was
+    c = ObjectContainer("cup", "cup")
+    c.add(replace(_action(0, TABLE, TABLE_2, rng=rng), start_area="LA1", end_area="LA2"))
+    c.add(replace(_action(1, TABLE_2, HIGH_SHELF, rng=rng), start_area="LA2", end_area="LA3"))
+    c.add(replace(_action(2, TABLE, TABLE_2, mode="push", rng=rng), start_area="LA1", end_area="LA2"))
+    assert c.connections["LA1>LA2"]["level"] == 2 and c.connections["LA2>LA3"]["level"] == 0
+    assert pred.mode_counts(c) == (1, 2)  # the trip to the shelf says nothing of pushes
+
+
+def test_a_connection_recorded_before_level_was_kept_counts_every_action_as_pushable():
+    rng = np.random.default_rng(2)
+    c = ObjectContainer("cup", "cup")
+    c.add(replace(_action(0, TABLE, HIGH_SHELF, rng=rng), start_area="LA1", end_area="LA3"))
+    record = c.to_dict()
+    record["connections"]["LA1>LA3"] = {"count": 4, "push": 1, "arbitrary": 0, "rotation": 0}
+    old = ObjectContainer.from_dict(record)
+    assert old.to_dict() == record  # loaded as stored
+    assert level_count(old.connections["LA1>LA3"]) == 4 and pred.mode_counts(old) == (1, 4)
+    assert old.connection_counts()[("LA1", "LA3")]["level"] == 4
+    old.add(replace(_action(1, TABLE, HIGH_SHELF, rng=rng), start_area="LA1", end_area="LA3"))
+    assert old.connections["LA1>LA3"] == {"count": 5, "push": 1, "arbitrary": 0, "rotation": 0, "level": 4}
+
+
+def test_a_push_is_not_predicted_where_the_object_cannot_be_pushed():
+    rng = np.random.default_rng(3)
+    k = _scene()
+    for i in range(10):
+        a, b = (TABLE, HIGH_SHELF) if i % 2 == 0 else (HIGH_SHELF, TABLE)
+        k.learn(_action(i, a, b, rng=rng))
+    cup = k.container("cup")
+    params = k.preset.surprise
+    weights = pred.state_weights(cup, params)
+    up = pred.push_probability(cup, None, weights, params, level=False)
+    along = pred.push_probability(cup, None, weights, params, level=True)
+    assert up == pytest.approx(0.5 / 11) and along > up  # ten lifts up to the shelf, none along the table
+
+
+# ------------------------------------------------------------- own habit
+def _kitchen(rng, cup_pushes: bool) -> SceneKnowledge:
+    """Three jars pushed every fourth trip between two table places, and the cup on the same trips,
+    never pushed (or pushed like the jars)."""
+    names = ["jar0", "jar1", "jar2"]
+    k = _scene(["cup", *names])
+    i = 0
+    for r in range(14):
+        a, b = (TABLE, TABLE_2) if r % 2 == 0 else (TABLE_2, TABLE)
+        for j, name in enumerate([*names, "cup"]):
+            pushed = (r + j) % 4 == 0 and (name != "cup" or cup_pushes)
+            k.learn(_action(i, a, b, obj=name, mode="push" if pushed else "lift", rng=rng))
+            i += 1
+    return k
+
+
+def test_an_object_never_pushed_where_others_are_is_its_own_and_its_first_push_news():
+    k = _kitchen(np.random.default_rng(4), cup_pushes=False)
+    cup = k.container("cup")
+    assert pred.mode_counts(cup) == (0, 14)
+    scene = k.hypotheses._scene(k.containers)
+    weights = pred.state_weights(cup, k.preset.surprise)
+    alike = replace(k.preset.surprise, own_habit_weight=0.0)  # every object pushed like the others
+    p_robust = pred.push_probability(cup, None, weights, k.preset.surprise, scene)
+    p_alike = pred.push_probability(cup, None, weights, alike, scene)
+    assert p_robust < 0.5 * p_alike
+    assert -math.log2(p_robust) > 4.0 > -math.log2(p_alike)
+
+
+def test_an_object_pushed_like_the_others_is_predicted_like_them():
+    k = _kitchen(np.random.default_rng(5), cup_pushes=True)
+    cup = k.container("cup")
+    assert pred.mode_counts(cup)[0] >= 3
+    scene = k.hypotheses._scene(k.containers)
+    weights = pred.state_weights(cup, k.preset.surprise)
+    alike = replace(k.preset.surprise, own_habit_weight=0.0)
+    p_robust = pred.push_probability(cup, None, weights, k.preset.surprise, scene)
+    p_alike = pred.push_probability(cup, None, weights, alike, scene)
+    assert p_robust == pytest.approx(p_alike, rel=0.1) and p_robust > 0.15
+
+
+def test_own_habit_weight_is_checked():
+    with pytest.raises(Exception, match="own_habit_weight"):
+        pred.SurpriseParams(own_habit_weight=1.0)
+
+
+# ------------------------------------------------------------ path shapes
+def _peaky_scene(rng, n: int = 24, arbitrary_factor: float = 1.6) -> SceneKnowledge:
+    """Two objects, every third movement arbitrary and ``arbitrary_factor`` times as hard."""
+    k = _scene(["cup", "jar"])
+    for i in range(n):
+        for name in ("cup", "jar"):
+            a, b = (TABLE, HIGH_SHELF) if i % 2 == 0 else (HIGH_SHELF, TABLE)
+            arbitrary = i % 3 == 2
+            k.learn(_action(i, a, b, obj=name, path="arbitrary" if arbitrary else "constrained",
+                            acc=arbitrary_factor if arbitrary else 1.0, spread=0.2, rng=rng))
+    return k
+
+
+def test_an_arbitrary_movement_is_expected_to_peak_higher_and_does_not_widen_a_carry():
+    k = _peaky_scene(np.random.default_rng(6))
+    scene = k.hypotheses._scene(k.containers)
+    cup = k.container("cup")
+    assert set(pred.path_groups(cup, "lift")) == {"constrained", "arbitrary"}
+    offset = pred.path_offsets(scene, "lift")["arbitrary"]
+    assert offset == pytest.approx(math.log(1.6), abs=0.15)
+    carry = pred.peak_predictive(cup, k.preset.surprise, "lift", "constrained", scene)
+    wild = pred.peak_predictive(cup, k.preset.surprise, "lift", "arbitrary", scene)
+    mixed = pred.acceleration_predictive(cup, k.preset.surprise, "lift")
+    assert wild.loc - carry.loc == pytest.approx(offset)
+    assert abs(carry.loc) < 0.1 < mixed.loc  # the mode's mean is pulled up by the arbitrary ones
+    assert carry.scale < 0.85 * mixed.scale
+
+
+def test_a_run_of_arbitrary_movements_is_no_speed_up_but_a_run_of_fast_carries_is():
+    rng = np.random.default_rng(7)
+    k = _peaky_scene(rng, arbitrary_factor=2.0)
+    wild = [k.learn(_action(100 + i, TABLE, HIGH_SHELF, path="arbitrary", acc=2.0, spread=0.0, rng=rng))
+            for i in range(4)]
+    assert not any(s.kind == "acceleration_change" for u in wild for s in u.surprises)
+    fast = [k.learn(_action(200 + i, TABLE, HIGH_SHELF, acc=2.0, spread=0.0, rng=rng)) for i in range(4)]
+    assert any(s.kind == "acceleration_change" for u in fast for s in u.surprises)
+
+
+def test_path_moments_round_trip_and_an_older_record_keeps_its_peaks_in_the_mode():
+    rng = np.random.default_rng(8)
+    c = ObjectContainer("cup", "cup")
+    for i in range(6):
+        c.add(_action(i, TABLE, HIGH_SHELF, path="arbitrary" if i % 3 == 0 else "constrained", rng=rng))
+    record = c.to_dict()
+    assert ObjectContainer.from_dict(record).to_dict() == record
+    assert sum(m[0] for m in pred.path_groups(c, "lift").values()) == 6
+    old_record = {k: v for k, v in record.items() if k != "log_acceleration_by_path"}
+    old = ObjectContainer.from_dict(old_record)
+    groups = pred.path_groups(old, "lift")
+    assert list(groups) == [None] and groups[None] == pytest.approx(c.log_acceleration_by_mode["lift"])
+    old.add(_action(6, TABLE, HIGH_SHELF, rng=rng))  # the new action is known by its path
+    groups = pred.path_groups(old, "lift")
+    assert groups["constrained"][0] == 1 and groups[None][0] == pytest.approx(6)
+    assert pred.RecentAction.from_dict({"mode": "lift", "x": 0.1, "mode_bits": 0.2}).path is None
