@@ -175,3 +175,21 @@ def test_the_default_base_reaches_the_work_surfaces_areas_not_the_floor():
     beside = np.array([2.5, 0.0, 0.75])  # at the table's height, off its extent
     got = reach_points(scene, start, target, [box, floor, target, beside])
     np.testing.assert_array_equal(got, np.array([start, target, box, target]))
+
+
+@pytest.mark.parametrize("yaw", [0.0, np.pi / 6, 2 * np.pi / 3, 7 * np.pi / 6, 5 * np.pi / 3])
+def test_a_lift_from_the_far_corner_keeps_the_carton_upright_at_any_yaw(yaw):
+    """The preferred side grasp of some yaws runs the wrist into its limit on the way to the box
+    (the IK then switched branches and the carton swung over); another grasp is taken instead."""
+    start = TRACKING_PLACES["corner"] + [0.03, 0.0, 0.0]
+    world = build_world(SCENE, placements_for(SCENE, {"milk": start}, yaws={"milk": float(yaw)}),
+                        default_atlas(), reach_points=np.array([start, *TRACKING_PLACES.values()]))
+    ans = PlanAnswer("tracking-lab", "milk", "lift", 1.8, False, TARGETS, grasp="power",
+                     approach_vector=(0.0, 1.0, 0.0), revision=7)
+    try:
+        res = execute(world, memory_task(ans, to_area="box"))
+    finally:
+        world.close()
+    m = res.measurement
+    assert m.max_tilt_deg <= 5.0 and not m.dropped and m.in_target and res.success
+    assert m.peak_acceleration <= 1.1 * 1.8

@@ -82,6 +82,12 @@ DEFAULT_TARGET_RADIUS = 0.05
 PANDA_FORCES = (87.0, 87.0, 87.0, 87.0, 12.0, 12.0, 12.0, 20.0, 20.0)
 #: Passes of the IK on the kinematic copy (each from the previous pass's solution).
 IK_PASSES = 4
+#: Points of the carry at which a grasp's reach is checked before it is taken.
+LIFT_CHECK_POINTS = 12
+#: A joint moving more than this between two checked points is a switch of IK branch, rad.
+LIFT_MAX_JUMP_RAD = 1.0
+#: The preferred grasp is kept while every arm joint stays this far from its limits, rad.
+LIFT_MIN_MARGIN_RAD = 0.1
 #: Time the object is left to settle after release, s.
 SETTLE_S = 0.5
 #: Height of the fingertips above the support while pushing, as a fraction of the object's height.
@@ -418,16 +424,18 @@ class _Runner:
         self._sample()
 
     # ---------------------------------------------------------------- low level
-    def ik(self, position: np.ndarray, orientation: np.ndarray | None) -> np.ndarray:
+    def ik(self, position: np.ndarray, orientation: np.ndarray | None,
+           seed: np.ndarray | None = None) -> np.ndarray:
         """Joint targets (9,) for a grasp-target pose; null-space arrays of 9 entries each.
 
-        Solved on the world's kinematic copy of the Panda, starting from the last
-        commanded configuration and repeated (at most :data:`IK_PASSES` times) until
-        the pose is within 0.5 mm and 0.1 degree.
+        Solved on the world's kinematic copy of the Panda, starting from ``seed``
+        (default: the last commanded configuration) and repeated (at most
+        :data:`IK_PASSES` times) until the pose is within 0.5 mm and 0.1 degree.
         """
         pb, w = self.pb, self.w
-        q = self.q_prev.copy()
-        rest = list(self.q_prev)
+        start = self.q_prev if seed is None else np.asarray(seed, float)
+        q = start.copy()
+        rest = list(start)
         rest[7:] = [self.fingers, self.fingers]
         kw = dict(lowerLimits=self.lower, upperLimits=self.upper, jointRanges=self.ranges,
                   restPoses=rest, maxNumIterations=100, residualThreshold=1e-6,
@@ -624,42 +632,154 @@ def execute(world: SimWorld, task: Task, *,
     return RunResult(task, m, r.record, judge(task, m))
 
 
-def _lift(r: _Runner, task: Task, obj_pos: np.ndarray, obj_yaw: float, target: np.ndarray) -> None:
-    w = r.w
-    shape = r.obj.shape
-    d = _approach_world(task, w, obj_pos, obj_yaw)
-    toward = obj_pos - w.base_position
-    toward[2] = 0.0
+@dataclass(frozen=True, eq=False)
+class _LiftPlan:
+    """The grasp-target poses of one way to lift: hand orientation, waypoints (m, world)."""
+
+    hand_q: np.ndarray  # (4,) xyzw
+    pre: np.ndarray
+    grip: np.ndarray
+
+
+def _lift_plan(task: Task, shape, obj_pos: np.ndarray, d: np.ndarray, toward: np.ndarray,
+               flip: bool) -> _LiftPlan:
+    """Where the hand grasps for approach direction ``d``; ``flip``: turned half about ``d``."""
     if abs(d[2]) > 0.9:  # from above: grasp near the top
         grip = obj_pos + [0.0, 0.0, shape.height - min(0.02, shape.height / 2)]
-        hand = _frame(d, toward)
-    else:  # from the side: at half height (at most 0.1 m up), the hand's x axis down
+        hand = _frame(d, -toward if flip else toward)
+    else:  # from the side: at half height (at most 0.1 m up), the hand's x axis down (or up)
         grip = obj_pos + [0.0, 0.0, min(shape.height / 2, 0.1)]
-        hand = _frame(d, np.array([0.0, 0.0, -1.0]))
-    hand_q = _quat(hand)
-    pre = grip - PREGRASP_M * d
-    r.collisions(False)
-    ee_p, ee_q = w.ee_pose()
-    r.line(ee_p, pre, FREE_LIMITS, hand_q, start_orientation=ee_q)
-    r.line(pre, grip, (APPROACH_SPEED, 1.0, 10.0), hand_q)
-    r.set_fingers(min(0.04, min(shape.extent[:2]) / 2), 0.2)
-    r.attach()
-    # carry: up to the safe height, across, down onto the target's support; the offset of
-    # the hand from the object's frame as grasped (not as planned) puts it down on the target
+        hand = _frame(d, np.array([0.0, 0.0, 1.0 if flip else -1.0]))
+    return _LiftPlan(_quat(hand), grip - PREGRASP_M * d, grip)
+
+
+def _carry_waypoints(w: SimWorld, task: Task, obj_pos: np.ndarray, target: np.ndarray,
+                     grip: np.ndarray, held_at: np.ndarray) -> tuple[np.ndarray, np.ndarray,
+                                                                     np.ndarray, float]:
+    """The carry's grasp-target waypoints: up to the safe height, across, down; and the turn.
+
+    The offset of the hand from the object as grasped (``grip - held_at``) puts it
+    down on the target. The hand keeps its bearing to the robot's base while
+    carrying (it turns about the vertical by the returned angle, rad, which does
+    not tilt the object), so the wrist is not wound up on the way.
+    """
     tops = [float(s.center[2]) for s in w.scene.surfaces if float(s.normal[2]) > 0.99]
     safe = max([obj_pos[2], target[2], *tops]) + CARRY_CLEARANCE_M
-    held_at = w.object_pose(task.object)[0]
-    grip = w.ee_pose()[0]
     lift_to = grip + [0.0, 0.0, safe - held_at[2]]
     offset = grip - held_at
     above = target + offset + [0.0, 0.0, safe - target[2]]
     place = target + offset + [0.0, 0.0, 0.003]
+    turn = _bearing(above, w.base_position) - _bearing(lift_to, w.base_position)
+    return lift_to, above, place, float((turn + math.pi) % (2 * math.pi) - math.pi)
+
+
+def _approach_candidates(task: Task, world: SimWorld, obj_pos: np.ndarray,
+                         obj_yaw: float) -> list[np.ndarray]:
+    """Approach directions a grasp may take, the preferred one (:func:`_approach_world`) first.
+
+    A box is also grasped from its other face turned toward the robot; a cylinder
+    from 35 degrees either side of the robot's line to it. From above: only the one.
+    """
+    first = _approach_world(task, world, obj_pos, obj_yaw)
+    if abs(first[2]) > 0.9:
+        return [first]
+    away = obj_pos - world.base_position
+    away[2] = 0.0
+    away /= np.linalg.norm(away)
+    if world.objects[task.object].shape.kind == "box":
+        faces = [Rotation.from_euler("z", obj_yaw + k * math.pi / 2).apply([1.0, 0.0, 0.0])
+                 for k in range(4)]
+        return [first, *(f for f in faces if float(f @ away) > 0.0 and float(f @ first) < 0.99)]
+    return [first, *(Rotation.from_euler("z", s * math.radians(35.0)).apply(away)
+                     for s in (1.0, -1.0))]
+
+
+def _kinematic_margin(r: _Runner, task: Task, plan: _LiftPlan, obj_pos: np.ndarray,
+                      target: np.ndarray) -> tuple[bool, float]:
+    """Whether the whole lift is reachable along its waypoints, and its least joint-limit margin.
+
+    The IK is chained on the kinematic copy through the pre-grasp, the grasp and
+    :data:`LIFT_CHECK_POINTS` points of the carry, as the execution chains it.
+    Unreachable: a pose missed by more than 2 mm or 0.5 degree, or a joint
+    jumping by more than :data:`LIFT_MAX_JUMP_RAD` between two points (the IK
+    switched branches: the arm cannot follow and the object swings).
+
+    Returns
+    -------
+    (bool, float)
+        Reachable; the smallest distance of an arm joint to its limit, rad.
+    """
+    lift_to, above, place, turn = _carry_waypoints(r.w, task, obj_pos, target, plan.grip, obj_pos)
+    keep = task.keep_orientation
+    poses: list[tuple[np.ndarray, np.ndarray | None]] = [(plan.pre, plan.hand_q),
+                                                         (plan.grip, plan.hand_q)]
+    for f in np.linspace(0.0, 1.0, LIFT_CHECK_POINTS):
+        orn = (Rotation.from_euler("z", turn * f) * Rotation.from_quat(plan.hand_q)).as_quat()
+        poses.append((lift_to + f * (above - lift_to), orn if keep else None))
+    poses.append((place, poses[-1][1]))
+    lower, upper = np.asarray(r.lower[:7]), np.asarray(r.upper[:7])
+    q = r.q_prev
+    ok, margin = True, np.inf
+    for i, (position, orientation) in enumerate(poses):
+        q_new = r.ik(position, orientation, seed=q)
+        st = r.pb.getLinkState(r.w.ik_robot, PANDA_EE_LINK, computeForwardKinematics=True,
+                               physicsClientId=r.w.ik_client)
+        err = float(np.linalg.norm(np.asarray(st[4]) - position))
+        ang = 0.0 if orientation is None else math.degrees(
+            (Rotation.from_quat(st[5]).inv() * Rotation.from_quat(orientation)).magnitude())
+        # the way to the pre-grasp is a free motion; from the grasp on the object is held
+        jump = float(np.max(np.abs(q_new[:7] - q[:7]))) if i >= 2 else 0.0
+        ok = ok and err < 2e-3 and ang < 0.5 and jump < LIFT_MAX_JUMP_RAD
+        margin = min(margin, float(np.min(np.minimum(q_new[:7] - lower, upper - q_new[:7]))))
+        q = q_new
+    return ok, margin
+
+
+def _choose_lift(r: _Runner, task: Task, obj_pos: np.ndarray, obj_yaw: float,
+                 target: np.ndarray) -> _LiftPlan:
+    """The preferred grasp, unless its lift runs into a joint limit and another does not.
+
+    Candidates: every approach of :func:`_approach_candidates`, the hand as
+    preferred and turned half about the approach (a parallel gripper holds the
+    same either way). The preferred one is kept while it is reachable with
+    :data:`LIFT_MIN_MARGIN_RAD` to spare; otherwise the reachable one with the
+    largest margin (the preferred one if none is reachable).
+    """
+    w = r.w
+    toward = obj_pos - w.base_position
+    toward[2] = 0.0
+    plans = [_lift_plan(task, r.obj.shape, obj_pos, d, toward, flip)
+             for d in _approach_candidates(task, w, obj_pos, obj_yaw) for flip in (False, True)]
+    best, best_key = plans[0], None
+    for i, plan in enumerate(plans):
+        ok, margin = _kinematic_margin(r, task, plan, obj_pos, target)
+        if i == 0 and ok and margin >= LIFT_MIN_MARGIN_RAD:
+            return plan
+        key = (ok, margin)
+        if best_key is None or key > best_key:
+            best, best_key = plan, key
+    if best is not plans[0]:
+        logger.debug("lift of %s: grasp %d of %d chosen (margin %.2f rad)", task.object,
+                     plans.index(best) + 1, len(plans), best_key[1] if best_key else float("nan"))
+    return best
+
+
+def _lift(r: _Runner, task: Task, obj_pos: np.ndarray, obj_yaw: float, target: np.ndarray) -> None:
+    w = r.w
+    plan = _choose_lift(r, task, obj_pos, obj_yaw, target)
+    hand_q = plan.hand_q
+    r.collisions(False)
+    ee_p, ee_q = w.ee_pose()
+    r.line(ee_p, plan.pre, FREE_LIMITS, hand_q, start_orientation=ee_q)
+    r.line(plan.pre, plan.grip, (APPROACH_SPEED, 1.0, 10.0), hand_q)
+    r.set_fingers(min(0.04, min(r.obj.shape.extent[:2]) / 2), 0.2)
+    r.attach()
+    # carry from the hand's pose as grasped (not as planned)
+    held_at = w.object_pose(task.object)[0]
+    grip = w.ee_pose()[0]
+    lift_to, above, place, turn = _carry_waypoints(w, task, obj_pos, target, grip, held_at)
     carry_q = hand_q if task.keep_orientation else None
     v, a, j = task.limits
-    # the hand keeps its bearing to the robot's base (it turns about the vertical, which
-    # does not tilt the object), so the wrist is not wound up on the way
-    turn = _bearing(above, w.base_position) - _bearing(lift_to, w.base_position)
-    turn = float((turn + math.pi) % (2 * math.pi) - math.pi)
     r.line(grip, lift_to, (min(v, task.pickup_speed), a, j), carry_q)
     r.line(lift_to, above, (v, a, j), carry_q, yaw_change=turn)
     if carry_q is not None:
