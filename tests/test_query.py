@@ -173,6 +173,30 @@ def test_pushed_edge_gives_push_and_to_area_narrows_the_edge(lab):
             anywhere.mode = "push"  # type: ignore[misc]
 
 
+def test_a_target_on_another_support_is_a_lift_whatever_the_habit_on_one_level(db_url):
+    """Only level actions say how often an object is pushed: a shelf is reached by lifting."""
+    with WorkingMemory(db_url) as memory:
+        memory.create_scene(LAB)
+        pushes = [("table", "counter", "push", 0.6), ("counter", "table", "push", 0.6)] * 4
+        learn_box(memory, pattern=pushes)  # the box only ever pushed, on one level
+        st = memory.add_recording("lab", "b" * 64, source="synthetic", format="synthetic",
+                                  n_actions=3)
+        memory.learn("lab", [ObservedAction(st.id, i, *_action(
+            100 + i, "cup-1", "table", "shelf", "lift", 2.0, class_name="cup"))
+            for i in range(3)])  # the cup makes the shelf an area
+        k = memory.knowledge("lab")
+        table, counter, shelf = (k.areas.assign(np.array(PLACES[p])) for p in ("table", "counter",
+                                                                                "shelf"))
+        assert len({table, counter, shelf}) == 3
+        level = memory.query("lab", "box-1", from_area=table, to_area=counter)
+        assert level.mode == "push" and level.mode_probability > 0.8
+        # never taken to the shelf: its pushes say nothing of a trip up
+        up = memory.query("lab", "box-1", from_area=table, to_area=shelf)
+        assert up.mode == "lift" and up.edge_evidence == 0
+        # "to the counter from anywhere": over the starts it came from, all on its level
+        assert memory.query("lab", "box-1", to_area=counter).mode == "push"
+
+
 def test_from_position_resolves_to_its_area(lab):
     with WorkingMemory(lab) as memory:
         for place in PLACES:

@@ -8,11 +8,16 @@ planner's answer"). Every figure comes from the scene's knowledge as stored:
 * **mode** -- the surprise predictor's push probability
   (:func:`knowledge.surprise.predictive.push_probability`: connection within
   object within scene; an answer from the class alone leaves the scene level
-  out). With ``to_area`` it is the connection's; with only a
+  out). With ``to_area`` it is the connection's (``to_area`` alone: averaged
+  over the starts the object came to it from, by their counts); with only a
   start area it is averaged over where the object goes from there (the
   targets below, a new place counting with the object's own rate); without a
-  start the object's. ``mode`` is the more probable one (``lift`` on a tie),
-  ``mode_probability`` its probability.
+  start the object's. As in the predictor, only actions that start and end at
+  one height say how often an object is pushed: a target on another support
+  (higher or lower than the start by more than
+  :data:`~knowledge.maps.object_container.LEVEL_TOLERANCE`) is a lift, whatever
+  the object's habit on its level connections. ``mode`` is the more probable
+  one (``lift`` on a tie), ``mode_probability`` its probability.
 * **max_acceleration** -- the limit a planner should respect, m/s²: the
   Object Container's ``acceleration_limit`` (the Atlas or class prior blended
   with the ``acceleration_quantile`` quantile of the observed peaks). With
@@ -94,7 +99,7 @@ from knowledge.areas.geometry import (
     normalized_distances,
 )
 from knowledge.errors import ConfigurationError, UnknownNameError
-from knowledge.maps.object_container import ObjectContainer
+from knowledge.maps.object_container import LEVEL_TOLERANCE, ObjectContainer, level_count
 from knowledge.surprise.predictive import (
     _mixture_rate,
     _target_distribution,
@@ -526,20 +531,33 @@ class QueryService:
             view.concentration = connection_concentration(scene, params)
         concentration = view.concentration if scene else connection_concentration(scene, params)
 
-        def p_push(end: str | None) -> float:
-            conn = None if from_area is None or end is None else connections.get((from_area, end))
-            if conn is None or conn["count"] <= 0:
+        def p_push(start: str | None, end: str | None) -> float:
+            if start is None or end is None:
                 return p_object
-            return sum(cw * (conn["push"] + c * p_object) / (conn["count"] + c)
+            if abs(view.centers[end][2] - view.centers[start][2]) > LEVEL_TOLERANCE:
+                # onto another support: lifted whatever the object's habit, as the predictor says
+                return push_probability(container, None, weights, params, scene, level=False)
+            conn = connections.get((start, end))
+            if conn is None or level_count(conn) <= 0:
+                return p_object
+            return sum(cw * (conn["push"] + c * p_object) / (level_count(conn) + c)
                        for cw, c in concentration)
 
-        if to_area is not None:
-            push = p_push(to_area)
+        if to_area is not None and from_area is None:
+            # from anywhere: over the starts the object came to the target from, by their counts
+            into = {s: int(c["count"]) for (s, t), c in connections.items()
+                    if t == to_area and int(c["count"]) > 0}
+            total = sum(into.values())
+            push = sum(n * p_push(s, to_area) for s, n in into.items()) / total if total \
+                else p_object
+        elif to_area is not None:
+            push = p_push(from_area, to_area)
         elif from_area is not None:
             rest = 1.0 - sum(t.probability for t in targets)
-            push = sum(t.probability * p_push(t.area) for t in targets) + rest * p_push(None)
+            push = sum(t.probability * p_push(from_area, t.area) for t in targets) \
+                + rest * p_push(None, None)
         else:
-            push = p_push(None)
+            push = p_object
         mode, p_mode = ("push", push) if push > 0.5 else ("lift", 1.0 - push)
 
         states = container.prior.states() if container.prior is not None else {}
