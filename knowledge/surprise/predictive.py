@@ -797,9 +797,30 @@ def acceleration_predictive(container: ObjectContainer, params: SurpriseParams,
     return _nig((n, mean, m2), _centre(container, n, mean, n_all, mean_all), scale_prior)
 
 
+def peak_prior(scene: Sequence[ObjectContainer], mode: str, path: str | None,
+               params: SurpriseParams) -> tuple[dict[str, float], tuple[float, float]]:
+    """What the scene says of a peak of ``mode`` and ``path``: the path offsets and the pooled scale.
+
+    Returns
+    -------
+    (dict of str to float, (float, float))
+        :func:`path_offsets` and the scale ``(s, nu)`` of the path shape pooled over
+        the scene's objects (of the mode for ``path=None``; the Atlas-level prior
+        without a scene).
+    """
+    if not scene:
+        return {"constrained": 0.0}, (params.acceleration_prior_scale, params.acceleration_prior_dof)
+    if path is None:
+        scale = pooled_scale(scene, mode, params)
+    else:
+        scale = _pooled((path_groups(c, mode).get(path, (0.0, 0.0, 0.0)) for c in scene), params)
+    return path_offsets(scene, mode), scale
+
+
 def peak_predictive(container: ObjectContainer, params: SurpriseParams, mode: str, path: str | None,
                     scene: Sequence[ObjectContainer], *,
-                    remove: Sequence[tuple[str, str | None, float]] = ()) -> StudentT:
+                    remove: Sequence[tuple[str, str | None, float]] = (),
+                    prior: tuple[dict[str, float], tuple[float, float]] | None = None) -> StudentT:
     """The predictive of the next ``ln(max_acceleration)`` of an action of ``mode`` and ``path``.
 
     A hierarchical model: an action's log peak is the object's level for the
@@ -823,25 +844,20 @@ def peak_predictive(container: ObjectContainer, params: SurpriseParams, mode: st
         The scene's containers (every object and state).
     remove : sequence of (str, str or None, float)
         ``(mode, path, ln peak)`` of actions of the container to leave out.
+    prior : optional
+        :func:`peak_prior` of ``scene``, ``mode`` and ``path``, where known already.
 
     Returns
     -------
     StudentT
     """
-    offsets = path_offsets(scene, mode) if scene else {"constrained": 0.0}
+    offsets, scale = prior if prior is not None else peak_prior(scene, mode, path, params)
     level: Moments = (0.0, 0.0, 0.0)
     for p, (n_p, mean_p, m2_p) in path_groups(container, mode, remove).items():
         level = _combine(level, (n_p, mean_p - offsets.get(p, 0.0) if p is not None else mean_p, m2_p))
     every = container.log_acceleration
     for _, _, x in remove:
         every = _unwelford(every, x)
-    if scene:
-        if path is None:
-            scale = pooled_scale(scene, mode, params)
-        else:
-            scale = _pooled((path_groups(c, mode).get(path, (0.0, 0.0, 0.0)) for c in scene), params)
-    else:
-        scale = (params.acceleration_prior_scale, params.acceleration_prior_dof)
     t = _nig(level, _centre(container, level[0], level[1], every[0], every[1]), scale)
     return StudentT(t.dof, t.loc + offsets.get(path, 0.0), t.scale) if path is not None else t
 
@@ -917,8 +933,15 @@ def acceleration_score(action: ActionRecord, container: ObjectContainer, params:
         ``support``: the actions of the most surprising run that are each in the
         upper tail by at least half the threshold (this one included).
     """
+    priors: dict[tuple[str, str | None], tuple[dict[str, float], tuple[float, float]]] = {}
+
+    def predict(m: str, path: str | None, removed: Sequence[tuple[str, str | None, float]] = ()) -> StudentT:
+        if (m, path) not in priors:  # the scene's part does not change within one judgement
+            priors[m, path] = peak_prior(scene, m, path, params)
+        return peak_predictive(container, params, m, path, scene, remove=removed, prior=priors[m, path])
+
     x = log_peak(action)
-    single = peak_predictive(container, params, action.mode, action.path, scene)
+    single = predict(action.mode, action.path)
     single = StudentT(min(single.dof, params.peak_dof), single.loc, single.scale)  # people's peaks vary
     tail, direction = single.tail(x)
     support = 1
@@ -934,7 +957,7 @@ def acceleration_score(action: ActionRecord, container: ObjectContainer, params:
             resid, noise, common, dof = 0.0, 0.0, 0.0, math.inf
             singles = []
             for m, path, xi in [*removed, (action.mode, action.path, x)]:
-                t = peak_predictive(container, params, m, path, scene, remove=removed)
+                t = predict(m, path, removed)
                 kappa = 1.0 + _moments(container, m, [(rm, rx) for rm, _, rx in removed])[0][0]
                 sigma = t.scale / math.sqrt(1.0 + 1.0 / kappa)  # the noise; the rest is the mean's
                 resid += min(xi - t.loc, params.run_clip * t.scale)  # one peak is no sustained shift
