@@ -612,3 +612,23 @@ def test_container_provenance_defaults_and_round_trip():
     bad = dict(seeded.to_dict(), provenance="rumour")
     with pytest.raises(ConfigurationError):
         ObjectContainer.from_dict(bad)
+
+
+def test_transferred_containers_keep_which_actions_could_be_pushed_and_the_peaks_per_path():
+    """The surprise predictor reads ``level`` and the per-path peak moments: a transfer keeps them."""
+    k, scene = _source(repeats=6)
+    target, _ = _target(4, -30.0, 1.2, objects={"cup-1": ("cup", "handle")})
+    result = transfer_knowledge(k, scene, target, k.preset, atlas=default_atlas())
+    src, out = k.containers["cup-1"], result.knowledge.containers["cup-1"]
+    src_level = sum(c["level"] for c in src.connection_counts().values())
+    assert 0 < src_level < src.n_actions  # some of the cup's trips went up to the shelf
+    conns = out.connection_counts()
+    assert all(c["push"] <= c["level"] <= c["count"] for c in conns.values())
+    level = sum(c["level"] for c in conns.values())
+    count = sum(c["count"] for c in conns.values())
+    assert 0 < level < count
+    assert level / count == pytest.approx(src_level / src.n_actions, abs=0.2)
+    assert set(out.log_acceleration_by_path) == set(src.log_acceleration_by_path)
+    assert sum(m[0] for m in out.log_acceleration_by_path.values()) == out.n_actions
+    for key, m in out.log_acceleration_by_path.items():  # the same mean log peak per path
+        assert m[1] == pytest.approx(src.log_acceleration_by_path[key][1])

@@ -41,7 +41,7 @@ from knowledge.acceleration_classes.sketch import LogHistogram
 from knowledge.errors import ConfigurationError
 from knowledge.maps.functionality_map import PROPERTIES, _merge_edge_data
 from knowledge.maps.handling_prior import HandlingPrior
-from knowledge.maps.object_container import ROTATION, ObjectContainer, connection_key
+from knowledge.maps.object_container import ROTATION, ObjectContainer, connection_key, level_count
 
 #: ``(n, mean, m2)`` running moments (Welford / Chan).
 Moments = tuple[float, float, float]
@@ -293,12 +293,16 @@ def pool_containers(containers: Sequence[ObjectContainer], name: str,
         for mode, m in c.log_acceleration_by_mode.items():
             out.log_acceleration_by_mode[mode] = combine_moments(
                 out.log_acceleration_by_mode.get(mode, (0.0, 0.0, 0.0)), m)
-        for (s, e), counts in c.connection_counts().items():
+        for key, m in c.log_acceleration_by_path.items():
+            out.log_acceleration_by_path[key] = combine_moments(
+                out.log_acceleration_by_path.get(key, (0.0, 0.0, 0.0)), m)
+        for (s, e), counts in c.connection_counts().items():  # with "level" (level_count)
             s2, e2 = area_of(s), area_of(e)
             if s2 is None or e2 is None:
                 continue
             into = out.connections.setdefault(connection_key(s2, e2),
-                                              {"count": 0, "push": 0, "arbitrary": 0, "rotation": 0})
+                                              {"count": 0, "push": 0, "arbitrary": 0, "rotation": 0,
+                                               "level": 0})
             for k, v in counts.items():
                 into[k] = into.get(k, 0) + int(v)
     out._table = table
@@ -354,8 +358,11 @@ def discounted_container(pooled: ObjectContainer, discount: float, *, prior: Han
         if c2 <= 0:
             continue
         src = pooled.connections[k]
-        out.connections[k] = {"count": c2, **{p: min(c2, round_half_up(int(src.get(p, 0)) * c2 / c))
-                                              for p in ("push", "arbitrary", "rotation")}}
+        conn = {"count": c2, **{p: min(c2, round_half_up(int(src.get(p, 0)) * c2 / c))
+                                for p in ("push", "arbitrary", "rotation")}}
+        # the actions that could have been pushes, at least the pushes (level_count)
+        conn["level"] = max(min(c2, round_half_up(level_count(src) * c2 / c)), conn["push"])
+        out.connections[k] = conn
     n2 = max(1, round_half_up(n * discount), sum(new_counts))
     n2 = min(n2, n)
     # the acceleration table with the unclassified actions, rotation split, shared out at once
@@ -382,6 +389,10 @@ def discounted_container(pooled: ObjectContainer, discount: float, *, prior: Han
     shares = apportion([pooled.log_acceleration_by_mode[m][0] for m in modes], n2)
     out.log_acceleration_by_mode = {m: scaled_moments(pooled.log_acceleration_by_mode[m], k)
                                     for m, k in zip(modes, shares, strict=True) if k > 0}
+    paths = sorted(pooled.log_acceleration_by_path)
+    shares = apportion([pooled.log_acceleration_by_path[m][0] for m in paths], n2)
+    out.log_acceleration_by_path = {m: scaled_moments(pooled.log_acceleration_by_path[m], k)
+                                    for m, k in zip(paths, shares, strict=True) if k > 0}
     gnames = sorted(pooled.grasps)
     gparts = apportion([*(pooled.grasps[g] for g in gnames), max(n - sum(pooled.grasps.values()), 0)],
                        n2)
