@@ -180,3 +180,52 @@ def test_path_moments_round_trip_and_an_older_record_keeps_its_peaks_in_the_mode
     groups = pred.path_groups(old, "lift")
     assert groups["constrained"][0] == 1 and groups[None][0] == pytest.approx(6)
     assert pred.RecentAction.from_dict({"mode": "lift", "x": 0.1, "mode_bits": 0.2}).path is None
+
+
+# ------------------------------------------------------------ tilts in a scene
+def _tilting_kitchen(rng, n: int = 10) -> SceneKnowledge:
+    """Three jars tilted every third trip, and the cup on the same trips, never tilted."""
+    names = ["jar0", "jar1", "jar2"]
+    k = _scene(["cup", *names])
+    i = 0
+    for r in range(n):
+        a, b = (TABLE, HIGH_SHELF) if r % 2 == 0 else (HIGH_SHELF, TABLE)
+        for j, name in enumerate([*names, "cup"]):
+            tilted = (r + j) % 3 == 0 and name != "cup"
+            k.learn(replace(_action(i, a, b, obj=name, rng=rng), rotation=tilted))
+            i += 1
+    return k
+
+
+def test_a_first_tilt_where_the_others_tilt_is_little_news_and_a_second_in_a_row_a_state_change():
+    rng = np.random.default_rng(6)
+    k = _tilting_kitchen(rng)
+    cup = k.container("cup")
+    assert cup.rotation_count == 0 and cup.n_actions == 10
+    params = k.preset.surprise
+    scene = k.hypotheses._scene(k.containers)
+    weights = pred.state_weights(cup, params)
+    alone = pred.rotation_probability(cup, weights, replace(params, own_rotation_weight=1.0), scene)
+    robust = pred.rotation_probability(cup, weights, params, scene)
+    assert robust > alone and -math.log2(alone) > params.rotation_bits > -math.log2(robust)
+    a, b = (TABLE, HIGH_SHELF)
+    first = k.learn(replace(_action(100, a, b, rng=rng), rotation=True))
+    assert first.surprises == []
+    second = k.learn(replace(_action(101, b, a, rng=rng), rotation=True))
+    (s,) = second.surprises
+    assert s.kind == "rotation_change" and s.score >= params.rotation_bits
+    (h,) = second.hypotheses
+    # opened by the run of two, so confirmed at once; named from the state before the run
+    assert (h.kind, h.property, h.from_, h.to, h.status) == ("state_change", "rotation", "filled",
+                                                             "empty", "confirmed")
+
+
+def test_rotation_parameters_are_checked_and_older_recent_actions_load():
+    with pytest.raises(Exception, match="own_rotation_weight"):
+        pred.SurpriseParams(own_rotation_weight=0.0)
+    with pytest.raises(Exception, match="rotation_run"):
+        pred.SurpriseParams(rotation_run=3)
+    r = pred.RecentAction.from_dict({"mode": "lift", "x": 0.1, "mode_bits": 0.2})
+    assert not r.rotated and r.rotation_bits == 0.0
+    r = pred.RecentAction("lift", 0.1, 0.2, "constrained", True, 4.5)
+    assert pred.RecentAction.from_dict(r.to_dict()) == r

@@ -70,6 +70,8 @@ from knowledge.surprise.predictive import (
     log_peak,
     mode_score,
     peak_predictive,
+    rotation_score,
+    state_weights,
 )
 
 logger = logging.getLogger(__name__)
@@ -284,6 +286,9 @@ class HypothesisTracker:
                                                      self.params, scene=scene, recent=recent)
         judgement.scores["acceleration_change"] = acceleration_score(record, view, self.params,
                                                                      scene=scene, recent=recent)
+        if "rotation_change" in judgement.scores:
+            judgement.scores["rotation_change"] = rotation_score(record, view, judgement.state_weights,
+                                                                 self.params, scene=scene, recent=recent)
         return scene
 
     def _remember(self, record: ActionRecord, judgement: ActionJudgement) -> None:
@@ -293,8 +298,11 @@ class HypothesisTracker:
         if keep <= 0 or score is None:
             return
         bits = score.single if score.single is not None else score.score
+        rot = judgement.scores.get("rotation_change")
+        rot_bits = 0.0 if rot is None else (rot.single if rot.single is not None else rot.score)
         mine = self.recent.setdefault(record.object, [])
-        mine.append(RecentAction(record.mode, log_peak(record), float(bits), record.path))
+        mine.append(RecentAction(record.mode, log_peak(record), float(bits), record.path,
+                                 bool(record.rotation), float(rot_bits)))
         del mine[:-keep]
 
     def _open(self, record: ActionRecord, judgement: ActionJudgement, first: PropertyScore,
@@ -312,6 +320,9 @@ class HypothesisTracker:
                               observed=str(to))
         states = container.prior.states() if container is not None and container.prior else {}
         weights = judgement.state_weights
+        if states and weights and prop == "rotation" and first.support > 1:
+            # a run of tilts: the state that explained the object before it
+            weights = state_weights(container, self.params, without_tilts=first.support - 1)
         if states and weights and prop in ("rotation", "mode", "acceleration"):
             old = max(weights, key=lambda s: (weights[s], s == container.state))
             candidates = [s for s, st in states.items()

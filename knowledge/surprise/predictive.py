@@ -44,6 +44,11 @@ evidence gives wide predictions and no surprise.
   object's connections are pushed (:func:`connection_concentration`). And
   runs (:func:`mode_score`): the same unusual mode on consecutive actions is
   scored by the surprisal of the run.
+* **Rotation: the scene above the object** (:func:`rotation_probability`,
+  :func:`rotation_score`). The same robust scene level as the mode's on the
+  other objects' tilts (``own_rotation_weight``), and runs of two: a tilt
+  after a tilt, each the less probable value, is scored by the pair's summed
+  surprisal less one bit (``rotation_run``).
 * **Peak acceleration** (:func:`acceleration_score`). A hierarchical model of
   ``ln(max_acceleration)`` (:func:`peak_predictive`): the object's level per
   mode (Normal-Inverse-Gamma), the path shape's offset shared by the scene's
@@ -138,6 +143,12 @@ class SurpriseParams:
     own_habit_weight : float
         Prior probability that an object is not pushed like the scene's
         other objects (:func:`scene_push_prior`; 0: always like them).
+    own_rotation_weight : float
+        Prior probability that an object is not tilted like the scene's other
+        objects (:func:`rotation_probability`; 1: the object alone).
+    rotation_run : int
+        1: each action's rotation alone; 2: also the run of it and the
+        previous action (:func:`rotation_score`).
     """
 
     enabled: bool = True
@@ -162,6 +173,8 @@ class SurpriseParams:
     peak_dof: float = 4.0
     run_clip: float = 3.0
     own_habit_weight: float = 0.2
+    own_rotation_weight: float = 0.2
+    rotation_run: int = 2
 
     def __post_init__(self):
         for name in ("unknown_area_bits", "target_bits", "mode_bits", "path_bits",
@@ -185,6 +198,11 @@ class SurpriseParams:
         v = self.own_habit_weight
         if isinstance(v, bool) or not isinstance(v, (int, float)) or not 0.0 <= v < 1.0:
             raise ConfigurationError(f"surprise parameter own_habit_weight must be in [0, 1), got {v!r}")
+        v = self.own_rotation_weight
+        if isinstance(v, bool) or not isinstance(v, (int, float)) or not 0.0 < v <= 1.0:
+            raise ConfigurationError(f"surprise parameter own_rotation_weight must be in (0, 1], got {v!r}")
+        if self.rotation_run not in (1, 2) or isinstance(self.rotation_run, bool):
+            raise ConfigurationError(f"surprise parameter rotation_run must be 1 or 2, got {self.rotation_run!r}")
         if isinstance(self.sequence_actions, bool) or not isinstance(self.sequence_actions, int) \
                 or self.sequence_actions < 1:
             raise ConfigurationError(f"surprise parameter sequence_actions must be an integer >= 1, "
@@ -314,8 +332,12 @@ def _not_level(container: ObjectContainer) -> tuple[int, int]:
     return push, n
 
 
-def state_weights(container: ObjectContainer, params: SurpriseParams) -> dict[str, float]:
+def state_weights(container: ObjectContainer, params: SurpriseParams, *,
+                  without_tilts: int = 0) -> dict[str, float]:
     """Posterior weight of each Atlas state of the container's class given its evidence.
+
+    ``without_tilts`` leaves that many of its tilted actions out (the earlier
+    actions of a run of tilts: what explained the object before the run).
 
     Returns
     -------
@@ -328,6 +350,8 @@ def state_weights(container: ObjectContainer, params: SurpriseParams) -> dict[st
     states = container.prior.states()
     w = container.prior.weight
     n, k_rot = int(container.n_actions), int(container.rotation_count)
+    drop = max(0, min(int(without_tilts), k_rot))
+    n, k_rot = n - drop, k_rot - drop
     k_push, n_mode = mode_counts(container)
     logs: dict[str, float] = {}
     others = max(len(states) - 1, 1)
@@ -396,6 +420,25 @@ def scene_push_prior(container: ObjectContainer, scene: Sequence[ObjectContainer
     """
     k, n = mode_counts(container)
     others = [mode_counts(c) for c in scene if c.object != container.object]
+    return robust_scene_prior(k, n, others, own, own_weight)
+
+
+def robust_scene_prior(k: int, n: int, others: Sequence[tuple[int, int]], own: tuple[float, float],
+                       own_weight: float) -> list[tuple[float, float, float]]:
+    """The robust Beta-binomial scene level of one Bernoulli property (:func:`scene_push_prior`).
+
+    ``k`` of ``n`` are the object's own counts, ``others`` the other objects'
+    ``(k, n)``; the scene's rate and its learned concentration give the
+    pseudo-counts, and with prior probability ``own_weight`` the object is its
+    own (no pseudo-counts), each component weighted by how well it explains
+    ``k`` of ``n`` under ``own`` plus its pseudo-counts.
+
+    Returns
+    -------
+    list of (float, float, float)
+        ``(weight, pseudo-successes, pseudo-failures)``; ``[(1, 0, 0)]``
+        without other objects with evidence.
+    """
     others = [(ko, no) for ko, no in others if no > 0]
     if not others:
         return [(1.0, 0.0, 0.0)]
@@ -418,6 +461,36 @@ def scene_push_prior(container: ObjectContainer, scene: Sequence[ObjectContainer
     top = max(out_logs)
     z = sum(math.exp(v - top) for v in out_logs)
     return [(math.exp(v - top) / z, a, b) for v, (a, b) in zip(out_logs, comps, strict=True)]
+
+
+def rotation_probability(container: ObjectContainer, weights: Mapping[str, float], params: SurpriseParams,
+                         scene: Sequence[ObjectContainer] = ()) -> float:
+    """Predictive probability that the object's next action tilts it.
+
+    The Atlas states' mixture on the object's counts (:func:`_mixture_rate`)
+    below a robust scene level (:func:`robust_scene_prior` on the other
+    objects' tilts; with prior probability ``own_rotation_weight`` the object
+    is its own; 1: the object alone).
+    """
+    states = container.prior.states() if container.prior is not None else {}
+    w = container.prior.weight if container.prior is not None else 0.0
+    k, n = int(container.rotation_count), int(container.n_actions)
+    if params.own_rotation_weight >= 1.0 or not scene:
+        return _mixture_rate(k, n, weights, states, lambda s: rotation_rate(s, params), w)
+    if weights and w > 0:
+        rate = sum(weights[s] * rotation_rate(states[s], params) for s in weights)
+        own = (w * rate, w * (1.0 - rate))
+    else:
+        own = (0.5, 0.5)
+    others = [(int(c.rotation_count), int(c.n_actions)) for c in scene if c.object != container.object]
+    p = 0.0
+    for cw, a, b in robust_scene_prior(k, n, others, own, params.own_rotation_weight):
+        if weights and w > 0:
+            p += cw * sum(weights[s] * (k + w * rotation_rate(states[s], params) + a) / (n + w + a + b)
+                          for s in weights)
+        else:
+            p += cw * (k + 0.5 + a) / (n + 1.0 + a + b)
+    return p
 
 
 def push_probability(container: ObjectContainer, connection: Mapping[str, int] | None,
@@ -457,6 +530,34 @@ def push_probability(container: ObjectContainer, connection: Mapping[str, int] |
         p = sum(cw * (connection["push"] + c * p) / (level_count(connection) + c)
                 for cw, c in connection_concentration(scene, params))
     return p
+
+
+def rotation_score(action: ActionRecord, container: ObjectContainer, weights: Mapping[str, float],
+                   params: SurpriseParams, *, scene: Sequence[ObjectContainer] = (),
+                   recent: Sequence[RecentAction] = ()) -> PropertyScore:
+    """The rotation of an action under :func:`rotation_probability`, alone and as the second of a run.
+
+    With ``rotation_run`` 2, where the observed rotation was the less probable
+    one (above 1 bit) and so was the object's previous action's, below the
+    threshold (one that was a surprise itself opened its hypothesis already), the
+    run of the two is scored by the sum of their surprisals; the score is the larger of
+    the action alone and the run, less ``log2`` of the two looked at
+    (Bonferroni). A first tilt of an object never tilted, where the others are
+    tilted, is little news; a second in a row is.
+    """
+    p_rot = rotation_probability(container, weights, params, scene)
+    rotated = bool(action.rotation)
+    single = _bits(p_rot if rotated else 1 - p_rot)
+    score, support = single, 1
+    if params.rotation_run > 1 and single > 1.0 and recent:
+        last = recent[-1]
+        if last.rotated == rotated and 1.0 < last.rotation_bits < params.rotation_bits:
+            run = single + last.rotation_bits
+            if run > single:
+                score, support = run, 2
+            score -= 1.0
+    return PropertyScore("rotation_change", score, {"true": _round(p_rot), "false": _round(1 - p_rot)},
+                         rotated, support=support, single=single)
 
 
 def connection_concentration(scene: Sequence[ObjectContainer],
@@ -875,23 +976,31 @@ class RecentAction:
         Surprisal of its mode when it was judged (alone).
     path : str or None
         Its path shape (``None``: kept before paths were, judged without one).
+    rotated : bool
+        Whether it tilted the object.
+    rotation_bits : float
+        Surprisal of its rotation when it was judged (alone; 0: kept before
+        rotations were, never part of a run).
     """
 
     mode: str
     log_acceleration: float
     mode_bits: float
     path: str | None = None
+    rotated: bool = False
+    rotation_bits: float = 0.0
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-safe, exact."""
         return {"mode": self.mode, "x": float(self.log_acceleration), "mode_bits": float(self.mode_bits),
-                "path": self.path}
+                "path": self.path, "rotated": bool(self.rotated), "rotation_bits": float(self.rotation_bits)}
 
     @classmethod
     def from_dict(cls, d: Mapping[str, Any]) -> RecentAction:
         """Inverse of :meth:`to_dict`."""
         path = d.get("path")
-        return cls(str(d["mode"]), float(d["x"]), float(d["mode_bits"]), None if path is None else str(path))
+        return cls(str(d["mode"]), float(d["x"]), float(d["mode_bits"]), None if path is None else str(path),
+                   bool(d.get("rotated", False)), float(d.get("rotation_bits", 0.0)))
 
 
 def log_peak(action: ActionRecord) -> float:
@@ -1065,8 +1174,7 @@ def judge_action(action: ActionRecord, container: ObjectContainer | None,
         {"constrained": _round(1 - p_arb), "arbitrary": _round(p_arb)}, action.path)
 
     # rotation: object-centric (the Object Container)
-    p_rot = _mixture_rate(int(container.rotation_count), int(container.n_actions), weights, states,
-                          lambda s: rotation_rate(s, params), w)
+    p_rot = rotation_probability(container, weights, params, scene)
     rotated = bool(action.rotation)
     scores["rotation_change"] = PropertyScore(
         "rotation_change", _bits(p_rot if rotated else 1 - p_rot),
