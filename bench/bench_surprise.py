@@ -95,6 +95,9 @@ class StreamResult:
     times: dict[str, tuple[float, float]] = field(default_factory=dict)
     false: dict[str, FalseSurprises] = field(default_factory=dict)
     detection: dict[str, Detection] = field(default_factory=dict)
+    #: Why the stream could not be generated (its object had no action where the change
+    #: could start); such a stream is reported and left out of every figure.
+    not_generated: str | None = None
 
 
 def parse_value(name: str, text: str, current: Any) -> Any:
@@ -175,8 +178,14 @@ def run_stream(task: tuple) -> StreamResult:
     preset = get_preset(preset_name)
     change = draw_change(seed, kind) if kind else None
     result = StreamResult(seed, variant, kind)
+    from knowledge.errors import ConfigurationError
+
     with _Clock(result.times, "generate"):
-        log = changed_log(seed, change, variant, duration_s=duration_s)
+        try:
+            log = changed_log(seed, change, variant, duration_s=duration_s)
+        except ConfigurationError as exc:  # e.g. no action of the object can be pushed from `at` on
+            result.not_generated = str(exc)
+            return result
     if use_csv:
         with tempfile.TemporaryDirectory() as tmp:
             with _Clock(result.times, "write"):
@@ -238,6 +247,11 @@ def report(results: list[StreamResult], labels: list[str], variants: list[str], 
     """Print the figures beside their goals (or JSON lines)."""
     out_json: list[dict] = []
     text: list[str] = []
+    for r in (r for r in results if r.not_generated is not None):
+        text.append(f"not generated, left out: seed {r.seed} {r.variant} {r.kind}: {r.not_generated}")
+        out_json.append({"section": "not_generated", "seed": r.seed, "variant": r.variant,
+                         "kind": r.kind, "reason": r.not_generated})
+    results = [r for r in results if r.not_generated is None]
     for label in labels:
         text.append(f"\n== setting: {label}; seeds {','.join(map(str, seeds))}; warm-up {WARM_UP} actions "
                     "per object ==\n")

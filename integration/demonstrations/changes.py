@@ -336,8 +336,12 @@ def changed_log(seed: int, change: Change | None = None, variant: str | StreamVa
         mine = [a for a in actions if a.object == name]
         index = hook.first
         if index is None or index >= len(mine):
-            raise ConfigurationError(f"{name} has {len(mine)} actions in {duration_s} s: none is action "
-                                     f"{change.at} or later, where the change was to start")
+            raise ConfigurationError(
+                f"{name} has {len(mine)} actions in {duration_s} s: none from action {change.at} on "
+                f"could take the change {change.kind!r} (a push must start on the table)"
+                if change.kind == "pushed" and len(mine) > change.at else
+                f"{name} has {len(mine)} actions in {duration_s} s: none is action {change.at} or "
+                f"later, where the change was to start")
         first = mine[index]
         spec = scene.objects[name]
         truth = ChangeTruth(change.kind, name, spec.class_name, spec.grasp, index, first.t_start,
