@@ -136,8 +136,8 @@ def _query_state(state: Any) -> Any:
     dialect other than SQLite) the whole record is read and cut here.
     """
     state = dict(state or {})
-    return {"params": (state.get("areas") or {}).get("params") if "areas" in state else None,
-            "aliases": state.get("aliases"), "held": (state.get("surprise") or {}).get("held")}
+    return {"params": (state.get("areas") or {}).get("params"), "aliases": state.get("aliases"),
+            "held": (state.get("surprise") or {}).get("held")}
 
 
 def _statement(dialect: str) -> CompoundSelect:

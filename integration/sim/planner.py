@@ -455,15 +455,20 @@ class _Runner:
             q = np.clip(q, self.lower, self.upper)
             for j, v in zip(joints, q):
                 pb.resetJointState(w.ik_robot, j, float(v), physicsClientId=w.ik_client)
-            st = pb.getLinkState(w.ik_robot, PANDA_EE_LINK, computeForwardKinematics=True,
-                                 physicsClientId=w.ik_client)
-            err = float(np.linalg.norm(np.asarray(st[4]) - position))
-            ang = 0.0 if orientation is None else float(
-                (Rotation.from_quat(st[5]).inv() * Rotation.from_quat(orientation)).magnitude())
+            err, ang = self.ik_error(position, orientation)
             if err < 5e-4 and ang < math.radians(0.1):
                 break
         q[7:] = self.fingers
         return q
+
+    def ik_error(self, position: np.ndarray, orientation: np.ndarray | None) -> tuple[float, float]:
+        """How far the kinematic copy, as last solved, misses a grasp-target pose: (m, rad)."""
+        st = self.pb.getLinkState(self.w.ik_robot, PANDA_EE_LINK, computeForwardKinematics=True,
+                                  physicsClientId=self.w.ik_client)
+        err = float(np.linalg.norm(np.asarray(st[4]) - position))
+        ang = 0.0 if orientation is None else float(
+            (Rotation.from_quat(st[5]).inv() * Rotation.from_quat(orientation)).magnitude())
+        return err, ang
 
     def command(self, q: np.ndarray) -> None:
         dt = self.w.time_step
@@ -641,7 +646,7 @@ class _LiftPlan:
     grip: np.ndarray
 
 
-def _lift_plan(task: Task, shape, obj_pos: np.ndarray, d: np.ndarray, toward: np.ndarray,
+def _lift_plan(shape, obj_pos: np.ndarray, d: np.ndarray, toward: np.ndarray,
                flip: bool) -> _LiftPlan:
     """Where the hand grasps for approach direction ``d``; ``flip``: turned half about ``d``."""
     if abs(d[2]) > 0.9:  # from above: grasp near the top
@@ -722,14 +727,10 @@ def _kinematic_margin(r: _Runner, task: Task, plan: _LiftPlan, obj_pos: np.ndarr
     ok, margin = True, np.inf
     for i, (position, orientation) in enumerate(poses):
         q_new = r.ik(position, orientation, seed=q)
-        st = r.pb.getLinkState(r.w.ik_robot, PANDA_EE_LINK, computeForwardKinematics=True,
-                               physicsClientId=r.w.ik_client)
-        err = float(np.linalg.norm(np.asarray(st[4]) - position))
-        ang = 0.0 if orientation is None else math.degrees(
-            (Rotation.from_quat(st[5]).inv() * Rotation.from_quat(orientation)).magnitude())
+        err, ang = r.ik_error(position, orientation)
         # the way to the pre-grasp is a free motion; from the grasp on the object is held
         jump = float(np.max(np.abs(q_new[:7] - q[:7]))) if i >= 2 else 0.0
-        ok = ok and err < 2e-3 and ang < 0.5 and jump < LIFT_MAX_JUMP_RAD
+        ok = ok and err < 2e-3 and ang < math.radians(0.5) and jump < LIFT_MAX_JUMP_RAD
         margin = min(margin, float(np.min(np.minimum(q_new[:7] - lower, upper - q_new[:7]))))
         q = q_new
     return ok, margin
@@ -748,7 +749,7 @@ def _choose_lift(r: _Runner, task: Task, obj_pos: np.ndarray, obj_yaw: float,
     w = r.w
     toward = obj_pos - w.base_position
     toward[2] = 0.0
-    plans = [_lift_plan(task, r.obj.shape, obj_pos, d, toward, flip)
+    plans = [_lift_plan(r.obj.shape, obj_pos, d, toward, flip)
              for d in _approach_candidates(task, w, obj_pos, obj_yaw) for flip in (False, True)]
     best, best_key = plans[0], None
     for i, plan in enumerate(plans):
