@@ -2,8 +2,9 @@
 
 ``np.median`` and ``np.quantile`` cost tens of microseconds per call through
 their generic machinery; on the hot path of one action they were half of the
-extraction time. These select with ``ndarray.partition`` directly (the order
-statistics, and so the results, are the same as numpy's).
+extraction time. These select with ``ndarray.partition`` directly, or sort a short list
+(the order statistics and the interpolation, and so the results, are the
+same as numpy's).
 """
 
 from __future__ import annotations
@@ -56,6 +57,39 @@ def quantile_nearest(values: np.ndarray, q: float) -> float:
     k = int(round(q * (len(a) - 1)))
     a.partition(k)
     return float(a[k])
+
+
+def quantile_linear(values: "np.ndarray | list[float]", q: float) -> float:
+    """The ``q`` quantile of 1-D values, as ``numpy.quantile`` (its default ``"linear"`` method).
+
+    Bit for bit the same (numpy's rank ``(N - 1) q`` and its two-sided
+    interpolation, ``a + (b - a) t`` below ``t`` = 0.5 and ``b - (b - a)(1 - t)``
+    from there), without its generic machinery: a few microseconds on the
+    short lists of an Object Container instead of tens, and no import of
+    ``numpy.ma`` (which ``numpy.quantile`` loads on its first call, some 20 ms:
+    a planner's first query paid it).
+
+    Parameters
+    ----------
+    values : array_like, shape (N,)
+        Finite numbers, N >= 1.
+    q : float
+        In [0, 1].
+
+    Returns
+    -------
+    float
+    """
+    v = sorted(float(x) for x in values)
+    n = len(v)
+    h = (n - 1) * float(q)
+    if h >= n - 1:
+        return v[-1]
+    lo = max(int(math.floor(h)), 0)
+    t = h - lo
+    a, b = v[lo], v[lo + 1]
+    d = b - a
+    return b - d * (1.0 - t) if t >= 0.5 else a + d * t
 
 
 def _betacf(a: float, b: float, x: float, max_iter: int = 200, eps: float = 1e-14) -> float:

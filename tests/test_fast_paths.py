@@ -38,7 +38,7 @@ from knowledge.records.segment import Segment
 from knowledge.rotation.classifier import RotationClassifier
 from knowledge.segmentation import SegmentationParams, segment_recording
 from knowledge.segmentation.smoothing import Smoothed, run_excursions, sample_windows
-from knowledge.statistics import median, quantile_nearest
+from knowledge.statistics import median, quantile_linear, quantile_nearest
 from knowledge.trajectories import quaternion as quat
 from knowledge.trajectories.trajectory import Trajectory
 
@@ -135,6 +135,19 @@ def test_median_and_quantile_equal_numpy(n):
     np.testing.assert_array_equal(median(x, axis=1), np.median(x, axis=1))
     for q in (0.0, 0.5, 0.9, 1.0):
         assert quantile_nearest(x[:, 1], q) == float(np.sort(x[:, 1])[int(round(q * (n - 1)))])
+
+
+def test_linear_quantile_is_numpys_bit_for_bit():
+    """The Object Container's quantile of its peaks: numpy.quantile's value exactly, any q and N."""
+    rng = np.random.default_rng(11)
+    for _ in range(3000):
+        n = int(rng.integers(1, 40))
+        x = rng.lognormal(0.0, 1.0, n) * float(rng.choice([1e-3, 1.0, 1e3]))
+        if rng.random() < 0.3:
+            x = np.round(x, 1)  # ties
+        for q in (0.0, 1.0, 0.5, 0.9, 0.95, float(rng.random())):
+            assert quantile_linear(x, q) == float(np.quantile(x, q)), (x.tolist(), q)
+    assert quantile_linear([2.0], 0.9) == 2.0
 
 
 def test_rest_bounds_are_the_trajectory_windows():

@@ -390,3 +390,19 @@ def test_the_database_cuts_only_what_a_query_does_not_read(demo):
     for i, record in stored.items():
         assert any(k in record for k in _UNREAD_AREA_FIELDS)
         assert areas[i] == {k: v for k, v in record.items() if k not in _UNREAD_AREA_FIELDS}
+
+
+def test_records_decode_as_the_standard_library_does_with_its_nan():
+    """The C parser's answer equals json.loads's, and what it refuses goes to json.loads."""
+    from working_memory.query import _loads
+
+    rng = np.random.default_rng(3)
+    record = {"center": rng.normal(size=3).tolist(), "count": 12, "tiny": 5e-324,
+              "name": "LA1 ✓", "nested": [{"p": float(x)} for x in rng.lognormal(size=20)]}
+    text = json.dumps(record)
+    assert _loads(text) == json.loads(text) == record
+    assert _loads(text.encode()) == record
+    nan = _loads('{"limit": NaN, "top": Infinity}')  # what json.dumps writes for them
+    assert np.isnan(nan["limit"]) and nan["top"] == float("inf")
+    for n in (2**63 - 1, -2**63, 2**64 - 1):  # the integers a record could hold, exactly
+        assert _loads(f'{{"n": {n}}}')["n"] == n

@@ -77,10 +77,13 @@ from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
+import orjson
 from sqlalchemy import (
     CompoundSelect,
     Connection,
+    Text,
     bindparam,
+    cast,
     func,
     literal_column,
     null,
@@ -97,6 +100,7 @@ from knowledge.areas.geometry import (
 )
 from knowledge.errors import ConfigurationError, UnknownNameError
 from knowledge.maps.object_container import LEVEL_TOLERANCE, ObjectContainer, level_count
+from knowledge.statistics import quantile_linear
 from knowledge.surprise.predictive import (
     _mixture_rate,
     _target_distribution,
@@ -140,6 +144,22 @@ def _query_state(state: Any) -> Any:
             "held": (state.get("surprise") or {}).get("held")}
 
 
+def _loads(data: str | bytes) -> Any:
+    """A record's JSON text decoded: ``orjson`` (a C parser, 3-4x the standard library's).
+
+    Doubles come out the same as with :func:`json.loads` (both round
+    correctly), integers too within 64 bits (``orjson`` gives a float beyond
+    that; the records hold counts, indices and revision numbers, never such an
+    integer). Text ``orjson`` refuses -- ``NaN`` or ``Infinity``, which the
+    standard library's encoder writes and SQLite keeps -- is decoded by
+    :func:`json.loads`, as before.
+    """
+    try:
+        return orjson.loads(data)
+    except orjson.JSONDecodeError:
+        return json.loads(data)
+
+
 def _statement(dialect: str) -> CompoundSelect:
     """The one statement a scene is read with: its row, then its areas, objects and edges.
 
@@ -151,7 +171,9 @@ def _statement(dialect: str) -> CompoundSelect:
     bytes decoded (2.8 ms instead of 3.4 ms for a scene of the benchmark). On
     PostgreSQL its JSON functions cost more server time than the bytes save
     (0.9 ms of execution instead of 0.14 ms: ``json`` is text, parsed again by
-    every operator), so the records are read whole and cut in Python.
+    every operator), so the records are read whole and cut in Python; they
+    come as text (a ``json`` value cast to ``text`` costs the server nothing)
+    and are decoded by :func:`_loads`, not by the driver's :func:`json.loads`.
     """
     sc, ar, ob, ed = (m.__table__.c for m in (SceneRow, AreaRow, SceneObject, EdgeRow))
     scene_id = select(sc.id).where(sc.name == bindparam("name")).scalar_subquery()
@@ -159,23 +181,26 @@ def _statement(dialect: str) -> CompoundSelect:
     def text(constant: str) -> Any:  # an SQL string literal: the statement's only bound
         return literal_column(f"'{constant}'")  # parameter stays ``name``
 
-    state: Any = sc.state
-    area: Any = ar.data
-    if dialect == "sqlite":
+    state: Any = cast(sc.state, Text)
+    area: Any = cast(ar.data, Text)
+    container: Any = cast(ob.container, Text)
+    edge: Any = cast(ed.data, Text)
+    if dialect == "sqlite":  # a JSON column is text there already
         state = func.json_object(
             text("params"), func.json_extract(sc.state, text("$.areas.params")),
             text("aliases"), func.json_extract(sc.state, text("$.aliases")),
             text("held"), func.json_extract(sc.state, text("$.surprise.held")))
         area = func.json_remove(ar.data, *(text(f"$.{k}") for k in _UNREAD_AREA_FIELDS))
+        container, edge = ob.container, ed.data
     return union_all(
         select(literal_column("'s'").label("kind"), sc.id, sc.name, sc.preset.label("cls"),
                null().label("grasp"), state.label("data"), sc.revision.label("revision"))
         .where(sc.name == bindparam("name")),
         select(literal_column("'a'"), ar.id, ar.label, null(), null(), area, null())
         .where(ar.scene_id == scene_id, ar.active.is_(True)),
-        select(literal_column("'o'"), ob.id, ob.name, ob.class_name, ob.grasp, ob.container,
+        select(literal_column("'o'"), ob.id, ob.name, ob.class_name, ob.grasp, container,
                null()).where(ob.scene_id == scene_id, ob.active.is_(True)),
-        select(literal_column("'e'"), ed.id, null(), null(), null(), ed.data, null())
+        select(literal_column("'e'"), ed.id, null(), null(), null(), edge, null())
         .where(ed.scene_id == scene_id))
 
 
@@ -211,7 +236,7 @@ def _read_scene(s: Session, name: str) -> list[tuple]:
         compiled = _COMPILED[key] = (str(c), tuple(c.positiontup) if c.positional else None)
     sql, order = compiled
     params: Any = {"name": name} if order is None else tuple(name for _ in order)
-    rows = [(*r[:5], json.loads(r[5]) if isinstance(r[5], (str, bytes)) else r[5], r[6])
+    rows = [(*r[:5], _loads(r[5]) if isinstance(r[5], (str, bytes)) else r[5], r[6])
             for r in conn.exec_driver_sql(sql, params)]
     if dialect.name != "sqlite":  # the database did not cut the records
         rows = [(*r[:5], _query_state(r[5]), r[6]) if r[0] == "s" else
@@ -655,7 +680,7 @@ class QueryService:
 
 def _limit(container: ObjectContainer, peaks: Sequence[float]) -> float:
     """The container's ``acceleration_limit`` rule over ``peaks`` (m/s²) instead of all its actions."""
-    robust = float(np.quantile(np.asarray(peaks, dtype=float), container.acceleration_quantile))
+    robust = quantile_linear(peaks, container.acceleration_quantile)
     prior = container.prior
     if prior is None:
         return robust

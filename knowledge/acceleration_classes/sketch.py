@@ -29,6 +29,7 @@ from typing import Any
 import numpy as np
 
 from knowledge.errors import ConfigurationError
+from knowledge.statistics import quantile_linear
 
 #: Bin index of the values below ``low`` (and of 0).
 UNDERFLOW = -1
@@ -240,7 +241,7 @@ class LogHistogram:
         if self.count == 0:
             return None
         if self._values is not None:
-            return float(np.quantile(np.asarray(self._values), qq))
+            return quantile_linear(self._values, qq)  # numpy.quantile's, bit for bit
         h = qq * (self.count - 1)
         lo = int(math.floor(h))
         hi = int(math.ceil(h))
