@@ -107,6 +107,26 @@ def test_plan_bad_input_is_one_line_exit_2(capsys, demo_db, argv, message):
     assert len(err.splitlines()) == 1 and message in err and err.startswith("knowledge plan: error:")
 
 
+@pytest.mark.parametrize("display, why", [(None, "DISPLAY is not set"),
+                                           (":97", "no X server on display :97")])
+def test_gui_without_a_screen_is_one_line_exit_2_before_any_work(capsys, demo_db, tmp_path,
+                                                                 monkeypatch, display, why):
+    """PyBullet's window would end the process silently (exit 1): the command says why first."""
+    if display is None:
+        monkeypatch.delenv("DISPLAY", raising=False)
+    else:
+        monkeypatch.setenv("DISPLAY", display)
+    monkeypatch.setattr("sys.platform", "linux")
+    rc, out, err = plan(capsys, "cup-handle", "--scene", "tracking-lab", "--db", demo_db, "--gui")
+    assert rc == 2 and out == "" and len(err.splitlines()) == 1
+    assert why in err and "run without --gui" in err
+    rc = main(["demo", "--gui", "--out", str(tmp_path / "demo"), "--db",
+               f"sqlite:///{tmp_path / 'demo.db'}"])
+    out, err = capsys.readouterr()
+    assert rc == 2 and why in err and len(err.splitlines()) == 1
+    assert not (tmp_path / "demo").exists() and not (tmp_path / "demo.db").exists()
+
+
 def test_plan_unknown_database_is_one_line(capsys, tmp_path):
     rc, _, err = plan(capsys, "cup", "--scene", "s", "--db", f"sqlite:///{tmp_path / 'none.db'}")
     assert rc == 2 and len(err.splitlines()) == 1

@@ -204,6 +204,10 @@ def demo(args: argparse.Namespace) -> int:
     from working_memory.store import WorkingMemory
 
     started = time.monotonic()
+    if getattr(args, "gui", False):  # before the story, not at its last section
+        from integration.sim.world import require_gui
+
+        require_gui()
     preset = get_preset(args.preset)
     out = output_dir(args.out, "the demo's pictures")
     rec_dir = output_dir(out / "recordings", "the demo's recordings")

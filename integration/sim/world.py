@@ -16,9 +16,12 @@ fingers), and its null-space arrays need one entry per movable joint too.
 
 from __future__ import annotations
 
+import contextlib
 import logging
 import math
-from collections.abc import Mapping, Sequence
+import os
+import sys
+from collections.abc import Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -170,9 +173,10 @@ class SimWorld:
     def close(self) -> None:
         """Disconnect the physics client (idempotent)."""
         if not self._closed:
-            self.pb.disconnect(physicsClientId=self.client)
-            if self.ik_client >= 0:
-                self.pb.disconnect(physicsClientId=self.ik_client)
+            with _c_output_silenced():  # a window's threads say goodbye on standard output
+                self.pb.disconnect(physicsClientId=self.client)
+                if self.ik_client >= 0:
+                    self.pb.disconnect(physicsClientId=self.ik_client)
             self._closed = True
 
     def __enter__(self) -> SimWorld:
@@ -239,21 +243,9 @@ class SimWorld:
 
 # --------------------------------------------------------------------------- building
 
-def connect(gui: bool = False) -> tuple[object, int]:
-    """``import pybullet`` and connect a physics client, its banner kept off the terminal.
-
-    PyBullet's C code prints its build time when it is loaded; that would be a
-    stray line beside a command's one-line output or error, so file descriptors
-    1 and 2 point at ``/dev/null`` while it loads and connects.
-
-    Returns
-    -------
-    pybullet : module
-    client : int
-    """
-    import os
-    import sys
-
+@contextlib.contextmanager
+def _c_output_silenced() -> Iterator[None]:
+    """File descriptors 1 and 2 on ``/dev/null`` inside the block (PyBullet's C code prints there)."""
     sys.stdout.flush()
     sys.stderr.flush()
     saved = [os.dup(1), os.dup(2)]
@@ -261,15 +253,101 @@ def connect(gui: bool = False) -> tuple[object, int]:
         with open(os.devnull, "w") as null:
             os.dup2(null.fileno(), 1)
             os.dup2(null.fileno(), 2)
-            import pybullet
-
-            client = pybullet.connect(pybullet.GUI if gui else pybullet.DIRECT)
+            yield
     finally:
         os.dup2(saved[0], 1)
         os.dup2(saved[1], 2)
         for fd in saved:
             os.close(fd)
+
+
+def gui_available() -> str | None:
+    """Why PyBullet's window cannot open here, or ``None`` when it can (as far as can be seen).
+
+    On Linux the window needs an X display: ``DISPLAY`` set and, for a local
+    display (``:N``), its socket ``/tmp/.X11-unix/XN``. Without one PyBullet's
+    C code ends the process with exit status 1 and no message, so this is
+    checked before connecting.
+    """
+    if not sys.platform.startswith("linux"):
+        return None
+    display = os.environ.get("DISPLAY", "")
+    if not display:
+        return "DISPLAY is not set (no screen)"
+    host, _, number = display.partition(":")
+    number = number.split(".")[0]
+    if host in ("", "unix") and number.isdigit() and not os.path.exists(f"/tmp/.X11-unix/X{number}"):
+        return f"no X server on display {display} (/tmp/.X11-unix/X{number} is missing)"
+    return None
+
+
+def require_gui() -> None:
+    """Raise ``ConfigurationError`` (one line: why, and what to do) where no window can open."""
+    why = gui_available()
+    if why is not None:
+        raise ConfigurationError(f"--gui: PyBullet's window cannot open: {why}; run without "
+                                 "--gui (DIRECT mode), or under a virtual screen (xvfb-run)")
+
+
+def connect(gui: bool = False) -> tuple[object, int]:
+    """``import pybullet`` and connect a physics client, its banner kept off the terminal.
+
+    PyBullet's C code prints its build time when it is loaded, and its window
+    (``gui``) its OpenGL driver when it opens and its threads when it closes;
+    that would be stray lines beside a command's one-line output or error, so
+    file descriptors 1 and 2 point at ``/dev/null`` while it loads and
+    connects, until the window has drawn (:meth:`SimWorld.close` disconnects
+    the same way).
+
+    Returns
+    -------
+    pybullet : module
+    client : int
+
+    Raises
+    ------
+    ConfigurationError
+        ``gui`` where no window can open (:func:`gui_available`), or a window
+        that did not open.
+    """
+    if gui:
+        require_gui()
+    with _c_output_silenced():
+        import pybullet
+
+        client = pybullet.connect(pybullet.GUI if gui else pybullet.DIRECT)
+        if gui and client >= 0:  # an OpenGL image waits for the window's thread, which prints
+            pybullet.getCameraImage(8, 8, renderer=pybullet.ER_BULLET_HARDWARE_OPENGL,
+                                    physicsClientId=client)
+    if client < 0:
+        raise ConfigurationError("PyBullet could not connect a physics client"
+                              + (" with a window (GUI mode)" if gui else ""))
     return pybullet, client
+
+
+def _frame_view(pb, client: int, objects_xyz: np.ndarray, base_xyz: np.ndarray) -> None:
+    """The window's camera on the robot and the objects, seen over the robot's shoulder.
+
+    Parameters
+    ----------
+    objects_xyz : ndarray, shape (N, 3)
+        The objects' positions, world frame, metres.
+    base_xyz : ndarray, shape (3,)
+        The robot's base, world frame, metres.
+
+    The side panels (synthetic camera previews) are hidden: a person watches the scene.
+    """
+    pts = np.vstack([objects_xyz.reshape(-1, 3), np.asarray(base_xyz, float).reshape(1, 3)])
+    target = 0.5 * (pts.min(axis=0) + pts.max(axis=0))
+    spread = float(np.linalg.norm(pts.max(axis=0) - pts.min(axis=0)))
+    ahead = target[:2] - np.asarray(base_xyz, float)[:2]  # from the robot toward the objects
+    # PyBullet's camera at yaw 0 looks along +y; look along ``ahead`` turned 40 degrees
+    yaw = math.degrees(math.atan2(-ahead[0], ahead[1])) + 40.0 if np.linalg.norm(ahead) > 1e-6 \
+        else 50.0
+    pb.configureDebugVisualizer(pb.COV_ENABLE_GUI, 0, physicsClientId=client)
+    pb.resetDebugVisualizerCamera(cameraDistance=max(1.6, 1.6 * spread), cameraYaw=yaw,
+                                  cameraPitch=-30.0, cameraTargetPosition=target.tolist(),
+                                  physicsClientId=client)
 
 
 def _horizontal(surface: Surface) -> bool:
@@ -468,6 +546,8 @@ def build_world(scene: Scene, placements: Sequence[ObjectPlacement], atlas: Atla
                                physicsClientId=client)
         for j, q in zip((*PANDA_ARM_JOINTS, *PANDA_FINGER_JOINTS), PANDA_READY):
             pb.resetJointState(robot, j, q, physicsClientId=client)
+        if gui:
+            _frame_view(pb, client, np.array([pl.position for pl in placements], float), base)
         ik_client = pb.connect(pb.DIRECT)
         world = SimWorld(pb, client, scene, surfaces, tops, objects, robot, base, yaw,
                          ik_client=ik_client)
