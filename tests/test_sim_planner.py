@@ -193,3 +193,26 @@ def test_a_lift_from_the_far_corner_keeps_the_carton_upright_at_any_yaw(yaw):
     m = res.measurement
     assert m.max_tilt_deg <= 5.0 and not m.dropped and m.in_target and res.success
     assert m.peak_acceleration <= 1.1 * 1.8
+
+
+@pytest.mark.parametrize("relative_yaw", [0.23, 0.96, np.pi / 2, 2.2])
+def test_a_long_thin_box_pushed_at_any_angle_keeps_contact(relative_yaw):
+    """A spoon (16 x 3.5 x 1.5 cm) pushed obliquely turned about a narrow pusher and slid off
+    its pads (4 of 8 seeds from the far corner); pads spread over its width across the push
+    turn it flush and keep it. ``relative_yaw``: the spoon's long axis against the push, rad."""
+    scene = Scene("tracking-lab", surfaces=(TRACKING_TABLE, TRACKING_BOX),
+                  objects={"spoon": ObjectSpec("spoon", "pinch")})
+    start, goal = TRACKING_PLACES["corner"], TRACKING_PLACES["table-start"]
+    push = goal - start
+    yaw = float(np.arctan2(push[1], push[0]) + relative_yaw)
+    world = build_world(scene, placements_for(scene, {"spoon": start}, yaws={"spoon": yaw}),
+                        default_atlas(), reach_points=np.array([start, goal]))
+    ans = PlanAnswer("tracking-lab", "spoon", "push", 2.0, True, TARGETS, grasp="pinch",
+                     approach_vector=(0.0, 1.0, 0.0), revision=7)
+    try:
+        res = execute(world, memory_task(ans, to_area="table-start"))
+    finally:
+        world.close()
+    m = res.measurement
+    assert not m.contact_lost and not m.dropped, m
+    assert m.in_target and res.success, m.final_position

@@ -805,11 +805,14 @@ def _push(r: _Runner, task: Task, obj_pos: np.ndarray, target: np.ndarray) -> No
         return
     u /= dist
     # The finger spread axis (the hand's y) across the push direction, so the two pads cradle
-    # the object (opened to less than its width); the fingers point down and forward, pitched
-    # by PUSH_PITCH_DEG, so that the fingertips lead and the wider hand body behind them stays
-    # clear of a tall object's rim. The tips push low (below the object's tipping height).
-    half_depth = _half_depth(shape, u, _yaw(w.object_pose(task.object)[1]))
-    width = min(shape.extent[:2])
+    # the object (opened to 0.6 of its width across the push: both land on it, as far apart as
+    # they can, so a long thin box turns flush against them instead of about one contact); the
+    # fingers point down and forward, pitched by PUSH_PITCH_DEG, so that the fingertips lead and
+    # the wider hand body behind them stays clear of a tall object's rim. The tips push low
+    # (below the object's tipping height).
+    yaw = _yaw(w.object_pose(task.object)[1])
+    half_depth = _half_depth(shape, u, yaw)
+    width = _width_across(shape, u, yaw)  # the pads land inside it, as far apart as they can
     pitch = math.radians(PUSH_PITCH_DEG if shape.height > PUSH_FLAT_M else 0.0)
     fingers = np.array([0.0, 0.0, -math.cos(pitch)]) + math.sin(pitch) * u
     tip_offset = _tip_offset(w)
@@ -820,7 +823,7 @@ def _push(r: _Runner, task: Task, obj_pos: np.ndarray, target: np.ndarray) -> No
     behind = tip - tip_offset * fingers
     high = behind + [0.0, 0.0, 0.12 + shape.height]
     ee_p, ee_q = w.ee_pose()
-    r.fingers = float(np.clip(0.3 * width, 0.005, 0.03))
+    r.fingers = float(np.clip(0.3 * width, 0.005, 0.04))
     r.line(ee_p, high, FREE_LIMITS, hand_q, start_orientation=ee_q)
     r.line(high, behind, (APPROACH_SPEED, 1.0, 10.0), hand_q)
     end = behind + u * (dist + PUSH_GAP_M)
@@ -841,6 +844,18 @@ def _half_depth(shape, u: np.ndarray, yaw: float) -> float:
         return shape.radius
     local = Rotation.from_euler("z", -yaw).apply(u)
     return 0.5 * (abs(local[0]) * shape.extent[0] + abs(local[1]) * shape.extent[1])
+
+
+def _width_across(shape, u: np.ndarray, yaw: float) -> float:
+    """The object's width across the horizontal push direction ``u``: its silhouette seen along ``u``, m.
+
+    A box at ``yaw`` (rad): ``|u_y| x + |u_x| y`` in its own frame (extents ``x``,
+    ``y``); a cylinder: its diameter.
+    """
+    if shape.kind == "cylinder":
+        return 2.0 * shape.radius
+    local = np.abs(Rotation.from_euler("z", -yaw).apply(u))
+    return float(local[1] * shape.extent[0] + local[0] * shape.extent[1])
 
 
 def _tip_offset(world: SimWorld) -> float:
