@@ -177,19 +177,26 @@ def test_the_default_base_reaches_the_work_surfaces_areas_not_the_floor():
     np.testing.assert_array_equal(got, np.array([start, target, box, target]))
 
 
+def _run_from(scene: Scene, obj: str, start: np.ndarray, yaw: float, mode: str, limit: float,
+              rotation: bool, grasp: str, to: str, reach: np.ndarray):
+    """One memory-planner run of ``obj`` placed at ``start`` turned by ``yaw`` (rad)."""
+    world = build_world(scene, placements_for(scene, {obj: start}, yaws={obj: yaw}),
+                        default_atlas(), reach_points=reach)
+    ans = PlanAnswer("tracking-lab", obj, mode, limit, rotation, TARGETS, grasp=grasp,
+                     approach_vector=(0.0, 1.0, 0.0), revision=7)
+    try:
+        return execute(world, memory_task(ans, to_area=to))
+    finally:
+        world.close()
+
+
 @pytest.mark.parametrize("yaw", [0.0, np.pi / 6, 2 * np.pi / 3, 7 * np.pi / 6, 5 * np.pi / 3])
 def test_a_lift_from_the_far_corner_keeps_the_carton_upright_at_any_yaw(yaw):
     """The preferred side grasp of some yaws runs the wrist into its limit on the way to the box
     (the IK then switched branches and the carton swung over); another grasp is taken instead."""
     start = TRACKING_PLACES["corner"] + [0.03, 0.0, 0.0]
-    world = build_world(SCENE, placements_for(SCENE, {"milk": start}, yaws={"milk": float(yaw)}),
-                        default_atlas(), reach_points=np.array([start, *TRACKING_PLACES.values()]))
-    ans = PlanAnswer("tracking-lab", "milk", "lift", 1.8, False, TARGETS, grasp="power",
-                     approach_vector=(0.0, 1.0, 0.0), revision=7)
-    try:
-        res = execute(world, memory_task(ans, to_area="box"))
-    finally:
-        world.close()
+    res = _run_from(SCENE, "milk", start, float(yaw), "lift", 1.8, False, "power", "box",
+                    np.array([start, *TRACKING_PLACES.values()]))
     m = res.measurement
     assert m.max_tilt_deg <= 5.0 and not m.dropped and m.in_target and res.success
     assert m.peak_acceleration <= 1.1 * 1.8
@@ -205,14 +212,8 @@ def test_a_long_thin_box_pushed_at_any_angle_keeps_contact(relative_yaw):
     start, goal = TRACKING_PLACES["corner"], TRACKING_PLACES["table-start"]
     push = goal - start
     yaw = float(np.arctan2(push[1], push[0]) + relative_yaw)
-    world = build_world(scene, placements_for(scene, {"spoon": start}, yaws={"spoon": yaw}),
-                        default_atlas(), reach_points=np.array([start, goal]))
-    ans = PlanAnswer("tracking-lab", "spoon", "push", 2.0, True, TARGETS, grasp="pinch",
-                     approach_vector=(0.0, 1.0, 0.0), revision=7)
-    try:
-        res = execute(world, memory_task(ans, to_area="table-start"))
-    finally:
-        world.close()
+    res = _run_from(scene, "spoon", start, yaw, "push", 2.0, True, "pinch", "table-start",
+                    np.array([start, goal]))
     m = res.measurement
     assert not m.contact_lost and not m.dropped, m
     assert m.in_target and res.success, m.final_position
