@@ -30,11 +30,16 @@ FLOOR = np.array([1.5, 1.2, 0.0])
 
 
 def _action(i: int, start, end, *, obj="cup", rotation=False, mode="lift", acc=1.0,
-            rng: np.random.Generator, spread: float = 0.15) -> ActionRecord:
+            rng: np.random.Generator, spread: float = 0.15, duration: float = 3.0,
+            duration_spread: float = 0.0) -> ActionRecord:
+    """One trip; ``duration_spread`` > 0 draws its duration log-normally (after the rest)."""
     jitter = rng.normal(0, 0.01, 3) * [1, 1, 0]
-    return ActionRecord(object=obj, class_name="cup", t_start=10.0 * i, t_end=10.0 * i + 3,
+    peak = acc * float(np.exp(rng.normal(0, spread)))
+    if duration_spread > 0:
+        duration *= float(np.exp(rng.normal(0, duration_spread)))
+    return ActionRecord(object=obj, class_name="cup", t_start=10.0 * i, t_end=10.0 * i + duration,
                         mode=mode, path="constrained", rotation=rotation,
-                        max_acceleration=acc * float(np.exp(rng.normal(0, spread))), pickup_speed=0.2,
+                        max_acceleration=peak, pickup_speed=0.2,
                         start_position=tuple(map(float, start + jitter)),
                         end_position=tuple(map(float, end - jitter)), grasp="medium_wrap")
 
@@ -193,6 +198,22 @@ def test_a_cup_on_the_floor_is_an_unknown_area_and_a_new_usual_target():
     assert k.container("cup").state == f"empty, target {floor}"
 
 
+def test_a_nudge_at_the_new_place_is_no_second_trip_there_and_not_one_of_the_window():
+    """On the floor the cup is nudged (floor to floor), then leaves and comes back: the nudge is
+    not one of the three actions (the leaving is, neutral), the return confirms."""
+    rng = np.random.default_rng(6)
+    k = _scene()
+    _warm(k, 12, rng)
+    u = k.learn(_action(12, SHELF, FLOOR, rng=rng))
+    (h,) = u.hypotheses
+    nudge = k.learn(_action(13, FLOOR, FLOOR + [0.05, 0.0, 0.0], mode="push", rng=rng))
+    assert nudge.hypotheses == []  # neither confirmed nor refuted
+    assert k.hypotheses.open["cup"].seen == 1 and k.hypotheses.open["cup"].support == 1
+    assert k.learn(_action(14, FLOOR, SHELF, rng=rng)).hypotheses == []
+    (done,) = k.learn(_action(15, SHELF, FLOOR, rng=rng)).hypotheses
+    assert (done.id, done.status, done.support) == (h.id, "confirmed", 2)
+
+
 def test_pushed_instead_of_lifted_is_a_handling_change_for_a_cup():
     rng = np.random.default_rng(7)
     k = _scene()
@@ -204,17 +225,19 @@ def test_pushed_instead_of_lifted_is_a_handling_change_for_a_cup():
 
 
 def test_much_faster_supports_the_state_with_the_higher_limit():
+    """Four times the usual peak in half the time: a much faster transport, a cup that is empty now
+    (seen within three such trips)."""
     rng = np.random.default_rng(8)
     k = _scene()
-    _warm(k, 15, rng)
-    u = _trip(k, 15, rng, acc=4.0)
-    assert "acceleration_change" in [s.kind for s in u.surprises]
-    s = next(s for s in u.surprises if s.kind == "acceleration_change")
-    assert s.expected["p95"] < 2.0 < s.observed
-    (h,) = u.hypotheses
-    assert (h.kind, h.property, h.from_, h.to) == ("state_change", "acceleration", "filled", "empty")
-    u = _trip(k, 16, rng, acc=4.0)
-    assert u.hypotheses[0].status == "confirmed"
+    for i in range(15):
+        _trip(k, i, rng, duration_spread=0.25)
+    updates = [_trip(k, i, rng, acc=4.0, duration=1.5) for i in range(15, 18)]
+    s = next(s for u in updates for s in u.surprises if s.kind == "acceleration_change")
+    assert s.expected["median"] < 1.5 and s.expected["p95"] < s.observed
+    hs = [h for u in updates for h in u.hypotheses]
+    assert (hs[0].kind, hs[0].property, hs[0].from_, hs[0].to) == ("state_change", "acceleration", "filled",
+                                                                  "empty")
+    assert hs[-1].status == "confirmed" and hs[-1].id == hs[0].id
 
 
 TABLE_2 = np.array([0.6, 0.5, 0.75])
@@ -278,20 +301,24 @@ def test_pushed_again_and_again_is_a_surprise_where_people_push():
     assert s.hypothesis == h.id and len(updates) <= 3
 
 
-def _peaks(k: SceneKnowledge, n: int, rng, start: int = 0, acc: float = 1.0, spread: float = 0.4) -> list:
-    return [_trip(k, i, rng, acc=acc, spread=spread) for i in range(start, start + n)]
+def _peaks(k: SceneKnowledge, n: int, rng, start: int = 0, acc: float = 1.0, spread: float = 0.4,
+           duration: float = 3.0, duration_spread: float = 0.25) -> list:
+    return [_trip(k, i, rng, acc=acc, spread=spread, duration=duration, duration_spread=duration_spread)
+            for i in range(start, start + n)]
 
 
 def test_a_sustained_speed_up_is_a_surprise_within_three_actions():
-    """x2.7 is two of people's standard deviations: too little alone, plenty over three actions."""
+    """Twice the peak in 1/sqrt(2) of the time is under two of people's spreads in peak and in
+    duration: too little alone, plenty over two or three actions."""
     rng = np.random.default_rng(13)
     k = _scene()
     assert not any(u.surprises for u in _peaks(k, 20, rng))
-    faster = _peaks(k, 3, rng, start=20, acc=2.7, spread=0.0)
+    hurried = {"acc": 2.0, "spread": 0.0, "duration": 3.0 / math.sqrt(2.0), "duration_spread": 0.0}
+    faster = _peaks(k, 3, rng, start=20, **hurried)
     one = SurpriseParams(sequence_actions=1)  # the same actions judged one by one
     k1 = _scene(one)
     _peaks(k1, 20, np.random.default_rng(13))
-    alone = _peaks(k1, 3, rng, start=20, acc=2.7, spread=0.0)
+    alone = _peaks(k1, 3, rng, start=20, **hurried)
     assert not any(s.kind == "acceleration_change" for u in alone for s in u.surprises)
     kinds = [[s.kind for s in u.surprises] for u in faster]
     assert any("acceleration_change" in ks for ks in kinds)
@@ -302,12 +329,13 @@ def test_a_sustained_speed_up_is_a_surprise_within_three_actions():
 
 
 def test_one_extreme_peak_among_ordinary_ones_confirms_nothing():
-    """A knock 16 times the usual peak is a surprise (past the Bonferroni factor of the four runs
-    looked at), but the next ordinary actions refute what it suggested."""
+    """A hurried grab (16 times the usual peak in a quarter of the time) is a surprise (past the Bonferroni
+    factor of the four runs looked at), but the next ordinary actions refute what it suggested;
+    a knock (the same peak in the usual time) is no faster transport at all."""
     rng = np.random.default_rng(14)
     k = _scene()
     _peaks(k, 20, rng)
-    peak = _trip(k, 20, rng, acc=16.0, spread=0.0)
+    peak = _trip(k, 20, rng, acc=16.0, spread=0.0, duration=0.75)
     assert "acceleration_change" in [s.kind for s in peak.surprises]
     after = _peaks(k, 6, rng, start=21)
     hypotheses = [h for u in [peak, *after] for h in u.hypotheses]
@@ -315,6 +343,8 @@ def test_one_extreme_peak_among_ordinary_ones_confirms_nothing():
     assert hypotheses[-1].status == "refuted"
     # nor does the peak make the next ordinary actions look faster
     assert not any(s.kind == "acceleration_change" for u in after for s in u.surprises)
+    knock = _trip(k, 27, rng, acc=16.0, spread=0.0, duration=3.0)
+    assert "acceleration_change" not in [s.kind for s in knock.surprises]
 
 
 def test_surprise_state_round_trips_and_learning_goes_on_identically():

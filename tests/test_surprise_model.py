@@ -31,8 +31,9 @@ def _action(i: int, start, end, *, obj="cup", mode="lift", path="constrained", a
                         grasp="medium_wrap")
 
 
-def _scene(names=("cup",)) -> SceneKnowledge:
-    k = SceneKnowledge("kitchen", get_preset("default"))
+def _scene(names=("cup",), params: pred.SurpriseParams | None = None) -> SceneKnowledge:
+    preset = get_preset("default")
+    k = SceneKnowledge("kitchen", preset if params is None else preset.with_changes(surprise=params))
     for name in names:
         register_object(k, name, "cup", "handle", default_atlas().registration_prior)
     return k
@@ -160,7 +161,9 @@ def test_a_run_of_arbitrary_movements_is_no_speed_up_but_a_run_of_fast_carries_i
     wild = [k.learn(_action(100 + i, TABLE, HIGH_SHELF, path="arbitrary", acc=2.0, spread=0.0, rng=rng))
             for i in range(4)]
     assert not any(s.kind == "acceleration_change" for u in wild for s in u.surprises)
-    fast = [k.learn(_action(200 + i, TABLE, HIGH_SHELF, acc=2.0, spread=0.0, rng=rng)) for i in range(4)]
+    # carries twice as hard in 1/sqrt(2) of the time (a faster transport is also a quicker one)
+    fast = [k.learn(replace(r, t_end=r.t_start + 3.0 / math.sqrt(2.0)))
+            for r in (_action(200 + i, TABLE, HIGH_SHELF, acc=2.0, spread=0.0, rng=rng) for i in range(4))]
     assert any(s.kind == "acceleration_change" for u in fast for s in u.surprises)
 
 
@@ -229,3 +232,84 @@ def test_rotation_parameters_are_checked_and_older_recent_actions_load():
     assert not r.rotated and r.rotation_bits == 0.0
     r = pred.RecentAction("lift", 0.1, 0.2, "constrained", True, 4.5)
     assert pred.RecentAction.from_dict(r.to_dict()) == r
+
+
+# ------------------------------------------------------------ durations
+def _timed(i: int, rng: np.random.Generator, *, acc: float = 1.0, duration: float = 5.0,
+           spread: float = 0.4, duration_spread: float = 0.25, rotation: bool = False,
+           obj: str = "cup") -> ActionRecord:
+    """A lifted trip between a table place and a high shelf, its peak and its time drawn log-normally."""
+    a, b = (TABLE, HIGH_SHELF) if i % 2 == 0 else (HIGH_SHELF, TABLE)
+    peak = acc * float(np.exp(rng.normal(0, spread)))
+    t = duration * float(np.exp(rng.normal(0, duration_spread)))
+    return ActionRecord(object=obj, class_name="cup", t_start=20.0 * i, t_end=20.0 * i + t, mode="lift",
+                        path="constrained", rotation=rotation, max_acceleration=peak, pickup_speed=0.2,
+                        start_position=tuple(map(float, a)), end_position=tuple(map(float, b)),
+                        grasp="medium_wrap")
+
+
+def test_people_s_variation_in_peak_and_time_is_no_faster_transport():
+    """Sixty trips with people's spread of peaks (x1.5) and of times (x1.3): not one acceleration surprise."""
+    rng = np.random.default_rng(31)
+    k = _scene()
+    updates = [k.learn(_timed(i, rng)) for i in range(60)]
+    assert not any(s.kind == "acceleration_change" for u in updates for s in u.surprises)
+    assert k.hypotheses.durations["cup"]["lift constrained upright"][0] == 60
+
+
+def test_a_faster_transport_is_seen_in_its_times_too_but_one_hurried_trip_is_not():
+    """x2.5 peaks in 1/sqrt(2.5) of the time, each about 2.3 of people's spreads in peak and 1.8 in
+    time: the first such trip alone is no surprise, the second with it is, and its hypothesis is
+    confirmed; the peaks alone (``use_duration`` off) see nothing in three trips. One hurried trip
+    among ordinary ones confirms nothing."""
+    def run(params=None):
+        rng = np.random.default_rng(33)
+        k = _scene(params=params)
+        for i in range(16):
+            k.learn(_timed(i, rng))
+        return [k.learn(_timed(i, rng, acc=2.5, spread=0.0, duration=5.0 / math.sqrt(2.5), duration_spread=0.0))
+                for i in range(16, 19)]
+
+    fast = run()
+    kinds = [[s.kind for s in u.surprises] for u in fast]
+    assert "acceleration_change" not in kinds[0] and "acceleration_change" in kinds[1]
+    hs = [h for u in fast for h in u.hypotheses if h.property == "acceleration"]
+    assert hs and hs[-1].status == "confirmed" and (hs[-1].from_, hs[-1].to) == ("filled", "empty")
+    blind = run(replace(get_preset("default").surprise, use_duration=False))
+    assert not any(s.kind == "acceleration_change" for u in blind for s in u.surprises)
+    rng = np.random.default_rng(33)
+    k = _scene()
+    for i in range(16):
+        k.learn(_timed(i, rng))
+    after = [k.learn(_timed(16, rng, acc=2.5, spread=0.0, duration=5.0 / math.sqrt(2.5), duration_spread=0.0))]
+    after += [k.learn(_timed(i, rng)) for i in range(17, 22)]
+    assert not any(h.status == "confirmed" for u in after for h in u.hypotheses)
+
+
+def test_a_tilt_takes_longer_and_is_timed_apart():
+    """Durations are kept per rotation: upright trips after slow tilted ones are not hurried."""
+    rng = np.random.default_rng(34)
+    k = _scene()
+    for i in range(24):
+        k.learn(_timed(i, rng, rotation=i % 3 == 0, duration=8.0 if i % 3 == 0 else 5.0))
+    moments = k.hypotheses.durations["cup"]
+    assert set(moments) == {"lift constrained upright", "lift constrained tilted"}
+    assert math.exp(moments["lift constrained tilted"][1]) > 1.3 * math.exp(moments["lift constrained upright"][1])
+
+
+def test_duration_state_round_trips_and_older_state_loads():
+    rng = np.random.default_rng(35)
+    k = _scene()
+    for i in range(6):
+        k.learn(_timed(i, rng))
+    state = k.surprise_state()
+    assert state["durations"]["cup"]["lift constrained upright"][0] == 6
+    again = type(k.hypotheses).from_dict(state, k.preset.surprise)
+    assert again.durations == k.hypotheses.durations and again.to_dict() == state
+    old = {key: v for key, v in state.items() if key != "durations"}
+    old["recent"] = {o: [{f: x for f, x in r.items() if f != "duration"} for r in rs]
+                     for o, rs in state["recent"].items()}
+    loaded = type(k.hypotheses).from_dict(old, k.preset.surprise)
+    assert loaded.durations == {} and all(r.log_duration is None for r in loaded.recent["cup"])
+    with pytest.raises(Exception, match="duration_correlation"):
+        pred.SurpriseParams(duration_correlation=1.0)

@@ -110,7 +110,8 @@ class Hypothesis:
     against : int
         Actions of the object that contradicted it.
     seen : int
-        Actions of the object judged since it was opened (the opening one included).
+        Actions of the object judged since it was opened (the opening one
+        included; not the moves within a new place).
     opened_revision, revision : int or None
         The revision of the action that opened it, and of its last status
         change (``None`` until a store numbers them).

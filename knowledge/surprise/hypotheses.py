@@ -21,11 +21,13 @@ A surprise on an object that has no open hypothesis opens one
 **Confirmation.** Every later action of the object is judged against the open
 hypothesis: it *supports* it when it shows the changed value again (tilted
 again, pushed again, again much faster than the old expectation, again to the
-new target), *contradicts* it when it shows the old one, and is *neutral* for
-a function change when it leaves the new place. The hypothesis is confirmed
+new target from elsewhere), *contradicts* it when it shows the old one, and is
+*neutral* for a function change when it starts at the new place (leaving it,
+or moved within it: that one is not even counted among the window's actions). The hypothesis is confirmed
 when ``confirm_support`` actions support it (default 2: the opening one and
-one more) within ``confirm_window`` actions of the object (default 3), and
-refuted as soon as that can no longer happen. Two supporting actions out of
+one more) within ``confirm_window`` actions of the object (default 3; a move
+within the new place, a nudge, is not one of them), and refuted as soon as that
+can no longer happen. Two supporting actions out of
 three: under "nothing changed" each is a surprise of at least the threshold
 (probability ``2^-bits``, below 1/32), so two within three are below
 ``3 * 2^(-2 bits)``: about one in 300 even at the lowest threshold; one
@@ -58,15 +60,21 @@ from dataclasses import dataclass, field, replace
 from typing import Any
 
 from knowledge.maps.handling_prior import HandlingPrior
-from knowledge.maps.object_container import ObjectContainer
+from knowledge.maps.object_container import ObjectContainer, _welford
 from knowledge.records.action import ActionRecord
+from knowledge.statistics import student_t_sf
 from knowledge.surprise.events import PROPERTY_OF_KIND, Hypothesis, SurpriseEvent
 from knowledge.surprise.predictive import (
     ActionJudgement,
+    DurationExpectation,
+    Moments,
     PropertyScore,
     RecentAction,
     SurpriseParams,
     acceleration_score,
+    combine_tails,
+    duration_key,
+    log_duration,
     log_peak,
     mode_score,
     peak_predictive,
@@ -80,6 +88,8 @@ logger = logging.getLogger(__name__)
 _ROTATION_WORDS = {True: "tilted", False: "upright"}
 
 SUPPORTS, NEUTRAL, CONTRADICTS = 1, 0, -1
+#: A verdict that does not count among the ``confirm_window`` actions: moved within the new place.
+WITHIN = 2
 
 
 @dataclass
@@ -163,6 +173,12 @@ class HypothesisTracker:
         Per object, its last ``sequence_actions - 1`` actions in its current
         container (a switch of state starts them again): the runs that are
         judged with the next action.
+    durations : dict of str to dict of str to (float, float, float)
+        Per object, the moments ``(n, mean, m2)`` of ``ln(duration)`` of the
+        actions in its current container, per mode, path shape and rotation
+        (:func:`~knowledge.surprise.predictive.duration_key`): learned as the
+        container learns (the actions a hypothesis holds once it is decided),
+        started again with the container at a switch of state.
     """
 
     def __init__(self, params: SurpriseParams):
@@ -172,8 +188,26 @@ class HypothesisTracker:
         self.held: dict[str, list[ActionRecord]] = {}
         self.kept: dict[str, dict[str, ObjectContainer]] = {}
         self.recent: dict[str, list[RecentAction]] = {}
+        self.durations: dict[str, dict[str, Moments]] = {}
 
     # ------------------------------------------------------------- observing
+    def duration_expectation(self, obj: str, *, held: bool = True) -> DurationExpectation:
+        """The object's durations as expected: its container's actions, with those held (``held``)."""
+        own = dict(self.durations.get(obj, {}))
+        if held:
+            for r in self.held.get(obj, ()):
+                key = duration_key(r.mode, r.path, bool(r.rotation))
+                own[key] = _welford(own.get(key, (0.0, 0.0, 0.0)), log_duration(r))
+        scene = [own, *(m for o, m in self.durations.items() if o != obj)]
+        return DurationExpectation(own, scene)
+
+    def _learn_durations(self, obj: str, records: list[ActionRecord]) -> None:
+        """Count the durations of the actions that go to the object's container now."""
+        mine = self.durations.setdefault(obj, {})
+        for r in records:
+            key = duration_key(r.mode, r.path, bool(r.rotation))
+            mine[key] = _welford(mine.get(key, (0.0, 0.0, 0.0)), log_duration(r))
+
     def expectation(self, container: ObjectContainer) -> ObjectContainer:
         """What the object's next action is judged against: its container plus the actions held.
 
@@ -222,7 +256,8 @@ class HypothesisTracker:
                 out.changed.append(h)
         else:
             verdict = self._verdict(h, record, judgement, area_of, containers.get(obj), scene)
-            h = replace(h, seen=h.seen + 1, support=h.support + (verdict == SUPPORTS),
+            # the window counts the object's trips (not a move within the new place)
+            h = replace(h, seen=h.seen + (verdict != WITHIN), support=h.support + (verdict == SUPPORTS),
                         against=h.against + (verdict == CONTRADICTS))
             self.open[obj] = h
         if h is not None:
@@ -236,12 +271,14 @@ class HypothesisTracker:
         self._remember(record, judgement)
         if h is None:
             out.to_container = [record]
+            self._learn_durations(obj, out.to_container)
             return out
         self.held[obj].append(record)
         if h.support >= p.confirm_support:
             out.switched = self._confirm(h, containers)
             if out.switched and h.kind == "state_change":
                 self.recent.pop(obj, None)  # the runs are of the container they are in
+                self.durations.pop(obj, None)  # and so are the durations
             h = replace(h, status="confirmed")
         elif h.support + (p.confirm_window - h.seen) < p.confirm_support:
             h = replace(h, status="refuted")
@@ -252,6 +289,7 @@ class HypothesisTracker:
         else:
             out.changed.append(h)
         out.to_container = self.held.pop(obj)
+        self._learn_durations(obj, out.to_container)
         del self.open[obj]
         logger.info("hypothesis %s on %r %s: %s %s -> %s", h.id, obj, h.status, h.kind, h.from_, h.to)
         return out
@@ -284,8 +322,8 @@ class HypothesisTracker:
             connection = view.connection_counts(area_of).get((judgement.start_area, judgement.end_area))
         judgement.scores["mode_change"] = mode_score(record, view, connection, judgement.state_weights,
                                                      self.params, scene=scene, recent=recent)
-        judgement.scores["acceleration_change"] = acceleration_score(record, view, self.params,
-                                                                     scene=scene, recent=recent)
+        judgement.scores["acceleration_change"] = acceleration_score(
+            record, view, self.params, scene=scene, recent=recent, durations=self.duration_expectation(obj))
         if "rotation_change" in judgement.scores:
             judgement.scores["rotation_change"] = rotation_score(record, view, judgement.state_weights,
                                                                  self.params, scene=scene, recent=recent)
@@ -302,7 +340,7 @@ class HypothesisTracker:
         rot_bits = 0.0 if rot is None else (rot.single if rot.single is not None else rot.score)
         mine = self.recent.setdefault(record.object, [])
         mine.append(RecentAction(record.mode, log_peak(record), float(bits), record.path,
-                                 bool(record.rotation), float(rot_bits)))
+                                 bool(record.rotation), float(rot_bits), log_duration(record)))
         del mine[:-keep]
 
     def _open(self, record: ActionRecord, judgement: ActionJudgement, first: PropertyScore,
@@ -367,24 +405,35 @@ class HypothesisTracker:
                  scene: list[ObjectContainer] | None = None) -> int:
         """Whether the action supports, contradicts or says nothing about ``h``.
 
-        A peak acceleration is judged against the old expectation: the
-        object's container without the actions the hypothesis holds.
+        A new target is supported by another trip to it from elsewhere; an
+        action that starts there says nothing: leaving it (``NEUTRAL``) or
+        moved within it (``WITHIN``, a nudge on the floor: not even one of the
+        window's actions). A peak acceleration and a duration are judged
+        against the old expectation: the object's container and durations
+        without the actions the hypothesis holds.
         """
         if h.property == "target":
-            if area_of(record.end_area) == h.to:
-                return SUPPORTS
-            return NEUTRAL if area_of(record.start_area) == h.to else CONTRADICTS
+            if area_of(record.start_area) == h.to:  # leaving it, or moved within it: no new trip there
+                return WITHIN if area_of(record.end_area) == h.to else NEUTRAL
+            return SUPPORTS if area_of(record.end_area) == h.to else CONTRADICTS
         if h.property == "rotation":
             return SUPPORTS if bool(record.rotation) == h.observed else CONTRADICTS
         if h.property == "mode":
             return SUPPORTS if record.mode == h.observed else CONTRADICTS
         if h.property == "path":
             return SUPPORTS if record.path == h.observed else CONTRADICTS
-        # again far in the same tail of the old expectation: half the surprise threshold
+        # again far in the same tail of the old expectation (peak and duration): half the threshold
         if container is not None:
             t = peak_predictive(container, self.params, record.mode, record.path, scene or [])
-            tail, direction = t.tail(log_peak(record))
-            bits = -math.log2(max(tail, 1e-300))
+            up = student_t_sf((log_peak(record) - t.loc) / t.scale, t.dof)
+            td = (self.duration_expectation(record.object, held=False).predictive(
+                record.mode, record.path, bool(record.rotation), self.params)
+                  if self.params.use_duration else None)
+            if td is not None:
+                up = combine_tails(up, student_t_sf((td.loc - log_duration(record)) / td.scale, td.dof),
+                                   self.params)
+            direction = "faster" if up <= 0.5 else "slower"
+            bits = -math.log2(max(min(up, 1.0 - up), 1e-300))
         else:
             score = judgement.scores.get("acceleration_change")
             if score is None:
@@ -443,13 +492,15 @@ class HypothesisTracker:
 
     # -------------------------------------------------------------- storage
     def to_dict(self) -> dict[str, Any]:
-        """JSON-safe state: ``next_id``, ``open``, ``held``, ``kept`` (container records), ``recent``."""
+        """JSON-safe state: ``next_id``, ``open``, ``held``, ``kept`` (container records), ``recent``, ``durations``."""
         return {"next_id": self.next_id,
                 "open": {o: h.to_dict() for o, h in sorted(self.open.items())},
                 "held": {o: [_record_to_dict(r) for r in rs] for o, rs in sorted(self.held.items())},
                 "kept": {o: {s: c.to_dict() for s, c in sorted(cs.items())}
                          for o, cs in sorted(self.kept.items()) if cs},
-                "recent": {o: [r.to_dict() for r in rs] for o, rs in sorted(self.recent.items()) if rs}}
+                "recent": {o: [r.to_dict() for r in rs] for o, rs in sorted(self.recent.items()) if rs},
+                "durations": {o: {k: [float(v) for v in m] for k, m in sorted(ms.items())}
+                              for o, ms in sorted(self.durations.items()) if ms}}
 
     @classmethod
     def from_dict(cls, d: Mapping[str, Any] | None, params: SurpriseParams) -> HypothesisTracker:
@@ -465,5 +516,7 @@ class HypothesisTracker:
                   for o, cs in dict(d.get("kept") or {}).items()}
         t.recent = {str(o): [RecentAction.from_dict(r) for r in rs]
                     for o, rs in dict(d.get("recent") or {}).items()}
+        t.durations = {str(o): {str(k): (float(m[0]), float(m[1]), float(m[2])) for k, m in dict(ms).items()}
+                       for o, ms in dict(d.get("durations") or {}).items()}  # none kept before: {}
         return t
 

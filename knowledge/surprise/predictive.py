@@ -49,20 +49,27 @@ evidence gives wide predictions and no surprise.
   other objects' tilts (``own_rotation_weight``), and runs of two: a tilt
   after a tilt, each the less probable value, is scored by the pair's summed
   surprisal less one bit (``rotation_run``).
-* **Peak acceleration** (:func:`acceleration_score`). A hierarchical model of
-  ``ln(max_acceleration)`` (:func:`peak_predictive`): the object's level per
-  mode (Normal-Inverse-Gamma), the path shape's offset shared by the scene's
-  objects (:func:`path_offsets`), and people's variation with the path
-  shape's scale pooled over the scene (:func:`pooled_scale`); one action
-  alone is scored by a heavy-tailed Student-t (``peak_dof``), runs of the
-  last ``sequence_actions`` actions by the predictive of their summed
-  residual from the actions before them; the score is the surprisal of the
-  upper tail of the most surprising of them, Bonferroni-bounded (a gentler
-  action than expected scores at most 1 bit: no hazard, no surprise).
+* **Peak acceleration and duration: the transport's tempo** (:func:`acceleration_score`).
+  A hierarchical model of ``ln(max_acceleration)`` (:func:`peak_predictive`):
+  the object's level per mode (Normal-Inverse-Gamma), the path shape's offset
+  shared by the scene's objects (:func:`path_offsets`), and people's
+  variation with the path shape's scale pooled over the scene
+  (:func:`pooled_scale`); and of ``ln(duration)``, the grasp-to-release time,
+  per mode, path shape and rotation (:class:`DurationExpectation`, the
+  object's Normal-Inverse-Gamma with the scene's pooled scale): a faster
+  transport peaks higher *and* takes less time. One action alone is scored by
+  heavy-tailed Student-t tails (``peak_dof``), runs of the last
+  ``sequence_actions`` actions by the predictive of their summed residual
+  from the actions before them; the peak's and the duration's tails are
+  combined into one (:func:`combine_tails`, Stouffer with the correlation
+  ``duration_correlation``); the score is the surprisal of the upper tail of
+  the most surprising of them, Bonferroni-bounded (a gentler action than
+  expected scores at most 1 bit: no hazard, no surprise).
 
 The thresholds were chosen on generated streams of seeds 100-104 (and one look
 at 200-209), the model's own parameters on seeds 100-104, 200-209 and 300-309;
-they are reported on seeds 400-409 (``bench/bench_surprise.py``).
+they are reported on held-out seeds (400-409, 500-509, 600-609 in turn:
+``bench/bench_surprise.py``).
 """
 
 from __future__ import annotations
@@ -70,6 +77,7 @@ from __future__ import annotations
 import math
 from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
+from statistics import NormalDist
 from typing import TYPE_CHECKING, Any
 
 from knowledge.errors import ConfigurationError
@@ -92,6 +100,7 @@ PRIORITY = ("unknown_area", "mode_change", "rotation_change", "unexpected_target
 MAX_LISTED_AREAS = 5
 #: Running moments ``(n, mean, m2)`` of log peaks.
 Moments = tuple[float, float, float]
+_NORMAL = NormalDist()
 
 
 @dataclass(frozen=True)
@@ -149,6 +158,17 @@ class SurpriseParams:
     rotation_run : int
         1: each action's rotation alone; 2: also the run of it and the
         previous action (:func:`rotation_score`).
+    use_duration : bool
+        Judge a transport's tempo by its duration too, not only by its peak
+        acceleration (:func:`acceleration_score`; the same distance in less
+        time is a faster transport).
+    duration_prior_scale : float
+        Prior scale of ``ln(duration)`` within one object, mode and path
+        shape (natural-log units), pooled with the scene's like the peaks'.
+    duration_correlation : float
+        Assumed correlation of an action's peak and duration evidence
+        (``-1 < rho < 1``) when the two are combined (Stouffer,
+        ``(z_peak + z_duration) / sqrt(2 + 2 rho)``): a hurried action is both.
     """
 
     enabled: bool = True
@@ -175,13 +195,16 @@ class SurpriseParams:
     own_habit_weight: float = 0.2
     own_rotation_weight: float = 0.2
     rotation_run: int = 2
+    use_duration: bool = True
+    duration_prior_scale: float = 0.3
+    duration_correlation: float = 0.5
 
     def __post_init__(self):
         for name in ("unknown_area_bits", "target_bits", "mode_bits", "path_bits",
                      "rotation_bits", "acceleration_bits", "new_place_weight",
                      "known_place_weight", "edge_weight",
                      "acceleration_prior_scale", "acceleration_prior_dof", "scene_scale_dof",
-                     "run_clip", "peak_dof"):
+                     "run_clip", "peak_dof", "duration_prior_scale"):
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) \
                     or v <= 0:
@@ -201,6 +224,9 @@ class SurpriseParams:
         v = self.own_rotation_weight
         if isinstance(v, bool) or not isinstance(v, (int, float)) or not 0.0 < v <= 1.0:
             raise ConfigurationError(f"surprise parameter own_rotation_weight must be in (0, 1], got {v!r}")
+        v = self.duration_correlation
+        if isinstance(v, bool) or not isinstance(v, (int, float)) or not -1.0 < v < 1.0:
+            raise ConfigurationError(f"surprise parameter duration_correlation must be in (-1, 1), got {v!r}")
         if self.rotation_run not in (1, 2) or isinstance(self.rotation_run, bool):
             raise ConfigurationError(f"surprise parameter rotation_run must be 1 or 2, got {self.rotation_run!r}")
         if isinstance(self.sequence_actions, bool) or not isinstance(self.sequence_actions, int) \
@@ -836,9 +862,14 @@ def path_offsets(scene: Iterable[ObjectContainer], mode: str) -> dict[str, float
     return out
 
 
-def _pooled(groups: Iterable[Moments], params: SurpriseParams) -> tuple[float, float]:
-    """The within-group scale of ``groups`` pooled with the Atlas-level prior, and its weight (dof)."""
-    d0, s0 = params.acceleration_prior_dof, params.acceleration_prior_scale
+def _pooled(groups: Iterable[Moments], params: SurpriseParams, *,
+            prior_scale: float | None = None) -> tuple[float, float]:
+    """The within-group scale of ``groups`` pooled with the Atlas-level prior, and its weight (dof).
+
+    ``prior_scale``: the prior's scale (default ``acceleration_prior_scale``).
+    """
+    d0 = params.acceleration_prior_dof
+    s0 = params.acceleration_prior_scale if prior_scale is None else prior_scale
     ss, dof = d0 * s0 * s0, d0
     for n, _, m2 in groups:
         if n >= 2:
@@ -981,6 +1012,9 @@ class RecentAction:
     rotation_bits : float
         Surprisal of its rotation when it was judged (alone; 0: kept before
         rotations were, never part of a run).
+    log_duration : float or None
+        ``ln`` of its grasp-to-release time (:func:`log_duration`; ``None``:
+        kept before durations were, its run is judged by the peaks alone).
     """
 
     mode: str
@@ -989,18 +1023,78 @@ class RecentAction:
     path: str | None = None
     rotated: bool = False
     rotation_bits: float = 0.0
+    log_duration: float | None = None
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-safe, exact."""
         return {"mode": self.mode, "x": float(self.log_acceleration), "mode_bits": float(self.mode_bits),
-                "path": self.path, "rotated": bool(self.rotated), "rotation_bits": float(self.rotation_bits)}
+                "path": self.path, "rotated": bool(self.rotated), "rotation_bits": float(self.rotation_bits),
+                "duration": None if self.log_duration is None else float(self.log_duration)}
 
     @classmethod
     def from_dict(cls, d: Mapping[str, Any]) -> RecentAction:
-        """Inverse of :meth:`to_dict`."""
+        """Inverse of :meth:`to_dict` (an older record without a duration loads with ``None``)."""
         path = d.get("path")
+        duration = d.get("duration")
         return cls(str(d["mode"]), float(d["x"]), float(d["mode_bits"]), None if path is None else str(path),
-                   bool(d.get("rotated", False)), float(d.get("rotation_bits", 0.0)))
+                   bool(d.get("rotated", False)), float(d.get("rotation_bits", 0.0)),
+                   None if duration is None else float(duration))
+
+
+#: Shortest grasp-to-release time a duration is counted with, s.
+MIN_DURATION = 0.2
+
+
+def log_duration(action: ActionRecord) -> float:
+    """``ln`` of the action's grasp-to-release time, s (at least :data:`MIN_DURATION`)."""
+    return math.log(max(float(action.t_end) - float(action.t_start), MIN_DURATION))
+
+
+def duration_key(mode: str, path: str | None, rotated: bool) -> str:
+    """Key of an object's duration moments: ``"lift constrained upright"`` (a tilt takes longer)."""
+    return f"{mode} {path} {'tilted' if rotated else 'upright'}"
+
+
+@dataclass(frozen=True)
+class DurationExpectation:
+    """What the scene knows of how long an object's actions take: ``ln(duration)`` moments.
+
+    The Object Container keeps the peaks; the durations are kept beside it by
+    the hypothesis tracker, per object in its current state
+    (:class:`~knowledge.surprise.hypotheses.HypothesisTracker`).
+
+    Attributes
+    ----------
+    own : dict of str to (float, float, float)
+        The object's moments ``(n, mean, m2)`` of ``ln(duration)`` per
+        :func:`duration_key` (its expectation: with the actions an open
+        hypothesis holds, for a detection; without them, for a verdict).
+    scene : sequence of dict of str to (float, float, float)
+        Every object's (this one's included), for the pooled scale.
+    """
+
+    own: Mapping[str, Moments]
+    scene: Sequence[Mapping[str, Moments]] = ()
+
+    def predictive(self, mode: str, path: str | None, rotated: bool, params: SurpriseParams,
+                   remove: Sequence[float] = ()) -> StudentT | None:
+        """The Student-t of the next ``ln(duration)`` of ``mode``, ``path`` and rotation (``None``: no evidence).
+
+        A Normal-Inverse-Gamma posterior of the object's actions of the key,
+        ``remove`` (their ``ln`` durations) left out, centred on their mean,
+        with people's variation pooled over the scene's objects
+        (``duration_prior_scale`` with ``acceleration_prior_dof`` degrees of
+        freedom as the prior, at most ``scene_scale_dof`` as one object's).
+        """
+        key = duration_key(mode, path, rotated)
+        m = tuple(self.own.get(key, (0.0, 0.0, 0.0)))
+        for x in remove:
+            m = _unwelford(m, x)
+        if m[0] < 1:
+            return None
+        scale = _pooled((g.get(key, (0.0, 0.0, 0.0)) for g in self.scene), params,
+                        prior_scale=params.duration_prior_scale)
+        return _nig(m, m[1], scale)
 
 
 def log_peak(action: ActionRecord) -> float:
@@ -1008,22 +1102,59 @@ def log_peak(action: ActionRecord) -> float:
     return math.log(max(float(action.max_acceleration), MIN_ACCELERATION))
 
 
+def _normal_score(p: float) -> float:
+    """The standard normal deviate whose upper tail is ``p`` (``0 < p < 1``, clipped)."""
+    p = min(max(p, 1e-300), 1.0 - 1e-16)
+    return -_NORMAL.inv_cdf(p)
+
+
+def _normal_sf(z: float) -> float:
+    """Upper tail of the standard normal beyond ``z``."""
+    return 0.5 * math.erfc(z / math.sqrt(2.0))
+
+
+def combine_tails(peak: float, duration: float | None, params: SurpriseParams) -> float:
+    """One upper-tail probability of a faster transport from its peak's and its duration's (Stouffer).
+
+    Each tail (the peak's upper one, the duration's lower one: less time is
+    faster) is turned into a normal deviate, and the two are summed with the
+    assumed correlation ``rho = duration_correlation``:
+    ``z = (z_peak + z_duration) / sqrt(2 + 2 rho)``. Without a duration the
+    peak's tail itself.
+    """
+    if duration is None:
+        return peak
+    z = (_normal_score(peak) + _normal_score(duration)) / math.sqrt(2.0 + 2.0 * params.duration_correlation)
+    return _normal_sf(z)
+
+
+def _upper(t: StudentT, x: float, *, sign: float = 1.0) -> float:
+    """Tail probability of ``sign * (X - loc)`` beyond ``sign * (x - loc)`` (the upper one for ``sign`` 1)."""
+    return student_t_sf(sign * (x - t.loc) / t.scale, t.dof)
+
+
 def acceleration_score(action: ActionRecord, container: ObjectContainer, params: SurpriseParams, *,
                        scene: Sequence[ObjectContainer] = (),
-                       recent: Sequence[RecentAction] = ()) -> PropertyScore:
-    """The peak acceleration of an action, alone and with the object's last actions before it.
+                       recent: Sequence[RecentAction] = (),
+                       durations: DurationExpectation | None = None) -> PropertyScore:
+    """The tempo of an action (peak acceleration and duration), alone and with the object's last actions.
 
     Each run of the last ``r = 1 .. sequence_actions`` actions (this one last)
     is predicted from the object's actions before the run: every action of it
     by the Student-t predictive of its mode and path shape (:func:`peak_predictive`:
     the path's offset and scale pooled over the scene's objects), and their summed
     residual by the predictive of a sum (the noise of each plus the common
-    uncertainty of the mean). The score is the surprisal of the upper tail of
-    the most surprising run, times the number of runs looked at (a Bonferroni
-    bound: ``-log2(R min_r p_r)``): a moderate speed-up over two or three
-    actions is as much news as one extreme peak, and one peak is not more news
-    because runs were looked at too. Only a faster action than expected can be
-    a surprise (a gentler one scores at most 1 bit).
+    uncertainty of the mean). Where the object's durations are known
+    (``durations``, ``use_duration``), the run's durations are judged the same
+    way (:meth:`DurationExpectation.predictive`; shorter is faster), and the
+    two upper tails are combined into one (:func:`combine_tails`): the same
+    distance in less time is a faster transport, and a measured peak alone is
+    noisy (a camera's more than a marker rig's). The score is the surprisal of
+    the upper tail of the most surprising run, times the number of runs looked
+    at (a Bonferroni bound: ``-log2(R min_r p_r)``): a moderate speed-up over
+    two or three actions is as much news as one extreme peak, and one peak is
+    not more news because runs were looked at too. Only a faster action than
+    expected can be a surprise (a gentler one scores at most 1 bit).
 
     Parameters
     ----------
@@ -1035,6 +1166,8 @@ def acceleration_score(action: ActionRecord, container: ObjectContainer, params:
         The scene's containers (every object, every state) for the pooled scale.
     recent : sequence of RecentAction
         The object's last actions before this one, oldest first.
+    durations : DurationExpectation, optional
+        The object's durations as expected (``None``: the peaks alone).
 
     Returns
     -------
@@ -1049,10 +1182,27 @@ def acceleration_score(action: ActionRecord, container: ObjectContainer, params:
             priors[m, path] = peak_prior(scene, m, path, params)
         return peak_predictive(container, params, m, path, scene, remove=removed, prior=priors[m, path])
 
+    timed = durations if params.use_duration else None
+
+    def predict_duration(m: str, path: str | None, rot: bool,
+                         removed: Sequence[tuple[str, str | None, bool, float]] = ()) -> StudentT | None:
+        if timed is None:
+            return None
+        key = duration_key(m, path, rot)
+        return timed.predictive(m, path, rot, params, [d for rm, rp, rr, d in removed
+                                                       if duration_key(rm, rp, rr) == key])
+
     x = log_peak(action)
+    d = log_duration(action)
     single = predict(action.mode, action.path)
     single = StudentT(min(single.dof, params.peak_dof), single.loc, single.scale)  # people's peaks vary
-    tail, direction = single.tail(x)
+    rotated = bool(action.rotation)
+    single_d = predict_duration(action.mode, action.path, rotated)
+    if single_d is not None:
+        single_d = StudentT(min(single_d.dof, params.peak_dof), single_d.loc, single_d.scale)
+    up = combine_tails(_upper(single, x), None if single_d is None else _upper(single_d, d, sign=-1.0), params)
+    direction = "faster" if up <= 0.5 else "slower"
+    tail = up if up <= 0.5 else 1.0 - up
     support = 1
     runs = 1
     if direction == "slower":  # gentler than expected is no hazard and no news: never a surprise
@@ -1063,9 +1213,13 @@ def acceleration_score(action: ActionRecord, container: ObjectContainer, params:
         for r in range(2, len(earlier) + 2):
             window = earlier[len(earlier) - (r - 1):]
             removed = [(w.mode, w.path, w.log_acceleration) for w in window]
+            with_d = timed is not None and all(w.log_duration is not None for w in window)
+            removed_d = [(w.mode, w.path, w.rotated, float(w.log_duration)) for w in window] if with_d else []
             resid, noise, common, dof = 0.0, 0.0, 0.0, math.inf
+            resid_d, noise_d, common_d, dof_d = 0.0, 0.0, 0.0, math.inf
             singles = []
-            for m, path, xi in [*removed, (action.mode, action.path, x)]:
+            members = [(w.mode, w.path, w.rotated, w.log_acceleration, w.log_duration) for w in window]
+            for m, path, rot, xi, di in [*members, (action.mode, action.path, rotated, x, d)]:
                 t = predict(m, path, removed)
                 kappa = 1.0 + _moments(container, m, [(rm, rx) for rm, _, rx in removed])[0][0]
                 sigma = t.scale / math.sqrt(1.0 + 1.0 / kappa)  # the noise; the rest is the mean's
@@ -1073,13 +1227,29 @@ def acceleration_score(action: ActionRecord, container: ObjectContainer, params:
                 noise += sigma * sigma
                 common += sigma / math.sqrt(kappa)
                 dof = min(dof, t.dof)
-                singles.append(t.tail(xi))
+                tail_d = None
+                if with_d:
+                    td = predict_duration(m, path, rot, removed_d)
+                    if td is None:
+                        with_d = False
+                    else:
+                        key = duration_key(m, path, rot)
+                        n_d = sum(1 for rm, rp, rr, _ in removed_d if duration_key(rm, rp, rr) == key)
+                        kappa_d = 1.0 + timed.own.get(key, (0.0,))[0] - n_d
+                        sigma_d = td.scale / math.sqrt(1.0 + 1.0 / kappa_d)
+                        resid_d += min(td.loc - float(di), params.run_clip * td.scale)  # shorter: faster
+                        noise_d += sigma_d * sigma_d
+                        common_d += sigma_d / math.sqrt(kappa_d)
+                        dof_d = min(dof_d, td.dof)
+                        tail_d = _upper(td, float(di), sign=-1.0)
+                singles.append(combine_tails(_upper(t, xi), tail_d, params))
             runs += 1
-            p = student_t_sf(resid / math.sqrt(noise + common * common), dof)
+            p_d = student_t_sf(resid_d / math.sqrt(noise_d + common_d * common_d), dof_d) if with_d else None
+            p = combine_tails(student_t_sf(resid / math.sqrt(noise + common * common), dof), p_d, params)
             if p < best:
                 best, best_r = p, r
-                support = 1 + sum(1 for tl, d in singles[:-1]
-                                  if d == "faster" and _bits(tl) >= 0.5 * params.acceleration_bits)
+                support = 1 + sum(1 for tl in singles[:-1]
+                                  if tl < 0.5 and _bits(tl) >= 0.5 * params.acceleration_bits)
         best = min(1.0, runs * best)
         if best_r == 1:
             support = 1
@@ -1140,8 +1310,6 @@ def judge_action(action: ActionRecord, container: ObjectContainer | None,
     known = [a.id for a in areas.areas_]
     weights = state_weights(container, params)
     judgement.state_weights = weights
-    states = container.prior.states() if container.prior is not None else {}
-    w = container.prior.weight if container.prior is not None else 0.0
     scores = judgement.scores
 
     # where: the start, then the end given the start
