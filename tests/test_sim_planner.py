@@ -178,10 +178,14 @@ def test_the_default_base_reaches_the_work_surfaces_areas_not_the_floor():
 
 
 def _run_from(scene: Scene, obj: str, start: np.ndarray, yaw: float, mode: str, limit: float,
-              rotation: bool, grasp: str, to: str, reach: np.ndarray):
+              rotation: bool, grasp: str, to: str, reach: np.ndarray, *,
+              friction: float | None = None, mass: float | None = None):
     """One memory-planner run of ``obj`` placed at ``start`` turned by ``yaw`` (rad)."""
-    world = build_world(scene, placements_for(scene, {obj: start}, yaws={obj: yaw}),
-                        default_atlas(), reach_points=reach)
+    placements = placements_for(scene, {obj: start}, yaws={obj: yaw},
+                                frictions=None if friction is None else {obj: friction},
+                                masses=None if mass is None else {obj: mass})
+    kw = {} if friction is None else {"surface_friction": friction}
+    world = build_world(scene, placements, default_atlas(), reach_points=reach, **kw)
     ans = PlanAnswer("tracking-lab", obj, mode, limit, rotation, TARGETS, grasp=grasp,
                      approach_vector=(0.0, 1.0, 0.0), revision=7)
     try:
@@ -216,4 +220,20 @@ def test_a_long_thin_box_pushed_at_any_angle_keeps_contact(relative_yaw):
                     np.array([start, goal]))
     m = res.measurement
     assert not m.contact_lost and not m.dropped, m
+    assert m.in_target and res.success, m.final_position
+
+
+@pytest.mark.parametrize("relative_yaw", [-0.64, -0.4, 0.64, np.pi / 4, 0.0])
+def test_a_tall_box_pushed_with_a_corner_ahead_stays_upright(relative_yaw):
+    """A carton (7 x 7 x 20 cm, 1 kg, friction 0.78) turned so that a corner faces the hand: the
+    hand's body met that corner high up and tipped the carton over (2 of 8 seeds from the far
+    corner); pitched further back it trails behind. ``relative_yaw``: the carton's x axis
+    against the push, rad."""
+    start, goal = TRACKING_PLACES["corner"], TRACKING_PLACES["table-start"]
+    push = goal - start
+    res = _run_from(SCENE, "milk", start, float(np.arctan2(push[1], push[0]) + relative_yaw),
+                    "push", 2.0, False, "power", "table-start", np.array([start, goal]),
+                    friction=0.78, mass=0.98)
+    m = res.measurement
+    assert m.max_tilt_deg <= 5.0 and not m.dropped and not m.contact_lost, m
     assert m.in_target and res.success, m.final_position

@@ -97,6 +97,10 @@ PUSH_HEIGHT_RANGE_M = (0.008, 0.015)
 #: Pitch of the pushing fingers forward from the vertical, degrees (objects taller than
 #: :data:`PUSH_FLAT_M`, whose rim the hand body behind the fingers would touch first).
 PUSH_PITCH_DEG = 15.0
+#: The same for a box: a corner turned toward the hand leads the faces that the pads meet by
+#: centimetres, and a hand trailing by less pushes a tall box high on that corner and tips it
+#: (a carton from the far corner, 2 of 8 seeds at 15 degrees; none at 25 or 35).
+PUSH_PITCH_BOX_DEG = 25.0
 #: Objects at most this high are pushed with the fingers vertical, m.
 PUSH_FLAT_M = 0.05
 #: The slow approach to contact stops this far short of the planned gap, m.
@@ -807,13 +811,14 @@ def _push(r: _Runner, task: Task, obj_pos: np.ndarray, target: np.ndarray) -> No
     # The finger spread axis (the hand's y) across the push direction, so the two pads cradle
     # the object (opened to 0.6 of its width across the push: both land on it, as far apart as
     # they can, so a long thin box turns flush against them instead of about one contact); the
-    # fingers point down and forward, pitched by PUSH_PITCH_DEG, so that the fingertips lead and
-    # the wider hand body behind them stays clear of a tall object's rim. The tips push low
-    # (below the object's tipping height).
+    # fingers point down and forward, pitched by PUSH_PITCH_DEG (a box: PUSH_PITCH_BOX_DEG), so
+    # that the fingertips lead and the wider hand body behind them stays clear of a tall
+    # object's rim or leading corner. The tips push low (below the object's tipping height).
     yaw = _yaw(w.object_pose(task.object)[1])
     half_depth = _half_depth(shape, u, yaw)
     width = _width_across(shape, u, yaw)  # the pads land inside it, as far apart as they can
-    pitch = math.radians(PUSH_PITCH_DEG if shape.height > PUSH_FLAT_M else 0.0)
+    pitch = math.radians(0.0 if shape.height <= PUSH_FLAT_M else
+                         PUSH_PITCH_BOX_DEG if shape.kind == "box" else PUSH_PITCH_DEG)
     fingers = np.array([0.0, 0.0, -math.cos(pitch)]) + math.sin(pitch) * u
     tip_offset = _tip_offset(w)
     hand = _frame(fingers, u)
