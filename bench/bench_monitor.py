@@ -15,11 +15,17 @@ into a fresh SQLite Working Memory. Printed:
    still produce a not yet complete action that ends earlier -- the learning
    order, by release), minus its ``t_end`` (release); median, 90th
    percentile, maximum and the share within 1 s of each, beside the method's
-   release horizon (:func:`~integration.monitor.release_horizon`, the least a
-   monitor can wait to know later samples cannot change the action; for motion
-   the shorter wait of an object seen still is given too); and how many
-   actions waited for the learning order (printed more than a round after
-   they were complete) and the longest such wait;
+   release horizon (:func:`~integration.monitor.release_horizon`, the wait
+   after which the monitor takes an action as complete; for hands the least
+   wait of the rule that proves it from the hands' data,
+   :func:`~integration.monitor._early_hands_horizon`, and for motion the
+   shorter wait of an object seen still are given too); and how many actions
+   waited for the learning order (printed more than a round after they were
+   complete) and the longest such wait. Hands are run twice: as the monitor
+   runs by default, and with ``MonitorParams(prove_holds=True)`` (an action
+   complete only when proved; the horizon is no bound for hands, see
+   ``docs/monitor.md``), with the number of actions that differ from what
+   ``replay`` learns (learned as complete and then extended: ``diverged``);
 2. the processing cost: wall-clock seconds per stream second (real time is
    1.0), and as a ratio against a baseline measured in the same run on the same
    lines: only reading them (the monitor's own :class:`StreamReader`, which
@@ -50,6 +56,7 @@ from integration.monitor import (  # noqa: E402
     Monitor,
     MonitorParams,
     StreamReader,
+    _early_hands_horizon,
     _early_motion_horizon,
     release_horizon,
 )
@@ -58,7 +65,9 @@ from knowledge.pipeline.presets import get_preset  # noqa: E402
 from knowledge.rotation.classifier import RotationClassifier  # noqa: E402
 from working_memory.store import WorkingMemory  # noqa: E402
 
-METHODS = ("grasped", "hands", "motion")
+#: The rows: (label, segmentation method, monitor parameters).
+RUNS = (("grasped", "grasped", MonitorParams()), ("hands", "hands", MonitorParams()),
+        ("hands-p", "hands", MonitorParams(prove_holds=True)), ("motion", "motion", MonitorParams()))
 
 
 def _lines(seed: int, seconds: float, method: str, folder: Path):
@@ -84,7 +93,8 @@ def _baseline(lines: list[bytes], round_s: float) -> float:
     return time.perf_counter() - start
 
 
-def _monitor(lines: list[bytes], scene, folder: Path, model) -> dict:
+def _monitor(lines: list[bytes], scene, folder: Path, model,
+             params: MonitorParams | None = None) -> dict:
     """Feed the lines one by one; per action learned while the stream went on: its latencies."""
     preset = get_preset("default")
     latencies: list[float] = []
@@ -103,7 +113,8 @@ def _monitor(lines: list[bytes], scene, folder: Path, model) -> dict:
                 db_s[0] += time.perf_counter() - t0
 
         memory.learn = timed_learn
-        mon = Monitor(scene, preset, model, memory, source="bench")
+        mon = Monitor(scene, preset, model, memory, source="bench", params=params)
+
         def printed(a):
             r = a.record
             latencies.append(mon.stream_time - r.t_end)
@@ -137,9 +148,14 @@ def _monitor(lines: list[bytes], scene, folder: Path, model) -> dict:
 
 
 def _spread(values: np.ndarray) -> str:
-    """Median, 90th percentile, maximum and the share within 1 s, as table cells."""
+    """Median, 90th percentile, maximum and the share within 1 s, as table cells.
+
+    Within 1 s: at most 1 s to the microsecond (a latency of exactly the
+    1.0 s horizon on a clock of exact multiples of the frame period is
+    1 s give or take the last bit of a sum).
+    """
     return (f"{np.median(values):>7.2f} {np.percentile(values, 90):>6.2f} {values.max():>6.2f} "
-            f"{np.mean(values <= 1.0):>5.0%}")
+            f"{np.mean(np.round(values, 6) <= 1.0):>5.0%}")
 
 
 def main(argv=None) -> int:
@@ -159,21 +175,24 @@ def main(argv=None) -> int:
           f"{'<=1 s':>5}  {'median':>7} {'p90':>6} {'max':>6} {'<=1 s':>5}  {'n':>3} {'max':>8} "
           f"{'x real time':>11} {'x parse':>8} {'parse x rt':>10} {'db share':>8} "
           f"{'worst round':>18}")
-    for method in METHODS:
+    for label, method, params in RUNS:
         with tempfile.TemporaryDirectory() as tmp:
             folder = Path(tmp)
             lines, scene = _lines(args.seed, args.seconds, method, folder)
             base = min(_baseline(lines, round_s) for _ in range(3))
-            run = _monitor(lines, scene, folder, model)
+            run = _monitor(lines, scene, folder, model, params)
         lat = np.array(run["latencies"])
         horizon = f"{release_horizon(method, preset):.2f}"
+        if method == "hands":
+            horizon = f"{_early_hands_horizon(preset):.2f}-" + (
+                "" if params.prove_holds else f"{release_horizon(method, preset):.1f}")
         if method == "motion":
             horizon = f"{_early_motion_horizon(preset):.1f}-{release_horizon(method, preset):.1f}"
         worst = max(run["rounds"], key=lambda r: r[0])
         done = np.array(run["complete"])
         waited = lat - done
         slow = waited > round_s + 1e-9
-        print(f"{method:8} {len(lat):>7} {horizon:>8} {_spread(done)}  {_spread(lat)}  "
+        print(f"{label:8} {len(lat):>7} {horizon:>8} {_spread(done)}  {_spread(lat)}  "
               f"{int(slow.sum()):>3} {waited.max():>6.2f} s "
               f"{run['wall'] / args.seconds:>11.3f} {run['wall'] / base:>8.1f} "
               f"{base / args.seconds:>10.4f} "

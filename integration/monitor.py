@@ -20,13 +20,15 @@ How it works
    rows with the CSV reader's own code (:mod:`integration.readers.csv_log`):
    the same values, the same skipped rows and messages, line numbers of the
    stream.
-2. Every :attr:`MonitorParams.round_s` seconds of stream time the window of
+2. Every :attr:`MonitorParams.round_s` seconds of stream time, and as soon
+   as an action may be complete (:meth:`Monitor._due_time`), the window of
    every body (its samples from a little before its last learned action on) is
    segmented again. An action is *complete* when its release lies far enough
    behind the body's newest sample that no later sample can change it
    (:func:`release_horizon`: the grasp flag's bridging gap, the smoothing and
    rest windows of the segmentation, the rest the measurement looks at after
-   the release); it is then measured and classified.
+   the release), or, with hands, when the hands' data prove it
+   (:meth:`Monitor._hands_settled`); it is then measured and classified.
 3. A complete action is learned once no other object can still produce a
    not yet complete action that ends earlier (:meth:`Monitor._earliest_release`),
    so the learning order is replay's: by release time, then object
@@ -51,7 +53,7 @@ import os
 import re
 import time
 from collections.abc import Callable, Iterator
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import TYPE_CHECKING, BinaryIO, TextIO
 
@@ -80,7 +82,8 @@ from knowledge.pipeline.presets import Preset
 from knowledge.records.scene import Scene
 from knowledge.records.segment import Segment
 from knowledge.rotation.classifier import RotationClassifier
-from knowledge.segmentation import segment_recording
+from knowledge.segmentation import SegmentationParams, segment_recording
+from knowledge.segmentation.hands import _held_rigidly, _window_ends
 from knowledge.segmentation.motion import _motion_bouts, standing_reference, stands_between
 from knowledge.segmentation.runs import bridge_runs, true_runs
 from knowledge.segmentation.smoothing import Smoothed, speeds
@@ -177,6 +180,169 @@ def _early_motion_horizon(preset: Preset) -> float:
                _after_rest_s(preset))
 
 
+def _early_hands_horizon(preset: Preset) -> float:
+    """The least wait of a hands action proved complete from the hands' data, seconds.
+
+    :meth:`Monitor._holds` proves an action complete once no later sample can
+    hold the object within ``max_flag_gap_s`` of its hold. A later sample
+    changes the rigid test of the evaluations whose window (``hold_window_s``
+    and half a smoothing window) it falls in, and those hold the samples of
+    their window: the first evaluation still open lies one evaluation step
+    past one whose window ends half a smoothing window before the newest
+    sample, so with evaluations ``hold_step_s`` apart no action is proved
+    complete sooner than ``max_flag_gap_s + hold_window_s + smooth_window_s /
+    2 - hold_step_s`` after its release (0.75 s by default). The monitor
+    does not look for a proof sooner (nor before the measurement's rest).
+    """
+    p = preset.segmentation
+    return max(p.max_flag_gap_s + p.hold_window_s + 0.5 * p.smooth_window_s - p.hold_step_s,
+               _after_rest_s(preset))
+
+
+def _every_rigid_run(p: SegmentationParams) -> SegmentationParams:
+    """The rigid hold test with its evidence switched off: every run of rigid samples holds.
+
+    No distance is asked of the object (``hold_evidence_m`` 0), any change of
+    the hand's offset passes (``hold_evidence_ratio`` 1e150) and every
+    evaluation counts as moving (``speed_off_mps`` 0, for an object whose
+    smoothed speed is not exactly 0): the holds of
+    :func:`~knowledge.segmentation.hands._held_rigidly` are then the windows
+    of all runs of rigid evaluations, a superset of the real holds whatever
+    the evidence.
+    """
+    return replace(p, hold_evidence_m=0.0, hold_evidence_ratio=1e150, speed_off_mps=0.0)
+
+
+@dataclass(frozen=True)
+class _Holds:
+    """Where later samples can still change an object's holds (method ``"hands"``).
+
+    Attributes
+    ----------
+    t : ndarray, shape (T,)
+        The window's sample times, seconds.
+    starts, stops : ndarray of int, shape (R,)
+        Runs ``[start, stop)`` of the samples some hand holds or could hold
+        with every run of rigid evaluations a hold (:func:`_every_rigid_run`),
+        bridged over ``max_flag_gap_s`` as the segmentation bridges holds.
+    open : ndarray of bool, shape (T,)
+        Samples whose hold a later sample may still change: inside the
+        window of an evaluation whose rigid test is not final, or of a run of
+        rigid evaluations that reaches one.
+    speeds_until : float
+        The object's smoothed speeds are final up to this time, seconds.
+    """
+
+    t: np.ndarray
+    starts: np.ndarray
+    stops: np.ndarray
+    open: np.ndarray
+    speeds_until: float
+
+    def run_of(self, index: int) -> int | None:
+        """The run holding sample ``index``, or None."""
+        r = int(self.stops.searchsorted(index, side="right"))
+        return r if r < len(self.starts) and self.starts[r] <= index else None
+
+    def settled(self, r: int, gap_s: float) -> bool:
+        """Whether run ``r`` is final: no open sample within ``gap_s`` of it, its speeds final."""
+        t = self.t
+        t0, t1 = t[self.starts[r]], t[self.stops[r] - 1]
+        if t1 > self.speeds_until:
+            return False
+        lo = int(t.searchsorted(t0 - gap_s, side="left"))
+        hi = int(t.searchsorted(t1 + gap_s, side="right"))
+        near = slice(lo, hi)
+        # the segmentation bridges two held samples less than gap_s apart (t_next - t_last)
+        return not (self.open[near] & (t0 - t[near] < gap_s) & (t[near] - t1 < gap_s)).any()
+
+
+def _holds_of(traj: Trajectory, hands: list[Trajectory], p: SegmentationParams) -> _Holds | None:
+    """Where later samples can still change the holds of an object (:class:`_Holds`), or None.
+
+    The rigid test (:func:`~knowledge.segmentation.hands._held_rigidly`) is
+    evaluated every ``step`` samples; evaluation ``d`` compares the hand's
+    offset and the object's position at the evaluations ``a[d]``, ``b[d]``
+    half a hold window before and after it (``_window_ends``), each averaged
+    over a smoothing window, and a run of rigid evaluations with evidence
+    holds the samples from its first evaluation's ``a`` to its last one's
+    ``b``. Later samples change
+
+    * the test of an evaluation whose ``b`` does not exist yet or whose
+      smoothing window around ``b`` reaches past the newest sample of the
+      object or of a hand seen within ``max_hand_dropout_s`` (later samples
+      of that hand are interpolated over); of a hand silent for longer, the
+      evaluations up to its last sample whose windows reach past it (when it
+      is seen again the samples after it are interpolated anew; later ones
+      stay invalid): *open* evaluations, which may hold the samples of their
+      window ``a .. b``;
+    * the evidence, and so the hold, of a run of rigid evaluations that
+      contains an open one or would be bridged to one (its window then
+      overlaps the open one's): the whole run of held samples it lies in is
+      open.
+
+    Every other sample's hold, for every hand, is final. The runs of rigid
+    evaluations come from the same test with its evidence switched off
+    (:func:`_every_rigid_run`), the same code on the same samples; an object
+    whose smoothed speed is exactly 0 at an evaluation, or whose smoothed
+    position repeats between two, could fail that probe's evidence: None, as
+    for an object with gaps longer than ``max_dropout_s`` (windows clipped at
+    the gaps; not followed here) or without hands.
+
+    Parameters
+    ----------
+    traj : Trajectory
+        The object's window of samples, T >= 2.
+    hands : list of Trajectory
+        The tracked hands, as the segmentation gets them.
+    p : SegmentationParams
+    """
+    t = traj.t
+    n = len(t)
+    if n < 2 or not hands or (t[1:] - t[:-1] > p.max_dropout_s).any():
+        return None
+    found = _held_rigidly(traj, hands, _every_rigid_run(p))
+    if found is None:
+        return None
+    held, po, so = found[:3]
+    step = max(1, int(round(p.hold_step_s / max(traj.sample_period, 1e-9))))
+    po_d = po[::step]
+    if (so[::step] <= 0.0).any() or (po_d[1:] == po_d[:-1]).all(axis=1).any():
+        return None
+    td = (t - t[0])[::step]  # the evaluations' clock (the segmentation's, without gaps)
+    nd = len(td)
+    half_hold, half_smooth, eps = 0.5 * p.hold_window_s, 0.5 * p.smooth_window_s, 1e-6
+    a, b = _window_ends(td, half_hold)
+    now = float(t[-1])
+    limit = now
+    open_d = np.zeros(nd, dtype=bool)
+    for h in hands:
+        last = float(h.t[-1])
+        if now - last <= p.max_hand_dropout_s:
+            limit = min(limit, last)
+        else:
+            open_d |= (td[b] + half_smooth > last - t[0] - eps) & (td <= last - t[0] + eps)
+    open_d |= (td + half_hold >= td[-1] - eps) | (td[b] + half_smooth > limit - t[0] - eps)
+    # each sample takes the answer of its nearest evaluation: d covers
+    # [d step - step // 2, (d + 1) step - step // 2), the last one to the end
+    lo = np.maximum(a * step - step // 2, 0)
+    hi = np.where(b == nd - 1, n, (b + 1) * step - step // 2)
+    edges = np.zeros(n + 1, dtype=np.intp)
+    rows = np.flatnonzero(open_d)
+    np.add.at(edges, lo[rows], 1)
+    np.add.at(edges, hi[rows], -1)
+    opened = np.cumsum(edges[:-1]) > 0
+    count = np.concatenate(([0], np.cumsum(opened)))
+    reached = opened.copy()
+    for k in range(held.shape[0]):
+        starts, stops = true_runs(held[k])
+        for s, e in zip(starts.tolist(), stops.tolist(), strict=True):
+            if count[e] > count[s]:
+                reached[s:e] = True
+    starts, stops = bridge_runs(*true_runs(held.any(axis=0)), t, p.max_flag_gap_s)
+    return _Holds(t, starts, stops, reached, now - p.smooth_window_s - eps)
+
+
 def _release_reach_s(method: str, preset: Preset) -> float:
     """How far before the newest final sample the release of an action not seen yet may lie, seconds.
 
@@ -208,9 +374,10 @@ class MonitorParams:
     Attributes
     ----------
     round_s : float
-        Stream seconds between two segmentations of the buffered samples
-        (an action is learned at most this much later than it could be).
-        Default 0.1 s.
+        Stream seconds between two segmentations of the buffered samples.
+        Rounds are also run as soon as an action may be complete
+        (:meth:`Monitor.feed`), so this is what a late rule costs, not every
+        action. Default 0.1 s.
     keep_s : float
         Stream seconds of samples kept before the newest one of a body with no
         action in progress (its window while it rests). Default 10 s.
@@ -218,13 +385,31 @@ class MonitorParams:
         Samples kept before the start of the last learned action of a body,
         seconds (the rests and smoothing windows an action is measured with).
         Default 3 s.
+    prove_holds : bool
+        With hands: an action is complete only when :meth:`Monitor._hands_settled`
+        proves it from the hands' data, and the learning order uses only the
+        bound proved the same way (:meth:`Monitor._hands_release_bound`). By
+        default the release horizon (:func:`release_horizon`) completes an
+        action too, which is no bound for hands: a hand still holding the
+        object after the release (``max_idle_hold_s`` after its last motion)
+        may move it again, and the evidence of a hold that is bridged to the
+        action (another hand taking the object within ``max_flag_gap_s``)
+        comes only when the object has moved with it; the monitor then warns
+        and counts the action in :attr:`MonitorSummary.diverged`. Where the
+        proof has nothing to work on (the object's samples have a gap longer
+        than ``max_dropout_s``, or a smoothed speed of exactly 0) the horizon
+        applies. Default False.
     """
 
     round_s: float = 0.1
     keep_s: float = 10.0
     margin_s: float = 3.0
+    prove_holds: bool = False
 
     def __post_init__(self):
+        if not isinstance(self.prove_holds, bool):
+            raise ConfigurationError(f"monitor parameter prove_holds: expected True or False, "
+                                     f"got {self.prove_holds!r}")
         for name in ("round_s", "keep_s", "margin_s"):
             value = getattr(self, name)
             if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
@@ -751,6 +936,10 @@ class Monitor:
         self._last_key: tuple = (-math.inf, "")  # learning order of the last action learned
         self._last_round = -math.inf
         self._hands_seen = False
+        self._method_now: str | None = None
+        #: Per object whose next action is not complete: the stream time at which it may be.
+        self._due: dict[str, float] = {}
+        self._holds_seen: dict[str, tuple[tuple[int, int], _Holds | None]] = {}
         self.transfer = open_scene(scene, preset, memory, transfer=transfer,
                                    on_transfer=on_transfer)
 
@@ -761,11 +950,24 @@ class Monitor:
         return self.reader.newest_t
 
     def feed(self, data: bytes) -> None:
-        """Take more bytes of the stream; segment and learn when a round of stream time has passed."""
+        """Take more bytes of the stream; segment and learn when a round of stream time has passed.
+
+        Also as soon as the samples of an object (and the hands) reach the
+        time at which its next action may be complete (:meth:`_due_time`), so
+        that an action is not left waiting for the next round.
+        """
         self.reader.feed(data)
         t = self.reader.peek_time()
-        if t is not None and t - self._last_round >= self.params.round_s:
+        if t is None:
+            return
+        if t - self._last_round >= self.params.round_s:
             self.step()
+        elif self._due and t >= min(self._due.values()):
+            self._add(self.reader.rows())
+            if self.reader.error is not None or any(
+                    name in self._buffers and self._available(name, self._method_now) >= due
+                    for name, due in self._due.items()):
+                self.step()
 
     def step(self) -> None:
         """Read the complete lines received, learn what is complete and may be learned now.
@@ -856,6 +1058,7 @@ class Monitor:
         for s in segments:
             per_object.setdefault(s.object, []).append(s)
         method = method or "motion"
+        self._method_now = method
         done: list[Segment] = []
         waiting: dict[str, list[Segment]] = {}
         for name, segs in per_object.items():
@@ -863,6 +1066,8 @@ class Monitor:
             done += fresh
             if still_open:
                 waiting[name] = still_open
+        self._due = {} if final else {name: self._due_time(segs[0], method)
+                                      for name, segs in waiting.items()}
         if done:
             self._measure(done)
         self._learn_ready(final=final, waiting=waiting, method=method)
@@ -940,6 +1145,13 @@ class Monitor:
         body_t = s.body.t
         if s.stop >= len(body_t) or available < float(body_t[s.stop]) + _after_rest_s(self.preset):
             return False  # the rest after the release is not all there yet
+        if method == "hands":
+            if available < s.t_end + _early_hands_horizon(self.preset):
+                return False
+            if self._hands_settled(s):
+                return True
+            return (available >= s.t_end + release_horizon(method, self.preset)
+                    and not (self.params.prove_holds and self._holds(s.object) is not None))
         if available >= s.t_end + release_horizon(method, self.preset):
             return True
         if method != "motion" or available < s.t_end + _early_motion_horizon(self.preset):
@@ -950,6 +1162,138 @@ class Monitor:
         t = body_t[i0:]
         final = (t >= s.t_end + p.min_rest_s) & (t <= available - p.smooth_window_s)
         return bool((speeds(sm.velocity)[final] <= p.rest_speed_mps).any())
+
+    def _holds(self, name: str) -> _Holds | None:
+        """:func:`_holds_of` for the window of object ``name`` (computed once per change of it)."""
+        buf = self._buffers[name]
+        key = (buf.base, buf.n)
+        seen = self._holds_seen.get(name)
+        if seen is None or seen[0] != key:
+            hands = [self._buffers[h].body().trajectory for h in self.scene.hands
+                     if h in self._buffers and self._buffers[h].n >= 2]
+            seen = self._holds_seen[name] = (key, _holds_of(buf.body().trajectory, hands,
+                                                            self.preset.segmentation))
+        return seen[1]
+
+    def _hands_settled(self, s: Segment) -> bool:
+        """Whether later samples can no longer change hands action ``s`` (the early rule).
+
+        The segmentation holds the object where any hand holds it, bridges
+        those runs over ``max_flag_gap_s``, trims the run to
+        ``max_idle_hold_s`` around the object's moving samples and tests it as
+        an action (:func:`~knowledge.segmentation.hands._segments`). Let
+        ``R`` be the run (:class:`_Holds`) of samples held or holdable by
+        some run of rigid evaluations that holds ``s``'s last sample: every
+        real hold run of ``s`` lies in it. When no open sample lies in ``R``
+        or less than ``max_flag_gap_s`` from it, every hold in and around
+        ``R`` is final for every hand, so no later hold can be bridged to it
+        and its runs, their trimming (the object's speeds are final up to
+        ``R``'s end: :attr:`_Holds.speeds_until`) and the hand that held it
+        longest are as they will be. Typically the hand's offset from the
+        object changed as it let go, and the rule holds once the rigid test
+        of the evaluations up to ``max_flag_gap_s`` plus a hold window after
+        the hold's last sample is final: about 0.92 s after it at 50 Hz with
+        the default windows (instead of the 1.0 s of :func:`release_horizon`
+        after the release, which is no bound: :class:`MonitorParams`).
+        """
+        h = self._holds(s.object)
+        if h is None or len(h.t) != len(s.body.t):
+            return False
+        r = h.run_of(s.stop - 1)
+        return r is not None and h.settled(r, self.preset.segmentation.max_flag_gap_s)
+
+    def _hands_release_bound(self, name: str, waiting: list[Segment], done_end: float) -> float:
+        """A lower bound of the release of every hands action of ``name`` not complete yet, seconds.
+
+        With :class:`_Holds`: an action held in a settled run (no open sample
+        within ``max_flag_gap_s``, speeds final) is seen as it will be: it is
+        one of ``waiting`` (or complete). Every other action's holds lie in a
+        run of the final segmentation that contains an open sample or a run
+        not settled now (a settled run stays alone: nothing can be bridged
+        to it), so it starts at or after the first of those, ``q``, and after
+        the object's last complete action: it is released at least
+        ``min_duration_s`` after ``max(q, done_end)`` (the duration test).
+        ``-inf`` when :func:`_holds_of` gives nothing.
+        """
+        h = self._holds(name)
+        if h is None:
+            return -math.inf
+        p = self.preset.segmentation
+        t = h.t
+        q = math.inf
+        for r in range(len(h.starts)):
+            if not h.settled(r, p.max_flag_gap_s):
+                q = float(t[h.starts[r]])
+                break
+        opened = np.flatnonzero(h.open)
+        if opened.size:
+            q = min(q, float(t[opened[0]]))
+        bound = max(q, done_end) + p.min_duration_s - 1e-6
+        for g in waiting:
+            r = h.run_of(g.stop - 1) if len(t) == len(g.body.t) else None
+            if r is None or not h.settled(r, p.max_flag_gap_s):
+                break
+            bound = min(bound, g.t_end)
+        return bound
+
+    def _due_time(self, s: Segment, method: str) -> float:
+        """The earliest stream time at which segment ``s``, not complete now, may be, seconds.
+
+        The rest after the release, and the least wait of the method's rules:
+        the release horizon; with hands the early rule's wait when the hands'
+        evaluations after it turn out not rigid (extrapolated on the
+        evaluation grid from the run that holds ``s``); with motion the early
+        horizon's sample ``min_rest_s`` after the release with a final speed.
+        A time already passed (the rule did not hold then) is given up for
+        the regular rounds, but for a hands action just short of its
+        extrapolated time (the next frames).
+        """
+        p = self.preset.segmentation
+        t = s.body.t
+        now = float(t[-1])
+        period = s.body.sample_period
+        rest = (float(t[s.stop]) if s.stop < len(t) else s.t_end) + _after_rest_s(self.preset)
+        due = s.t_end + release_horizon(method, self.preset)
+        if method == "hands":
+            lower = s.t_end + _early_hands_horizon(self.preset)
+            h = self._holds(s.object) if now >= lower else None
+            r = h.run_of(s.stop - 1) if h is not None and len(h.t) == len(t) else None
+            if now < lower:
+                due = min(due, lower)
+            elif h is not None and self.params.prove_holds:
+                due = math.inf  # not at the horizon
+            if r is not None:
+                early = self._hands_due(float(h.t[h.stops[r] - 1]), float(t[0]), period)
+                if early > now - 3.0 * period:
+                    due = min(due, max(early, now + 0.5 * period))
+        elif method == "motion":
+            i = int(t.searchsorted(s.t_end + p.min_rest_s, side="left"))
+            due = min(due, (float(t[i]) if i < len(t) else s.t_end + p.min_rest_s)
+                      + p.smooth_window_s)
+        due = max(due, rest)
+        return due if due > self._available(s.object, method) else math.inf
+
+    def _hands_due(self, t_held: float, t0: float, period: float) -> float:
+        """When the early hands rule may hold for a hold ending at ``t_held``, seconds.
+
+        An estimate (rounds are due then; the rule itself decides) on the
+        evaluation grid from ``t0`` (every ``step`` samples, ``period``
+        seconds apart), extrapolated past the samples: the first evaluation
+        whose samples lie ``max_flag_gap_s`` after ``t_held``, the first
+        evaluation whose window starts there, the far end of the window of the
+        one before it (the last that must be final) and half a smoothing
+        window. All times in seconds of the stream's clock.
+        """
+        p = self.preset.segmentation
+        step = max(1, int(round(p.hold_step_s / max(period, 1e-9))))
+        grid = step * max(period, 1e-9)
+
+        def ceil(x: float) -> float:
+            return t0 + math.ceil((x - t0) / grid - 1e-9) * grid
+
+        first = ceil(t_held + p.max_flag_gap_s + (step // 2) * period)
+        open_d = ceil(first + 0.5 * p.hold_window_s)
+        return ceil(open_d - grid + 0.5 * p.hold_window_s) + 0.5 * p.smooth_window_s
 
     def _new_segments(self, name: str, segs: list[Segment], method: str,
                       final: bool) -> tuple[list[Segment], list[Segment]]:
@@ -1034,6 +1378,12 @@ class Monitor:
         bound = min(seen, horizon)
         if refine and method == "motion":
             bound = max(bound, self._motion_release_bound(name, available, waiting, horizon))
+        if method == "hands" and self.params.prove_holds:
+            if self._holds(name) is not None:
+                bound = (self._hands_release_bound(name, waiting, state.done_end) if refine
+                         else -math.inf)
+        elif refine and method == "hands":
+            bound = max(bound, self._hands_release_bound(name, waiting, state.done_end))
         return max(bound, state.done_end)
 
     def _motion_release_bound(self, name: str, available: float, waiting: list[Segment],
@@ -1113,7 +1463,10 @@ class Monitor:
 
         ``final``: all of them (the end of the stream). Else the bound of an
         object (:meth:`_earliest_release`) is refined only when it holds an
-        action back.
+        action back; a round is then due (:meth:`feed`) when that object's
+        samples reach the time at which its bound passes the action
+        (``t_end + _release_reach_s``; its next sample when they are there and
+        the bound only ties, the name order putting the action after it).
         """
         waiting = waiting or {}
         bounds: dict[str, tuple[float, bool]] = {}  # name -> (bound, refined)
@@ -1132,6 +1485,12 @@ class Monitor:
                                                    refine=True)
                     bounds[name] = (bound, True)
                 if c.key >= (bound, name):
+                    due = c.key[0] + _release_reach_s(method, self.preset)
+                    available = self._available(name, method)
+                    if due >= available > due - 1e-6:  # a tie of the name order: the next sample
+                        due = math.nextafter(available, math.inf)
+                    if due > available:
+                        self._due[name] = min(self._due.get(name, math.inf), due)
                     return
             self._learn(c)
             self._complete.pop(0)

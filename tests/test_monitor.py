@@ -41,6 +41,7 @@ from integration.monitor import (
     Monitor,
     MonitorParams,
     StreamReader,
+    _early_hands_horizon,
     follow_chunks,
     read_chunks,
     release_horizon,
@@ -144,6 +145,77 @@ def _scripted_log(path: Path, how: str, rate_hz: float = 50.0, duration_s: float
                        for h, p in hands.items()})
     write_csv_log(path, Recording(str(path), bodies))
     return path, continuous_log_scene(3, with_hands=how == "hands")
+
+
+#: A let-go log's transports of cup-1: (hand, grasp, release, from place, to place), s.
+LET_GO = (
+    ("HandLeft", 2.0, 4.5, "table-left", "table-center"),
+    ("HandRight", 7.0, 9.5, "table-center", "table-right"),
+    ("HandRight", 12.0, 14.0, "table-right", "table-front"),
+    ("HandLeft", 17.0, 19.5, "table-front", "table-left"),
+    ("HandLeft", 22.0, 24.0, "table-left", "table-center"),
+)
+
+
+def _let_go_log(path: Path, *, regrip_after_s: float | None = None, rate_hz: float = 50.0,
+                duration_s: float = 28.0):
+    """Transports of one object (:data:`LET_GO`) whose hand lets go as the object arrives.
+
+    The object moves (min-jerk, lifted 10 cm) from 0.3 s after the grasp to
+    the release; the hand holds it at a fixed offset, and at the release
+    withdraws in 0.4 s to a rest 0.6 m or more from every place. With
+    ``regrip_after_s`` the other hand, waiting half a metre from the object,
+    takes it that long after the first let go of it at the end of the second
+    transport, and makes the third transport from there: with less than
+    ``max_flag_gap_s`` between the two holds the segmentation bridges them,
+    one action. 0.5 mm tracker noise, 1 ms clock jitter.
+    """
+    rng = np.random.default_rng(5)
+    t = np.arange(round(duration_s * rate_hz)) / rate_hz
+    n = len(t)
+    slot = np.array([0.02, 0.0, 0.05])
+    plan = [list(a) for a in LET_GO]
+    if regrip_after_s is not None:
+        plan[2][0] = "HandLeft"
+        plan[2][1] = plan[1][2] + regrip_after_s
+    pos = np.tile(CONTINUOUS_PLACES[plan[0][3]] + slot, (n, 1))
+    rest = {"HandLeft": np.array([-0.7, -0.9, 1.2]), "HandRight": np.array([0.7, -0.9, 1.2])}
+    hands = {h: np.tile(p, (n, 1)) for h, p in rest.items()}
+    grip = np.array([0.0, -0.15, 0.05])
+    for _hand, grasp, release, a, b in plan:
+        p0, p1 = CONTINUOUS_PLACES[a] + slot, CONTINUOUS_PLACES[b] + slot
+        u = _min_jerk((t - grasp - 0.3) / (release - grasp - 0.3))
+        moving = t >= grasp + 0.3
+        pos[moving] = (p0 + u[:, None] * (p1 - p0))[moving]
+        pos[moving, 2] += 0.10 * np.sin(np.pi * u[moving])
+    for k, (hand, grasp, release, a, b) in enumerate(plan):
+        p0, p1 = CONTINUOUS_PLACES[a] + slot, CONTINUOUS_PLACES[b] + slot
+        reach_s = 0.8 if regrip_after_s is None or k != 2 else 0.0
+        reach = (t >= grasp - reach_s) & (t < grasp)
+        hands[hand][reach] = rest[hand] + _min_jerk((t[reach] - grasp + reach_s) / reach_s)[:, None] \
+            * (p0 + grip - rest[hand])
+        during = (t >= grasp) & (t <= release)
+        hands[hand][during] = pos[during] + grip
+        back = (t > release) & (t <= release + 0.4)
+        hands[hand][back] = p1 + grip + _min_jerk((t[back] - release) / 0.4)[:, None] \
+            * (rest[hand] - p1 - grip)
+        if regrip_after_s is not None and k == 1:  # the other hand comes to wait nearby
+            other = plan[2][0]
+            near = (t >= release - 1.2) & (t < plan[2][1])
+            side = p1 + np.array([0.0, -0.35, 0.35])
+            hands[other][near] = rest[other] + _min_jerk((t[near] - release + 1.2) / 0.8)[:, None] \
+                * (side - rest[other])
+            take = (t >= release) & (t < plan[2][1])
+            hands[other][take] = side + _min_jerk((t[take] - release) / regrip_after_s)[:, None] \
+                * (p1 + grip - side)
+    q = np.tile([0.0, 0.0, 0.0, 1.0], (n, 1))
+    t = t + np.clip(rng.normal(0.0, 1e-3, n), -3e-3, 3e-3)
+    bodies = {"cup-1": TrackedBody("cup-1", Trajectory(t, pos + rng.normal(0.0, 5e-4, (n, 3)), q,
+                                                       name="cup-1"))}
+    bodies.update({h: TrackedBody(h, Trajectory(t, p + rng.normal(0.0, 5e-4, (n, 3)), q, name=h))
+                   for h, p in hands.items()})
+    write_csv_log(path, Recording(str(path), bodies))
+    return path, continuous_log_scene(3, with_hands=True)
 
 
 def _replayed(path: Path, scene, model, url: str):
@@ -273,6 +345,80 @@ def test_overlapping_and_nested_actions_are_learned_by_release(tmp_path, model, 
     assert len(nested) >= 3
     for i, long in nested:
         assert stream_times[i] <= got[i]["t_end"] + wait < long["t_end"], (got[i], long)
+
+
+def test_a_hands_action_let_go_at_once_is_printed_within_1_s(tmp_path, model):
+    """The early hands rule: the hand lets go as the object arrives, and withdraws.
+
+    Once the rigid test of the evaluations a bridging gap and a hold window
+    after the release is final (the hand's offset changed), no later sample
+    can hold the object near the action: it is proved complete, about 0.92 s
+    after its release, before the 1.0 s release horizon -- also when only a
+    proof completes an action (``prove_holds``).
+    """
+    path, scene = _let_go_log(tmp_path / "let-go.csv")
+    expected, G_replay = _replayed(path, scene, model, f"sqlite:///{tmp_path / 'r.db'}")
+    assert len(expected) == len(LET_GO)
+    for k, params in enumerate((MonitorParams(), MonitorParams(prove_holds=True))):
+        got, G_monitor, summary, _, stream_times = _monitored(
+            iter(path.read_bytes().splitlines(keepends=True)), scene, model,
+            f"sqlite:///{tmp_path / f'm{k}.db'}", source=str(path), params=params)
+        assert got == expected
+        _same_knowledge(G_replay, G_monitor)
+        assert summary.diverged == summary.out_of_order == 0
+        latency = [t - d["t_end"] for t, d in zip(stream_times, got, strict=True)]
+        assert _early_hands_horizon(PRESET) <= min(latency) and max(latency) < 1.0, latency
+        assert max(latency) < release_horizon("hands", PRESET)
+
+
+@pytest.mark.parametrize("prove", [
+    True,
+    pytest.param(False, marks=pytest.mark.xfail(strict=True, reason=(
+        "the 1.0 s release horizon of hands is no bound: the other hand's hold is bridged to the "
+        "action once its evidence comes, when the object has moved with it (docs/monitor.md)")))])
+def test_a_hold_bridged_to_a_release_keeps_the_action_open(tmp_path, model, prove):
+    """The early rule must not fire while a later sample could still bridge a hold to the action.
+
+    The other hand, waiting half a metre from the object, takes it 0.1 s
+    after the first let go: the segmentation bridges the two holds (one
+    action), but the second hold has evidence only once the object has moved
+    10 cm with it, more than a second after the first release; a rule that
+    looked at the holds with evidence would learn the first transport alone.
+    """
+    path, scene = _let_go_log(tmp_path / "regrip.csv", regrip_after_s=0.1)
+    expected, G_replay = _replayed(path, scene, model, f"sqlite:///{tmp_path / 'r.db'}")
+    assert len(expected) == len(LET_GO) - 1  # the second and third transports are one action
+    assert expected[1]["t_start"] < LET_GO[1][1] and expected[1]["t_end"] > LET_GO[2][2] - 0.1
+    got, G_monitor, summary, *_ = _monitored(
+        iter(path.read_bytes().splitlines(keepends=True)), scene, model,
+        f"sqlite:///{tmp_path / 'm.db'}", source=str(path), params=MonitorParams(prove_holds=prove))
+    assert got == expected
+    _same_knowledge(G_replay, G_monitor)
+    assert summary.diverged == 0
+
+
+def test_proved_holds_learn_what_replay_learns_where_the_horizon_does_not(tmp_path, model):
+    """A generated hands log (seed 6, 120 s) on which the 1.0 s horizon is no bound.
+
+    The hand keeps its grip on cup-1 at rest past the release (0.5 s after
+    its last motion) for longer than the horizon and then moves it on:
+    replay learns one action, the monitor by default the first part (warned
+    about, ``diverged``). With ``prove_holds`` the action is complete only
+    once the hand let go, and the monitor learns what replay learns.
+    """
+    path, scene, _ = _log(tmp_path, "hands", seed=6, duration_s=120.0)
+    expected, G_replay = _replayed(path, scene, model, f"sqlite:///{tmp_path / 'r.db'}")
+    chunks = read_chunks(io.StringIO(path.read_text(encoding="utf-8")))
+    got, G_monitor, summary, *_ = _monitored(chunks, scene, model, f"sqlite:///{tmp_path / 'm.db'}",
+                                             source=str(path), params=MonitorParams(prove_holds=True))
+    assert got == expected
+    _same_knowledge(G_replay, G_monitor)
+    assert summary.diverged == summary.out_of_order == 0
+    # the log is one the horizon gets wrong: by default the first part is learned as complete
+    chunks = read_chunks(io.StringIO(path.read_text(encoding="utf-8")))
+    got, _, summary, *_ = _monitored(chunks, scene, model, f"sqlite:///{tmp_path / 'd.db'}",
+                                     source=str(path))
+    assert summary.diverged == 1 and got != expected
 
 
 def test_chunks_cut_anywhere_and_crlf_give_the_same_actions(tmp_path, model):
