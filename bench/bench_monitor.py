@@ -13,19 +13,27 @@ into a fresh SQLite Working Memory. Printed:
    time read when it was known complete (later samples can no longer change
    it) and when its line was printed (learned: by then no other object can
    still produce a not yet complete action that ends earlier -- the learning
-   order, by release), minus its ``t_end`` (release); median, 90th
-   percentile, maximum and the share within 1 s of each, beside the method's
-   release horizon (:func:`~integration.monitor.release_horizon`, the wait
-   after which the monitor takes an action as complete; for hands the least
-   wait of the rule that proves it from the hands' data,
-   :func:`~integration.monitor._early_hands_horizon`, and for motion the
-   shorter wait of an object seen still are given too); and how many actions
-   waited for the learning order (printed more than a round after they were
-   complete) and the longest such wait. Hands are run twice: as the monitor
-   runs by default, and with ``MonitorParams(prove_holds=True)`` (an action
-   complete only when proved; the horizon is no bound for hands, see
-   ``docs/monitor.md``), with the number of actions that differ from what
-   ``replay`` learns (learned as complete and then extended: ``diverged``);
+   order, by release), measured from two moments:
+
+   * its ``t_end``, the release as the segmentation reports it: for hands
+     trimmed to ``max_idle_hold_s`` after the object's last motion, so often
+     before the hand lets go;
+   * the let-go: the generator's release of the object (the end of the last
+     true action of the object, :class:`GroundTruthAction` ``t_end``, that
+     overlaps the learned action: its last grip's end for hands, the flag's
+     end for ``grasped``); an action no true action overlaps (a held-in-place
+     episode taken for one) has none and is left out of those columns.
+
+   Median, 90th percentile, maximum and the share within 1 s of each, beside
+   the method's release horizon (:func:`~integration.monitor.release_horizon`,
+   the wait after which the monitor takes an action as complete; for hands
+   the least wait of the proof from the hands' data,
+   :func:`~integration.monitor._early_hands_horizon`, the only rule for hands,
+   and for motion the shorter wait of an object seen still are given too);
+   how many actions waited for the learning order (printed more than a round
+   after they were complete) and the longest such wait; and the number of
+   actions that differ from what ``replay`` learns (learned as complete and
+   then extended: ``diverged``);
 2. the processing cost: wall-clock seconds per stream second (real time is
    1.0), and as a ratio against a baseline measured in the same run on the same
    lines: only reading them (the monitor's own :class:`StreamReader`, which
@@ -41,6 +49,7 @@ from __future__ import annotations
 
 import argparse
 import logging
+import math
 import sys
 import tempfile
 import time
@@ -52,6 +61,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from atlas import default_atlas  # noqa: E402
 from integration.demonstrations import continuous_log, continuous_log_scene  # noqa: E402
+from integration.demonstrations.continuous import GroundTruthAction  # noqa: E402
 from integration.monitor import (  # noqa: E402
     Monitor,
     MonitorParams,
@@ -67,15 +77,28 @@ from working_memory.store import WorkingMemory  # noqa: E402
 
 #: The rows: (label, segmentation method, monitor parameters).
 RUNS = (("grasped", "grasped", MonitorParams()), ("hands", "hands", MonitorParams()),
-        ("hands-p", "hands", MonitorParams(prove_holds=True)), ("motion", "motion", MonitorParams()))
+        ("motion", "motion", MonitorParams()))
 
 
 def _lines(seed: int, seconds: float, method: str, folder: Path):
-    rec, _ = continuous_log(seed, 3, seconds, with_grasp_flag=method == "grasped",
-                            with_hands=method == "hands")
+    """The log's lines, its scene and its true actions."""
+    rec, truth = continuous_log(seed, 3, seconds, with_grasp_flag=method == "grasped",
+                                with_hands=method == "hands")
     path = folder / f"{method}.csv"
     write_csv_log(path, rec)
-    return path.read_bytes().splitlines(keepends=True), continuous_log_scene(3, method == "hands")
+    return (path.read_bytes().splitlines(keepends=True), continuous_log_scene(3, method == "hands"),
+            truth)
+
+
+def _let_go(truth: list[GroundTruthAction], obj: str, t_start: float, t_end: float) -> float:
+    """When the hand let go of ``obj`` at the end of the learned action ``t_start .. t_end``, seconds.
+
+    The latest true release among the true actions of the object that
+    overlap the learned one (several when the segmentation joined them);
+    NaN when none does.
+    """
+    ends = [a.t_end for a in truth if a.object == obj and a.t_start < t_end and a.t_end > t_start]
+    return max(ends, default=math.nan)
 
 
 def _baseline(lines: list[bytes], round_s: float) -> float:
@@ -93,12 +116,17 @@ def _baseline(lines: list[bytes], round_s: float) -> float:
     return time.perf_counter() - start
 
 
-def _monitor(lines: list[bytes], scene, folder: Path, model,
+def _monitor(lines: list[bytes], scene, folder: Path, model, truth: list[GroundTruthAction],
              params: MonitorParams | None = None) -> dict:
-    """Feed the lines one by one; per action learned while the stream went on: its latencies."""
+    """Feed the lines one by one; per action learned while the stream went on: its latencies, s.
+
+    ``latencies`` / ``complete``: printed / known complete after ``t_end``;
+    ``let_go``: the let-go (:func:`_let_go`) minus ``t_end``, seconds.
+    """
     preset = get_preset("default")
     latencies: list[float] = []
     complete: list[float] = []  # per action learned, paired with latencies
+    let_go: list[float] = []
     known: dict[tuple[str, float], float] = {}  # (object, t_end) -> stream time when complete
     db_s = [0.0]
     rounds: list[tuple[float, float]] = []
@@ -119,6 +147,7 @@ def _monitor(lines: list[bytes], scene, folder: Path, model,
             r = a.record
             latencies.append(mon.stream_time - r.t_end)
             complete.append(known[(r.object, round(r.t_end, 6))] - r.t_end)
+            let_go.append(_let_go(truth, r.object, r.t_start, r.t_end) - r.t_end)
 
         mon.on_learned = printed
         measure = mon._measure
@@ -143,6 +172,7 @@ def _monitor(lines: list[bytes], scene, folder: Path, model,
         summary = mon.finish()
         wall = time.perf_counter() - start
     return {"latencies": latencies[:n_live], "complete": complete[:n_live],
+            "let_go": let_go[:n_live],
             "at_end": len(latencies) - n_live, "wall": wall, "db": db_s[0], "rounds": rounds,
             "out_of_order": summary.out_of_order, "diverged": summary.diverged}
 
@@ -169,31 +199,34 @@ def main(argv=None) -> int:
     round_s = MonitorParams().round_s
     print(f"continuous log, 3 objects, 50 Hz, {args.seconds:g} s, seed {args.seed}; "
           f"lines fed one by one; segmentation every {round_s:g} s of stream time\n")
-    print(f"{'':8} {'':>7} {'':>8} {'complete after [s]':>26}  {'printed after [s]':>26}  "
-          f"{'order wait':>12}")
-    print(f"{'method':8} {'actions':>7} {'horizon':>8} {'median':>7} {'p90':>6} {'max':>6} "
-          f"{'<=1 s':>5}  {'median':>7} {'p90':>6} {'max':>6} {'<=1 s':>5}  {'n':>3} {'max':>8} "
+    group = f"{'median':>7} {'p90':>6} {'max':>6} {'<=1 s':>5}"
+    print(f"{'':8} {'':>7} {'':>8} {'from t_end: complete':>26}  {'printed':>26}  "
+          f"{'from the let-go: complete':>26}  {'printed':>26}  {'order wait':>12}")
+    print(f"{'method':8} {'actions':>7} {'horizon':>8} {group}  {group}  {group}  {group}  "
+          f"{'n':>3} {'max':>8} {'let-go':>6} "
           f"{'x real time':>11} {'x parse':>8} {'parse x rt':>10} {'db share':>8} "
           f"{'worst round':>18}")
     for label, method, params in RUNS:
         with tempfile.TemporaryDirectory() as tmp:
             folder = Path(tmp)
-            lines, scene = _lines(args.seed, args.seconds, method, folder)
+            lines, scene, truth = _lines(args.seed, args.seconds, method, folder)
             base = min(_baseline(lines, round_s) for _ in range(3))
-            run = _monitor(lines, scene, folder, model, params)
+            run = _monitor(lines, scene, folder, model, truth, params)
         lat = np.array(run["latencies"])
         horizon = f"{release_horizon(method, preset):.2f}"
         if method == "hands":
-            horizon = f"{_early_hands_horizon(preset):.2f}-" + (
-                "" if params.prove_holds else f"{release_horizon(method, preset):.1f}")
+            horizon = f"{_early_hands_horizon(preset):.2f}-"  # proved: no upper wait
         if method == "motion":
             horizon = f"{_early_motion_horizon(preset):.1f}-{release_horizon(method, preset):.1f}"
         worst = max(run["rounds"], key=lambda r: r[0])
         done = np.array(run["complete"])
         waited = lat - done
         slow = waited > round_s + 1e-9
+        gone = np.array(run["let_go"])
+        known = np.isfinite(gone)
         print(f"{label:8} {len(lat):>7} {horizon:>8} {_spread(done)}  {_spread(lat)}  "
-              f"{int(slow.sum()):>3} {waited.max():>6.2f} s "
+              f"{_spread(done[known] - gone[known])}  {_spread(lat[known] - gone[known])}  "
+              f"{int(slow.sum()):>3} {waited.max():>6.2f} s {int((~known).sum()):>6} "
               f"{run['wall'] / args.seconds:>11.3f} {run['wall'] / base:>8.1f} "
               f"{base / args.seconds:>10.4f} "
               f"{run['db'] / run['wall']:>8.0%} {worst[0] * 1e3:>7.1f} ms/{worst[1]:.2f} s")
@@ -202,7 +235,12 @@ def main(argv=None) -> int:
         if run["out_of_order"] or run["diverged"]:
             print(f"         (out of the learning order: {run['out_of_order']}; "
                   f"extended after learned: {run['diverged']})")
-    print("\nlatency: stream seconds from an action's release (t_end) to the newest sample read when "
+        if known.any():
+            print(f"         (let-go minus t_end: median {np.median(gone[known]):.2f} s, "
+                  f"max {gone[known].max():.2f} s, min {gone[known].min():.2f} s)")
+    print("\nlatency: stream seconds from an action's release (t_end; or from the let-go, the "
+          "generator's release of the object, the end of the last true action overlapping it; "
+          "'let-go': actions with none, left out there) to the newest sample read when "
           "it was known complete (later samples cannot change it) and when it was printed (learned: "
           "also no other object can still produce a not yet complete action that ends earlier, the "
           "learning order by release); horizon: the least wait that rules out later changes; order "

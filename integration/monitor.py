@@ -27,8 +27,9 @@ How it works
    behind the body's newest sample that no later sample can change it
    (:func:`release_horizon`: the grasp flag's bridging gap, the smoothing and
    rest windows of the segmentation, the rest the measurement looks at after
-   the release), or, with hands, when the hands' data prove it
-   (:meth:`Monitor._hands_settled`); it is then measured and classified.
+   the release); with hands only when the hands' data prove it
+   (:meth:`Monitor._hands_settled`; the horizon is no bound for hands, see
+   :class:`MonitorParams`). It is then measured and classified.
 3. A complete action is learned once no other object can still produce a
    not yet complete action that ends earlier (:meth:`Monitor._earliest_release`),
    so the learning order is replay's: by release time, then object
@@ -385,31 +386,28 @@ class MonitorParams:
         Samples kept before the start of the last learned action of a body,
         seconds (the rests and smoothing windows an action is measured with).
         Default 3 s.
-    prove_holds : bool
-        With hands: an action is complete only when :meth:`Monitor._hands_settled`
-        proves it from the hands' data, and the learning order uses only the
-        bound proved the same way (:meth:`Monitor._hands_release_bound`). By
-        default the release horizon (:func:`release_horizon`) completes an
-        action too, which is no bound for hands: a hand still holding the
-        object after the release (``max_idle_hold_s`` after its last motion)
-        may move it again, and the evidence of a hold that is bridged to the
-        action (another hand taking the object within ``max_flag_gap_s``)
-        comes only when the object has moved with it; the monitor then warns
-        and counts the action in :attr:`MonitorSummary.diverged`. Where the
-        proof has nothing to work on (the object's samples have a gap longer
-        than ``max_dropout_s``, or a smoothed speed of exactly 0) the horizon
-        applies. Default False.
+
+    Notes
+    -----
+    With hands an action is complete only when :meth:`Monitor._hands_settled`
+    proves it from the hands' data, and the learning order uses only the bound
+    proved the same way (:meth:`Monitor._hands_release_bound`). The release
+    horizon (:func:`release_horizon`) is no bound for hands: a hand still
+    holding the object after the release (``max_idle_hold_s`` after its last
+    motion) may move it again, and the evidence of a hold that is bridged to
+    the action (another hand taking the object within ``max_flag_gap_s``)
+    comes only when the object has moved with it. Only where the proof has
+    nothing to work on (the object's samples have a gap longer than
+    ``max_dropout_s``, or a smoothed speed of exactly 0) does the horizon
+    complete a hands action; were it wrong, the monitor warns and counts the
+    action in :attr:`MonitorSummary.diverged`.
     """
 
     round_s: float = 0.1
     keep_s: float = 10.0
     margin_s: float = 3.0
-    prove_holds: bool = False
 
     def __post_init__(self):
-        if not isinstance(self.prove_holds, bool):
-            raise ConfigurationError(f"monitor parameter prove_holds: expected True or False, "
-                                     f"got {self.prove_holds!r}")
         for name in ("round_s", "keep_s", "margin_s"):
             value = getattr(self, name)
             if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
@@ -1150,8 +1148,9 @@ class Monitor:
                 return False
             if self._hands_settled(s):
                 return True
+            # the horizon only where nothing is proved (no bound for hands: MonitorParams)
             return (available >= s.t_end + release_horizon(method, self.preset)
-                    and not (self.params.prove_holds and self._holds(s.object) is not None))
+                    and self._holds(s.object) is None)
         if available >= s.t_end + release_horizon(method, self.preset):
             return True
         if method != "motion" or available < s.t_end + _early_motion_horizon(self.preset):
@@ -1240,9 +1239,10 @@ class Monitor:
         """The earliest stream time at which segment ``s``, not complete now, may be, seconds.
 
         The rest after the release, and the least wait of the method's rules:
-        the release horizon; with hands the early rule's wait when the hands'
+        the release horizon; with hands the proof's wait when the hands'
         evaluations after it turn out not rigid (extrapolated on the
-        evaluation grid from the run that holds ``s``); with motion the early
+        evaluation grid from the run that holds ``s``), and the horizon only
+        where :meth:`_holds` gives nothing to prove with; with motion the early
         horizon's sample ``min_rest_s`` after the release with a final speed.
         A time already passed (the rule did not hold then) is given up for
         the regular rounds, but for a hands action just short of its
@@ -1260,7 +1260,7 @@ class Monitor:
             r = h.run_of(s.stop - 1) if h is not None and len(h.t) == len(t) else None
             if now < lower:
                 due = min(due, lower)
-            elif h is not None and self.params.prove_holds:
+            elif h is not None:
                 due = math.inf  # not at the horizon
             if r is not None:
                 early = self._hands_due(float(h.t[h.stops[r] - 1]), float(t[0]), period)
@@ -1363,7 +1363,9 @@ class Monitor:
           segment seen now, released at or after ``waiting[0]``, or is
           released after ``available - release_horizon``. ``refine``
           (motion): also :meth:`_motion_release_bound`, a later bound from the
-          object's own speeds.
+          object's own speeds. For hands that premise does not hold
+          (:class:`MonitorParams`): wherever :meth:`_holds` works, only the
+          proved :meth:`_hands_release_bound` is used (``-inf`` unrefined).
 
         An object whose samples are all final (:meth:`_available` ``inf``)
         has nothing open: its next action ends after the newest sample of the
@@ -1378,12 +1380,10 @@ class Monitor:
         bound = min(seen, horizon)
         if refine and method == "motion":
             bound = max(bound, self._motion_release_bound(name, available, waiting, horizon))
-        if method == "hands" and self.params.prove_holds:
-            if self._holds(name) is not None:
-                bound = (self._hands_release_bound(name, waiting, state.done_end) if refine
-                         else -math.inf)
-        elif refine and method == "hands":
-            bound = max(bound, self._hands_release_bound(name, waiting, state.done_end))
+        if method == "hands" and self._holds(name) is not None:
+            # only the proved bound: the horizon is none for hands (MonitorParams)
+            bound = (self._hands_release_bound(name, waiting, state.done_end) if refine
+                     else -math.inf)
         return max(bound, state.done_end)
 
     def _motion_release_bound(self, name: str, available: float, waiting: list[Segment],

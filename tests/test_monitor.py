@@ -53,6 +53,7 @@ from integration.scene_file import scene_to_dict
 from knowledge.errors import RecordingError
 from knowledge.pipeline.presets import get_preset
 from knowledge.rotation.classifier import RotationClassifier
+from knowledge.segmentation import segment_recording
 from knowledge.trajectories.recording import Recording, TrackedBody
 from knowledge.trajectories.trajectory import Trajectory
 from working_memory.store import WorkingMemory
@@ -224,10 +225,19 @@ def _replayed(path: Path, scene, model, url: str):
         return [a.record.to_json_dict() for a in summary.learned], memory.functionality_map(scene.name)
 
 
-def _monitored(chunks, scene, model, url: str, **kw):
+def _monitored(chunks, scene, model, url: str, *, complete: dict | None = None, **kw):
+    """Monitor ``chunks``; ``complete`` receives (object, t_end) -> the stream time it was complete."""
     lines, stream_times = [], []
     with WorkingMemory(url, atlas=default_atlas()) as memory:
         mon = Monitor(scene, PRESET, model, memory, **kw)
+        if complete is not None:
+            measure = mon._measure
+
+            def measured(segments):
+                complete.update({(g.object, round(g.t_end, 6)): mon.stream_time for g in segments})
+                measure(segments)
+
+            mon._measure = measured
 
         def learned(a):
             lines.append(a.record.to_json_dict())
@@ -330,13 +340,14 @@ def test_overlapping_and_nested_actions_are_learned_by_release(tmp_path, model, 
         assert [d["object"] for d in expected[-2:]] == ["cup-1", "milk-2"]
         assert expected[-1]["t_end"] == expected[-2]["t_end"]
     lines = iter(path.read_bytes().splitlines(keepends=True))  # as a live bridge writes them
+    complete: dict = {}
     got, G_monitor, summary, status, stream_times = _monitored(
-        lines, scene, model, f"sqlite:///{tmp_path / 'm.db'}", source=str(path))
+        lines, scene, model, f"sqlite:///{tmp_path / 'm.db'}", source=str(path), complete=complete)
     assert got == expected
     _same_knowledge(G_replay, G_monitor)
     assert summary.diverged == summary.out_of_order == 0
     assert status.complete and status.actions_done == len(expected)
-    # a short action inside a long one of another object is learned while the long one goes
+    # a short action inside a long one of another object is complete while the long one goes
     # on: within the wait for its own release, not after the long one ends
     wait = release_horizon(how, PRESET) + 2 * MonitorParams().round_s
     nested = [(i, b) for i, a in enumerate(got) for b in got
@@ -344,81 +355,114 @@ def test_overlapping_and_nested_actions_are_learned_by_release(tmp_path, model, 
               and a["t_end"] + wait < b["t_end"]]
     assert len(nested) >= 3
     for i, long in nested:
-        assert stream_times[i] <= got[i]["t_end"] + wait < long["t_end"], (got[i], long)
+        done = complete[(got[i]["object"], round(got[i]["t_end"], 6))]
+        assert done <= got[i]["t_end"] + wait < long["t_end"], (got[i], long)
+        if how != "hands":  # and printed then
+            assert stream_times[i] <= got[i]["t_end"] + wait, (got[i], long)
+        else:  # the proved order bound of an action in progress is weak (docs/monitor.md):
+            # printed once the long one is proved complete, within the proof's wait of it
+            assert stream_times[i] <= long["t_end"] + 2.0 * release_horizon(how, PRESET), \
+                (got[i], long)
 
 
 def test_a_hands_action_let_go_at_once_is_printed_within_1_s(tmp_path, model):
-    """The early hands rule: the hand lets go as the object arrives, and withdraws.
+    """The hands proof: the hand lets go as the object arrives, and withdraws.
 
     Once the rigid test of the evaluations a bridging gap and a hold window
     after the release is final (the hand's offset changed), no later sample
     can hold the object near the action: it is proved complete, about 0.92 s
-    after its release, before the 1.0 s release horizon -- also when only a
-    proof completes an action (``prove_holds``).
+    after its release, before the 1.0 s release horizon (which no hands
+    action waits for: it is no bound).
     """
     path, scene = _let_go_log(tmp_path / "let-go.csv")
     expected, G_replay = _replayed(path, scene, model, f"sqlite:///{tmp_path / 'r.db'}")
     assert len(expected) == len(LET_GO)
-    for k, params in enumerate((MonitorParams(), MonitorParams(prove_holds=True))):
-        got, G_monitor, summary, _, stream_times = _monitored(
-            iter(path.read_bytes().splitlines(keepends=True)), scene, model,
-            f"sqlite:///{tmp_path / f'm{k}.db'}", source=str(path), params=params)
-        assert got == expected
-        _same_knowledge(G_replay, G_monitor)
-        assert summary.diverged == summary.out_of_order == 0
-        latency = [t - d["t_end"] for t, d in zip(stream_times, got, strict=True)]
-        assert _early_hands_horizon(PRESET) <= min(latency) and max(latency) < 1.0, latency
-        assert max(latency) < release_horizon("hands", PRESET)
+    got, G_monitor, summary, _, stream_times = _monitored(
+        iter(path.read_bytes().splitlines(keepends=True)), scene, model,
+        f"sqlite:///{tmp_path / 'm.db'}", source=str(path))
+    assert got == expected
+    _same_knowledge(G_replay, G_monitor)
+    assert summary.diverged == summary.out_of_order == 0
+    latency = [t - d["t_end"] for t, d in zip(stream_times, got, strict=True)]
+    assert _early_hands_horizon(PRESET) <= min(latency) and max(latency) < 1.0, latency
+    assert max(latency) < release_horizon("hands", PRESET)
+    # the hand lets go at the scripted release: printed within 1 s of the let-go too
+    let_go = [next(r for _, g, r, *_ in LET_GO if g < d["t_end"] <= r + 0.5) for d in got]
+    assert max(t - r for t, r in zip(stream_times, let_go, strict=True)) < 1.0
 
 
-@pytest.mark.parametrize("prove", [
-    True,
-    pytest.param(False, marks=pytest.mark.xfail(strict=True, reason=(
-        "the 1.0 s release horizon of hands is no bound: the other hand's hold is bridged to the "
-        "action once its evidence comes, when the object has moved with it (docs/monitor.md)")))])
-def test_a_hold_bridged_to_a_release_keeps_the_action_open(tmp_path, model, prove):
-    """The early rule must not fire while a later sample could still bridge a hold to the action.
+def test_a_hold_bridged_to_a_release_keeps_the_action_open(tmp_path, model):
+    """No action is complete while a later sample could still bridge a hold to it.
 
     The other hand, waiting half a metre from the object, takes it 0.1 s
     after the first let go: the segmentation bridges the two holds (one
     action), but the second hold has evidence only once the object has moved
     10 cm with it, more than a second after the first release; a rule that
-    looked at the holds with evidence would learn the first transport alone.
+    looked at the holds with evidence, or the 1.0 s release horizon, would
+    learn the first transport alone.
     """
     path, scene = _let_go_log(tmp_path / "regrip.csv", regrip_after_s=0.1)
     expected, G_replay = _replayed(path, scene, model, f"sqlite:///{tmp_path / 'r.db'}")
     assert len(expected) == len(LET_GO) - 1  # the second and third transports are one action
     assert expected[1]["t_start"] < LET_GO[1][1] and expected[1]["t_end"] > LET_GO[2][2] - 0.1
+    # the horizon is no bound here: the first part's t_end lies more than it before the end of
+    # the samples that show the first part as an action of its own
+    recording = read_csv_log(path)
+    cut = LET_GO[1][2] + release_horizon("hands", PRESET) + 0.2
+    early = _segments_until(recording, scene, cut)
+    assert any(s.t_start < LET_GO[1][1] and s.t_end + release_horizon("hands", PRESET) < cut
+               and s.t_end < expected[1]["t_end"] - 1.0 for s in early)
     got, G_monitor, summary, *_ = _monitored(
         iter(path.read_bytes().splitlines(keepends=True)), scene, model,
-        f"sqlite:///{tmp_path / 'm.db'}", source=str(path), params=MonitorParams(prove_holds=prove))
+        f"sqlite:///{tmp_path / 'm.db'}", source=str(path))
     assert got == expected
     _same_knowledge(G_replay, G_monitor)
     assert summary.diverged == 0
 
 
-def test_proved_holds_learn_what_replay_learns_where_the_horizon_does_not(tmp_path, model):
+def _segments_until(recording: Recording, scene, t_cut: float) -> list:
+    """The segmentation of ``recording``'s samples up to ``t_cut`` (s), as a monitor sees them then."""
+    bodies = {}
+    for name, b in recording.bodies.items():
+        k = int(b.trajectory.t.searchsorted(t_cut, side="right"))
+        tr = b.trajectory
+        bodies[name] = TrackedBody(name, Trajectory(tr.t[:k], tr.position[:k], tr.orientation[:k],
+                                                    name=name),
+                                   None if b.grasped is None else b.grasped[:k])
+    return segment_recording(Recording(recording.source, bodies), scene, PRESET.segmentation)
+
+
+def test_hands_actions_held_on_past_the_release_are_learned_as_replay_learns_them(tmp_path, model):
     """A generated hands log (seed 6, 120 s) on which the 1.0 s horizon is no bound.
 
     The hand keeps its grip on cup-1 at rest past the release (0.5 s after
     its last motion) for longer than the horizon and then moves it on:
-    replay learns one action, the monitor by default the first part (warned
-    about, ``diverged``). With ``prove_holds`` the action is complete only
-    once the hand let go, and the monitor learns what replay learns.
+    replay learns one action; a monitor that took the horizon as a bound
+    would learn the first part (the old default: ``diverged``). Proved
+    complete only once the hand let go, the action is learned as replay
+    learns it.
     """
-    path, scene, _ = _log(tmp_path, "hands", seed=6, duration_s=120.0)
+    path, scene, truth = _log(tmp_path, "hands", seed=6, duration_s=120.0)
     expected, G_replay = _replayed(path, scene, model, f"sqlite:///{tmp_path / 'r.db'}")
     chunks = read_chunks(io.StringIO(path.read_text(encoding="utf-8")))
     got, G_monitor, summary, *_ = _monitored(chunks, scene, model, f"sqlite:///{tmp_path / 'm.db'}",
-                                             source=str(path), params=MonitorParams(prove_holds=True))
+                                             source=str(path))
     assert got == expected
     _same_knowledge(G_replay, G_monitor)
     assert summary.diverged == summary.out_of_order == 0
-    # the log is one the horizon gets wrong: by default the first part is learned as complete
-    chunks = read_chunks(io.StringIO(path.read_text(encoding="utf-8")))
-    got, _, summary, *_ = _monitored(chunks, scene, model, f"sqlite:///{tmp_path / 'd.db'}",
-                                     source=str(path))
-    assert summary.diverged == 1 and got != expected
+    # the log is one the horizon gets wrong: a true action of cup-1 whose samples up to a
+    # horizon after a part of it show that part as an action of its own
+    horizon = release_horizon("hands", PRESET)
+    recording = read_csv_log(path)
+    misses = []
+    for d in expected:
+        if d["object"] != "cup-1":
+            continue
+        for cut in np.arange(d["t_start"] + 1.0 + horizon, d["t_end"], 0.25):
+            misses += [s for s in _segments_until(recording, scene, float(cut))
+                       if s.object == "cup-1" and d["t_start"] <= s.t_start
+                       and s.t_end + horizon <= cut and s.t_end < d["t_end"] - 0.5]
+    assert misses
 
 
 def test_chunks_cut_anywhere_and_crlf_give_the_same_actions(tmp_path, model):
