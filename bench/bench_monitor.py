@@ -42,7 +42,7 @@ into a fresh SQLite Working Memory. Printed:
    and the slowest batch (one segmentation round) beside the batch's stream
    duration.
 
-Run: ``python bench/bench_monitor.py [--seconds 120] [--seed 4]``.
+Run: ``python bench/bench_monitor.py [--seconds 120] [--seed 4] [--method hands]``.
 """
 
 from __future__ import annotations
@@ -192,6 +192,8 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--seconds", type=float, default=120.0, help="length of each log, s")
     ap.add_argument("--seed", type=int, default=4)
+    ap.add_argument("--method", choices=[label for label, _, _ in RUNS], action="append",
+                    help="only this method (repeatable; default: all)")
     args = ap.parse_args(argv)
     logging.basicConfig(level=logging.ERROR)
     preset = get_preset("default")
@@ -207,6 +209,8 @@ def main(argv=None) -> int:
           f"{'x real time':>11} {'x parse':>8} {'parse x rt':>10} {'db share':>8} "
           f"{'worst round':>18}")
     for label, method, params in RUNS:
+        if args.method and label not in args.method:
+            continue
         with tempfile.TemporaryDirectory() as tmp:
             folder = Path(tmp)
             lines, scene, truth = _lines(args.seed, args.seconds, method, folder)

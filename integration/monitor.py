@@ -84,7 +84,7 @@ from knowledge.records.scene import Scene
 from knowledge.records.segment import Segment
 from knowledge.rotation.classifier import RotationClassifier
 from knowledge.segmentation import SegmentationParams, segment_recording
-from knowledge.segmentation.hands import _held_rigidly, _window_ends
+from knowledge.segmentation.hands import RigidRuns, _held_rigidly, _window_ends
 from knowledge.segmentation.motion import _motion_bouts, standing_reference, stands_between
 from knowledge.segmentation.runs import bridge_runs, true_runs
 from knowledge.segmentation.smoothing import Smoothed, speeds
@@ -232,6 +232,10 @@ class _Holds:
         rigid evaluations that reaches one.
     speeds_until : float
         The object's smoothed speeds are final up to this time, seconds.
+    open_from : int
+        When the evaluations whose rigid test is not final are all those from
+        one on (the usual case: every hand seen within
+        ``max_hand_dropout_s``), that first one; else -1.
     """
 
     t: np.ndarray
@@ -239,6 +243,7 @@ class _Holds:
     stops: np.ndarray
     open: np.ndarray
     speeds_until: float
+    open_from: int = -1
 
     def run_of(self, index: int) -> int | None:
         """The run holding sample ``index``, or None."""
@@ -341,7 +346,99 @@ def _holds_of(traj: Trajectory, hands: list[Trajectory], p: SegmentationParams) 
             if count[e] > count[s]:
                 reached[s:e] = True
     starts, stops = bridge_runs(*true_runs(held.any(axis=0)), t, p.max_flag_gap_s)
-    return _Holds(t, starts, stops, reached, now - p.smooth_window_s - eps)
+    o = int(np.argmax(open_d))  # the last evaluation is always open (its window is not all in)
+    return _Holds(t, starts, stops, reached, now - p.smooth_window_s - eps,
+                  o if open_d[o:].all() else -1)
+
+
+def _proved_release(h: _Holds, rr: RigidRuns, so: np.ndarray, q: float,
+                    p: SegmentationParams) -> float:
+    """A lower bound of the release of every hands action starting at or after ``q``, from the hands' runs.
+
+    Only where the open evaluations are a suffix (:attr:`_Holds.open_from`
+    ``o``). Per hand, the rigid test of every evaluation before ``o`` is
+    final; its runs of rigid evaluations (bridged over ``max_flag_gap_s``)
+    among them are of two kinds:
+
+    * *closed*: its last evaluation at least ``max_flag_gap_s`` before
+      evaluation ``o``. No later rigid evaluation can be bridged to it, so it
+      is a run of the final segmentation as it is now; where its object speeds
+      are final its evidence is too (``holds``);
+    * the *chain*: the last run, less than ``max_flag_gap_s`` before ``o``.
+      Its rigid evaluations stay rigid and bridged together, so the final
+      run ``F`` holding them holds, if it has evidence, at least the samples
+      of their windows; if not, no hold of this hand comes from them.
+
+    Every other final run of the hand consists of evaluations from ``o`` on
+    and holds only samples from the window start ``a[o]`` on. An action not
+    complete yet starts at or after ``q`` (:meth:`Monitor._hands_release_bound`)
+    and holds every moving sample of its held run, so it is released at or
+    after the last of them whose speed is final: an action holding a closed
+    run with evidence (or whose evidence is not final yet) after the last
+    such sample of that run's window; one holding a chain ``F`` with
+    evidence after the last such sample of the chain's windows; one holding
+    neither is held only by runs from ``o`` on, so it starts at or after the
+    sample of ``a[o]`` and lasts at least ``min_duration_s``. The least of
+    these over the runs that may belong to such an action (a window ending at
+    or after ``q``; others lie in runs :class:`_Holds` settled before ``q``)
+    is the bound; ``-inf`` when the open evaluations are not a suffix.
+
+    Parameters
+    ----------
+    h : _Holds
+        The object's holds (T samples).
+    rr : RigidRuns
+        The rigid test's runs on the same samples, with the segmentation's
+        own parameters (the evidence as the segmentation asks it).
+    so : ndarray, shape (T,)
+        The object's smoothed speeds, m/s.
+    q : float
+        Every action not complete yet starts at or after this time, seconds.
+    p : SegmentationParams
+
+    Returns
+    -------
+    float
+        Seconds of the stream's clock.
+    """
+    o = h.open_from
+    t = h.t
+    n, nd, step = len(t), len(rr.t), rr.step
+    if o < 0 or nd != -(-n // step):
+        return -math.inf
+    eps = 1e-9
+    # the samples whose speed is final and above speed_off_mps (moving in the final segmentation)
+    moving = np.flatnonzero((so > p.speed_off_mps) & (t <= h.speeds_until))
+
+    def first_sample(d: int) -> int:
+        return max(d * step - step // 2, 0)
+
+    def last_moving(d0: int, d1: int) -> float:
+        """The last final moving sample held by evaluations d0 .. d1, seconds (-inf if none)."""
+        lo = first_sample(int(rr.a[d0]))
+        hi = n if rr.b[d1] >= nd - 1 else (int(rr.b[d1]) + 1) * step - step // 2
+        j = int(moving.searchsorted(hi, side="left")) - 1
+        return float(t[moving[j]]) if j >= 0 and moving[j] >= lo else -math.inf
+
+    bound = float(t[first_sample(int(rr.a[o]))]) + p.min_duration_s - 1e-6
+    t_o = float(rr.t[o])
+    for k, (starts, stops, holds) in enumerate(rr.runs):
+        rigid = np.flatnonzero(rr.rigid[k, :o])
+        if rigid.size == 0:
+            continue
+        d_last = int(rigid[-1])
+        chain = t_o - float(rr.t[d_last]) < p.max_flag_gap_s + eps
+        for i in range(int(starts.searchsorted(d_last, side="right"))):
+            s, e = int(starts[i]), min(int(stops[i]), d_last + 1)
+            if t[min((int(rr.b[e - 1]) + 1) * step - step // 2, n - 1)] < q:
+                continue  # held samples before q: in a run settled before it
+            if chain and e == d_last + 1:
+                bound = min(bound, last_moving(s, d_last))  # F, if it has evidence
+                continue
+            if holds[i] or float(rr.t[e - 1]) > h.speeds_until - eps:
+                # a closed run with evidence, or whose evidence is not final yet
+                bound = min(bound, last_moving(s, e - 1))
+    return bound
 
 
 def _release_reach_s(method: str, preset: Preset) -> float:
@@ -938,6 +1035,7 @@ class Monitor:
         #: Per object whose next action is not complete: the stream time at which it may be.
         self._due: dict[str, float] = {}
         self._holds_seen: dict[str, tuple[tuple[int, int], _Holds | None]] = {}
+        self._runs_seen: dict[str, tuple[tuple[int, int], tuple | None]] = {}
         self.transfer = open_scene(scene, preset, memory, transfer=transfer,
                                    on_transfer=on_transfer)
 
@@ -1164,15 +1262,37 @@ class Monitor:
 
     def _holds(self, name: str) -> _Holds | None:
         """:func:`_holds_of` for the window of object ``name`` (computed once per change of it)."""
+        return self._per_window(self._holds_seen, name, lambda traj, hands: _holds_of(
+            traj, hands, self.preset.segmentation))
+
+    def _per_window(self, cache: dict, name: str,
+                    compute: Callable[[Trajectory, list[Trajectory]], object]) -> object:
+        """``compute(trajectory, hands)`` for the window of object ``name``, once per change of it.
+
+        ``cache`` maps names to ``((base, n), value)``; ``hands``: the
+        tracked hands' trajectories with at least two samples, as the
+        segmentation gets them.
+        """
         buf = self._buffers[name]
         key = (buf.base, buf.n)
-        seen = self._holds_seen.get(name)
+        seen = cache.get(name)
         if seen is None or seen[0] != key:
             hands = [self._buffers[h].body().trajectory for h in self.scene.hands
                      if h in self._buffers and self._buffers[h].n >= 2]
-            seen = self._holds_seen[name] = (key, _holds_of(buf.body().trajectory, hands,
-                                                            self.preset.segmentation))
+            seen = cache[name] = (key, compute(buf.body().trajectory, hands))
         return seen[1]
+
+    def _rigid_runs(self, name: str) -> tuple | None:
+        """The segmentation's rigid test of object ``name``'s window with its runs (once per change of it).
+
+        :func:`~knowledge.segmentation.hands._held_rigidly` with the
+        segmentation's parameters and ``runs=True`` (its sixth value a
+        :class:`~knowledge.segmentation.hands.RigidRuns`), on the hands
+        :meth:`_holds` uses; None where it finds no hand near.
+        """
+        return self._per_window(self._runs_seen, name, lambda traj, hands: (
+            _held_rigidly(traj, hands, self.preset.segmentation, runs=True)
+            if len(traj) >= 2 and hands else None))
 
     def _hands_settled(self, s: Segment) -> bool:
         """Whether later samples can no longer change hands action ``s`` (the early rule).
@@ -1211,8 +1331,11 @@ class Monitor:
         not settled now (a settled run stays alone: nothing can be bridged
         to it), so it starts at or after the first of those, ``q``, and after
         the object's last complete action: it is released at least
-        ``min_duration_s`` after ``max(q, done_end)`` (the duration test).
-        ``-inf`` when :func:`_holds_of` gives nothing.
+        ``min_duration_s`` after ``max(q, done_end)`` (the duration test),
+        and, where the rigid test's per-hand runs prove more, at or after
+        :func:`_proved_release` (from ``q``; the last moving sample a run
+        such an action may hold holds). ``-inf`` when :func:`_holds_of` gives
+        nothing.
         """
         h = self._holds(name)
         if h is None:
@@ -1228,6 +1351,10 @@ class Monitor:
         if opened.size:
             q = min(q, float(t[opened[0]]))
         bound = max(q, done_end) + p.min_duration_s - 1e-6
+        if q < math.inf:
+            found = self._rigid_runs(name)
+            if found is not None and len(found[2]) == len(t):
+                bound = max(bound, _proved_release(h, found[5], found[2], q, p))
         for g in waiting:
             r = h.run_of(g.stop - 1) if len(t) == len(g.body.t) else None
             if r is None or not h.settled(r, p.max_flag_gap_s):

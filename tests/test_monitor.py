@@ -30,6 +30,7 @@ import numpy as np
 import pytest
 import yaml
 
+import integration.monitor as monitor_module
 from atlas import default_atlas
 from integration.cli import monitor_command
 from integration.cli.errors import run_command
@@ -99,8 +100,12 @@ def _min_jerk(u: np.ndarray) -> np.ndarray:
     return u ** 3 * (10.0 - 15.0 * u + 6.0 * u * u)
 
 
-def _scripted_log(path: Path, how: str, rate_hz: float = 50.0, duration_s: float = 48.0):
-    """The actions of :data:`SCRIPT` as a log segmented by ``how``, and its scene.
+def _scripted_log(path: Path, how: str, rate_hz: float = 50.0, duration_s: float = 48.0,
+                  script: tuple = SCRIPT, held_on_s: dict[int, float] | None = None):
+    """The actions of ``script`` (:data:`SCRIPT`) as a log segmented by ``how``, and its scene.
+
+    ``held_on_s``: per index into ``script``, seconds the hand keeps holding
+    the object, at rest, after the scripted release before it withdraws.
 
     Each object is carried (a min-jerk transport lifted 12 cm, from 0.3 s
     after the grasp to 0.3 s before the release) by a hand that reaches for it
@@ -115,18 +120,19 @@ def _scripted_log(path: Path, how: str, rate_hz: float = 50.0, duration_s: float
     n = len(t)
     jitter = np.clip(rng.normal(0.0, 1e-3, n), -3e-3, 3e-3)
     slot = {"cup-1": (0.02, 0.0, 0.05), "milk-2": (0.0, 0.03, 0.05), "spoon-3": (-0.02, -0.02, 0.05)}
-    pos = {name: np.tile(CONTINUOUS_PLACES[next(a[4] for a in SCRIPT if a[0] == name)] + slot[name],
-                         (n, 1)) for name in slot}
+    pos = {name: np.tile(CONTINUOUS_PLACES[next((a[4] for a in script if a[0] == name), "shelf")]
+                         + slot[name], (n, 1)) for name in slot}
     held = {name: np.zeros(n, dtype=bool) for name in slot}
     rest = {"HandLeft": np.array([-0.3, -0.6, 0.9]), "HandRight": np.array([0.3, -0.6, 0.9])}
     hands = {h: np.tile(p, (n, 1)) for h, p in rest.items()}
     grip = np.array([0.0, -0.12, 0.06])
-    for name, hand, grasp, release, a, b in SCRIPT:
+    for i, (name, hand, grasp, release, a, b) in enumerate(script):
         p0, p1 = CONTINUOUS_PLACES[a] + slot[name], CONTINUOUS_PLACES[b] + slot[name]
         u = _min_jerk((t - grasp - 0.3) / (release - grasp - 0.6))
         moving = t >= grasp + 0.3
         pos[name][moving] = (p0 + u[:, None] * (p1 - p0))[moving]
         pos[name][moving, 2] += 0.12 * np.sin(np.pi * u[moving])
+        release += (held_on_s or {}).get(i, 0.0)
         during = (t >= grasp) & (t <= release)
         held[name] |= during
         reach = (t >= grasp - 0.8) & (t < grasp)
@@ -357,12 +363,60 @@ def test_overlapping_and_nested_actions_are_learned_by_release(tmp_path, model, 
     for i, long in nested:
         done = complete[(got[i]["object"], round(got[i]["t_end"], 6))]
         assert done <= got[i]["t_end"] + wait < long["t_end"], (got[i], long)
-        if how != "hands":  # and printed then
-            assert stream_times[i] <= got[i]["t_end"] + wait, (got[i], long)
-        else:  # the proved order bound of an action in progress is weak (docs/monitor.md):
-            # printed once the long one is proved complete, within the proof's wait of it
-            assert stream_times[i] <= long["t_end"] + 2.0 * release_horizon(how, PRESET), \
-                (got[i], long)
+        # and printed then (hands: the long one's proved order bound, the last moving sample
+        # its hand's chain of rigid evaluations holds, follows its motion)
+        assert stream_times[i] <= got[i]["t_end"] + wait, (got[i], long)
+
+
+#: cup-1 comes to rest 0.3 s before its scripted release (6.0 s) and the hand holds it on
+#: (``held_on_s``) while milk-2 is carried and let go at 7.0 s.
+HELD_ON = (
+    ("cup-1", "HandLeft", 2.0, 6.0, "table-left", "table-center"),
+    ("milk-2", "HandRight", 5.0, 7.0, "table-front", "table-right"),
+)
+
+
+def test_an_action_held_on_at_rest_holds_back_a_later_release_of_another_object(
+        tmp_path, model, monkeypatch):
+    """The proved order bound of a hands action in progress must not pass its trimmed release.
+
+    The hand keeps holding cup-1 at rest for 2.5 s after it stopped: the
+    segmentation trims the action to ``max_idle_hold_s`` after the last
+    motion, so it is released before milk-2, whose hand lets go at once and
+    which is complete first. milk-2 may be printed only once cup-1's action
+    is (the learning order by release): the monitor's bound, the last moving
+    sample the chain of rigid evaluations holds, stays before cup-1's
+    release. A bound that took the hold going on for the release (half a hold
+    window before the newest sample: too tight) prints milk-2 first.
+    """
+    path, scene = _scripted_log(tmp_path / "held-on.csv", "hands", duration_s=12.0,
+                                script=HELD_ON, held_on_s={0: 2.5})
+    expected, G_replay = _replayed(path, scene, model, f"sqlite:///{tmp_path / 'r.db'}")
+    assert [d["object"] for d in expected] == ["cup-1", "milk-2"]
+    cup, milk = expected
+    assert cup["t_end"] + 2.0 < HELD_ON[0][3] + 2.5 and cup["t_end"] < milk["t_end"]
+
+    def monitored(name):
+        complete: dict = {}
+        got, G_monitor, summary, _, stream_times = _monitored(
+            iter(path.read_bytes().splitlines(keepends=True)), scene, model,
+            f"sqlite:///{tmp_path / name}", source=str(path), complete=complete)
+        return got, G_monitor, summary, stream_times, complete
+
+    got, G_monitor, summary, stream_times, complete = monitored("m.db")
+    assert got == expected
+    _same_knowledge(G_replay, G_monitor)
+    assert summary.diverged == summary.out_of_order == 0
+    key = {d["object"]: (d["object"], round(d["t_end"], 6)) for d in expected}
+    # milk-2 was complete first and waited for cup-1's proof
+    assert complete[key["milk-2"]] + 0.5 < complete[key["cup-1"]] <= stream_times[1]
+
+    def too_tight(h, rr, so, q, p):
+        return float(h.t[-1]) - 0.5 * p.hold_window_s
+
+    monkeypatch.setattr(monitor_module, "_proved_release", too_tight)
+    got, _, summary, *_ = monitored("wrong.db")
+    assert [d["object"] for d in got] == ["milk-2", "cup-1"] and summary.out_of_order >= 1
 
 
 def test_a_hands_action_let_go_at_once_is_printed_within_1_s(tmp_path, model):

@@ -148,6 +148,41 @@ def test_hands_find_the_carrying_hand_and_ignore_a_passing_hand():
     assert segment_by_hands(obj, [left]) == []
 
 
+def test_the_rigid_test_returns_its_runs_on_request_and_the_same_holds():
+    """``_held_rigidly(..., runs=True)``: the per-hand runs of rigid evaluations and their evidence.
+
+    The other values are those of the default call; the held mask is the
+    windows (``a[s] .. b[e - 1]``) of the runs that hold, per hand.
+    """
+    from knowledge.segmentation.hands import _held_rigidly
+    from knowledge.segmentation.params import resolve_params
+    t = np.arange(0.0, 10.0, 0.02)
+    obj = make_body(t, transports(t, [(3.0, 2.0, [0.35, 0.15, 0.0])]), noise=(0.001,) * 3)
+    th = np.arange(0.005, 10.0, 0.01)
+    rng = np.random.default_rng(3)
+    right = as_trajectory(th, _hand_carrying(th) + rng.normal(size=(th.size, 3)) * 0.002,
+                          "HandRight")
+    left = as_trajectory(th, P0 + np.array([0.0, 0.05, 0.0]) + np.outer(th - 7.5, [0.6, 0.0, 0.0]),
+                         "HandLeft")
+    p = resolve_params(None)
+    plain = _held_rigidly(obj.trajectory, [left, right], p)
+    found = _held_rigidly(obj.trajectory, [left, right], p, runs=True)
+    assert len(plain) == 5 and len(found) == 6
+    for x, y in zip(plain, found[:5], strict=True):
+        assert np.array_equal(x, y)
+    rr = found[5]
+    nd = rr.t.shape[0]
+    assert rr.rigid.shape == (2, nd) and len(rr.runs) == 2
+    assert np.array_equal(rr.t, t[::rr.step])
+    for k, (starts, stops, holds) in enumerate(rr.runs):
+        held_d = np.zeros(nd, dtype=bool)
+        for s, e in zip(starts[holds], stops[holds], strict=True):
+            assert rr.rigid[k, s] and rr.rigid[k, e - 1]
+            held_d[rr.a[s]:rr.b[e - 1] + 1] = True
+        assert np.array_equal(held_d, plain[0][k, ::rr.step])
+    assert rr.runs[1][2].sum() == 1 and not rr.runs[0][2].any()  # the carrying hand holds
+
+
 def test_hands_holding_and_jiggling_in_place_is_no_action():
     t = np.arange(0.0, 10.0, 0.02)
     wobble = np.zeros((t.size, 3))

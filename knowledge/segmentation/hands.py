@@ -58,6 +58,7 @@ from __future__ import annotations
 
 import logging
 from collections.abc import Sequence
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -487,7 +488,41 @@ def _to_object_frame(q: np.ndarray, v: np.ndarray, out: np.ndarray) -> None:
             row += np.multiply(r[i][2], vz, out=tmp)
 
 
-def _held_rigidly(traj: Trajectory, hands: list[Trajectory], p: SegmentationParams):
+@dataclass(frozen=True)
+class RigidRuns:
+    """The rigid test's evaluations and, per hand, its runs of rigid evaluations.
+
+    Attributes
+    ----------
+    step : int
+        Evaluation ``d`` is sample ``d * step``; sample ``i`` takes the
+        answer of evaluation ``min((i + step // 2) // step, N - 1)``.
+    t : ndarray, shape (N,)
+        The evaluations' sample times, seconds.
+    a, b : ndarray of int, shape (N,)
+        The evaluations at the ends of each one's hold window
+        (``_window_ends``): a run ``[s, e)`` that holds holds the
+        evaluations ``a[s] .. b[e - 1]``.
+    rigid : ndarray of bool, shape (H, N)
+        Per hand, the evaluations that pass the rigid test (valid, near,
+        rigid), before any bridging.
+    runs : tuple of (starts, stops, holds), one per hand
+        ``starts``, ``stops`` (int, shape (R,)): the hand's runs
+        ``[start, stop)`` of rigid evaluations bridged over
+        ``max_flag_gap_s``, in order; ``holds`` (bool, shape (R,)): whether
+        the run holds evidence of a grip (and so holds the object).
+    """
+
+    step: int
+    t: np.ndarray
+    a: np.ndarray
+    b: np.ndarray
+    rigid: np.ndarray
+    runs: tuple[tuple[np.ndarray, np.ndarray, np.ndarray], ...]
+
+
+def _held_rigidly(traj: Trajectory, hands: list[Trajectory], p: SegmentationParams, *,
+                  runs: bool = False):
     """The rigid test's held masks; ``(held (H, T), po, so, tr, breaks)`` or None.
 
     See the module docstring; the returned values as in :func:`_segments`
@@ -496,6 +531,9 @@ def _held_rigidly(traj: Trajectory, hands: list[Trajectory], p: SegmentationPara
 
     The averages use every sample; the tests are evaluated every
     ``hold_step_s`` (each sample takes the answer of its nearest evaluation).
+    ``runs``: also return, as a sixth value, the per-hand runs of rigid
+    evaluations and their evidence (:class:`RigidRuns`; the other values are
+    the same either way).
     """
     t = traj.t
     n = t.shape[0]
@@ -563,20 +601,23 @@ def _held_rigidly(traj: Trajectory, hands: list[Trajectory], p: SegmentationPara
     # moving samples so far: a run in which the object never moves holds no evidence
     n_moving = np.concatenate(([0], np.cumsum(so[ev] > p.speed_off_mps)))
     t_d = t[ev]
+    per_hand = []
     for k in range(n_hands):
         starts, stops = true_runs(cand[k])
         # a noise spike shorter than max_flag_gap_s does not cut a hold from its evidence
         starts, stops = bridge_runs(starts, stops, t_d, p.max_flag_gap_s)
-        keep = n_moving[stops] > n_moving[starts]
-        starts, stops = starts[keep], stops[keep]
-        if starts.size:  # runs _moved_with would turn down at once
-            keep = _far_enough(po_d, starts, stops, p.hold_evidence_m)
-            starts, stops = starts[keep], stops[keep]
-        for s, e in zip(starts.tolist(), stops.tolist(), strict=True):
+        holds = np.zeros(starts.shape[0], dtype=bool)
+        tried = np.flatnonzero(n_moving[stops] > n_moving[starts])
+        if tried.size:  # runs _moved_with would turn down at once
+            tried = tried[_far_enough(po_d, starts[tried], stops[tried], p.hold_evidence_m)]
+        for i in tried.tolist():
+            s, e = int(starts[i]), int(stops[i])
             if _moved_with(po_d[s:e], offsets[s:e, k], p):
+                holds[i] = True
                 # a rigid sample vouches for its whole window: the hold spans
                 # from the first sample's window start to the last one's end
                 held_d[k, a[s]:b[e - 1] + 1] = True
+        per_hand.append((starts, stops, holds))
     if breaks.size:  # gaps of the object a hand carried it across do not end an action
         before = np.minimum((breaks - 1) // step, nd - 1)
         after = np.minimum(-(-breaks // step), nd - 1)
@@ -585,4 +626,7 @@ def _held_rigidly(traj: Trajectory, hands: list[Trajectory], p: SegmentationPara
     # min((i + step // 2) // step, nd - 1), i.e. evaluation j from j step - step // 2
     first = np.arange(nd) * step - step // 2
     first[0] = 0
-    return np.repeat(held_d, np.diff(first, append=n), axis=1), po, so, tr, breaks
+    found = np.repeat(held_d, np.diff(first, append=n), axis=1), po, so, tr, breaks
+    if not runs:
+        return found
+    return found + (RigidRuns(step, t_d, a, b, cand, tuple(per_hand)),)
