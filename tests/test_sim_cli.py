@@ -24,7 +24,8 @@ from working_memory.store import ObservedAction, WorkingMemory
 
 KEYS = ["scene", "object", "planner", "mode", "target_area", "max_acceleration_limit",
         "allow_rotation", "peak_acceleration", "max_tilt_deg", "contact_lost", "dropped",
-        "final_position", "in_target", "success", "revision"]
+        "final_position", "in_target", "success", "revision",
+        "moved"]  # the issue's contract, then this project's extension (docs/json.md)
 
 SCENE_YAML = """scene: tracking-lab
 surfaces:

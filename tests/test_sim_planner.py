@@ -237,3 +237,22 @@ def test_a_tall_box_pushed_with_a_corner_ahead_stays_upright(relative_yaw):
     m = res.measurement
     assert m.max_tilt_deg <= 5.0 and not m.dropped and not m.contact_lost, m
     assert m.in_target and res.success, m.final_position
+
+
+@pytest.mark.parametrize("mode", ["push", "lift"])
+def test_an_object_already_in_the_target_area_is_left_where_it_stands(mode):
+    """A tall object nudged within the box's small top was hit by the forearm reaching over it;
+    standing in the target area already, it is no task: the robot does not touch it."""
+    scene = Scene("tracking-lab", surfaces=(TRACKING_TABLE, TRACKING_BOX),
+                  objects={"vase": ObjectSpec("vase", "power")})
+    start = TRACKING_PLACES["box"] + [0.015, -0.012, 0.0]
+    res = _run_from(scene, "vase", start, 0.3, mode, 1.0, False, "power", "box",
+                    np.array([start, TRACKING_PLACES["table-start"]]))
+    m = res.measurement
+    assert not res.moved and res.success and m.in_target
+    assert np.allclose(m.final_position[:2], start[:2], atol=1e-3)
+    assert m.peak_acceleration == 0.0 and not m.contact_lost and m.max_tilt_deg < 1.0
+    assert res.to_json_dict("tracking-lab")["moved"] is False
+    far = _run_from(scene, "vase", TRACKING_PLACES["table-start"], 0.3, "lift", 1.0, False,
+                    "power", "box", np.array([TRACKING_PLACES["table-start"], start]))
+    assert far.moved and far.measurement.in_target

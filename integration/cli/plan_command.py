@@ -26,6 +26,10 @@ from integration.cli.output import emit
 def run_text(d: dict[str, Any]) -> str:
     """The run as one readable line."""
     pos = ", ".join(f"{v:.3f}" for v in d["final_position"])
+    if not d.get("moved", True):
+        return (f"{d['scene']} {d['object']} [{d['planner']}]: already in {d['target_area']} "
+                f"at {pos}: not moved; "
+                f"{'success' if d['success'] else 'failure'} (revision {d['revision']})")
     return (f"{d['scene']} {d['object']} [{d['planner']}]: {d['mode']} to {d['target_area']}, "
             f"limit {d['max_acceleration_limit']:.2f} m/s², rotation "
             f"{'allowed' if d['allow_rotation'] else 'not allowed'}; measured peak "

@@ -197,8 +197,8 @@ def measure(record: SimRecord, *, mode: str, target_center: np.ndarray, target_r
     Parameters
     ----------
     record : SimRecord
-    mode : {"lift", "push"}
-        What the robot did (push: contact is judged).
+    mode : {"lift", "push", "none"}
+        What the robot did (push: contact is judged; none: it did not move the object).
     target_center : ndarray, shape (3,)
         World frame, m.
     target_radius : float
@@ -238,11 +238,32 @@ def measure(record: SimRecord, *, mode: str, target_center: np.ndarray, target_r
     final_tilt = float(tilt_deg(q[-1:])[0])
     lowest = min(float(p[0, 2]), float(target_support_top))
     dropped = slip > DROP_SLIP_M or final_tilt > DROP_TILT_DEG or final[2] < lowest - DROP_BELOW_M
-    horizontal = float(np.hypot(*(final[:2] - np.asarray(target_center, float)[:2])))
-    in_target = (horizontal <= target_radius and abs(final[2] - target_support_top) <= 0.03
-                 and final_tilt <= DROP_TILT_DEG)
+    in_target = in_target_area(final, final_tilt, target_center, target_radius, target_support_top)
     return Measurement(peak, tilt, bool(contact_lost), bool(dropped), final, bool(in_target),
                        duration)
+
+
+def in_target_area(position: np.ndarray, tilt: float, target_center: np.ndarray,
+                   target_radius: float, target_support_top: float) -> bool:
+    """Whether an object standing at ``position`` is in the target area.
+
+    Parameters
+    ----------
+    position : ndarray, shape (3,)
+        Its base's centre, world frame, m.
+    tilt : float
+        Its axis from the vertical, degrees (beyond :data:`DROP_TILT_DEG` it lies: not in).
+    target_center : ndarray, shape (3,)
+        World frame, m.
+    target_radius : float
+        m; the horizontal distance to the centre may be at most this.
+    target_support_top : float
+        m; the object's base within 3 cm of it.
+    """
+    horizontal = float(np.hypot(*(np.asarray(position, float)[:2]
+                                  - np.asarray(target_center, float)[:2])))
+    return bool(horizontal <= target_radius and abs(float(position[2]) - target_support_top) <= 0.03
+                and tilt <= DROP_TILT_DEG)
 
 
 def _longest_run(mask: np.ndarray) -> int:

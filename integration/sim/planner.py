@@ -44,7 +44,7 @@ from typing import Any, Protocol
 import numpy as np
 from scipy.spatial.transform import Rotation, Slerp
 
-from integration.sim.measurement import Measurement, SimRecord, measure
+from integration.sim.measurement import Measurement, SimRecord, in_target_area, measure, tilt_deg
 from integration.sim.world import (
     GRAVITY,
     PANDA_ARM_JOINTS,
@@ -312,12 +312,15 @@ class RunResult:
     success : bool
         In the target, not dropped, pushed objects kept contact, and, when rotation is
         not allowed, tilt <= ``tilt_tolerance_deg``; peak acceleration <= 1.1 x the limit.
+    moved : bool
+        False: the object stood in the target area already, and the robot left it there.
     """
 
     task: Task
     measurement: Measurement
     record: SimRecord
     success: bool
+    moved: bool = True
 
     def to_json_dict(self, scene: str) -> dict[str, Any]:
         """The ``plan`` line: ``scene, object, planner, mode, target_area, ...`` (``docs/json.md``)."""
@@ -329,7 +332,8 @@ class RunResult:
                 "max_tilt_deg": round(m.max_tilt_deg, 3), "contact_lost": m.contact_lost,
                 "dropped": m.dropped,
                 "final_position": [round(float(v), 4) for v in m.final_position],
-                "in_target": m.in_target, "success": self.success, "revision": t.revision}
+                "in_target": m.in_target, "success": self.success, "revision": t.revision,
+                "moved": self.moved}
 
 
 #: Tolerance of "upright" when rotation is not allowed, degrees.
@@ -627,6 +631,15 @@ def execute(world: SimWorld, task: Task, *,
     _, start_top = world.support_top(obj_pos)
     target_name, target_top = world.support_top(task.target_center + [0, 0, 0.02])
     target = np.array([task.target_center[0], task.target_center[1], target_top])
+    if in_target_area(obj_pos, float(tilt_deg(np.asarray(obj_q)[None, :])[0]), target,
+                      task.target_radius, target_top):
+        # Already there: a move within the area is no task (a tall vase nudged a few cm on the
+        # box's small top was hit by the forearm reaching over it and fell, 5 of 8 seeds).
+        logger.info("%s already stands in %s: not moved", task.object, task.target_area)
+        r.wait(SETTLE_S)
+        m = measure(r.record, mode="none", target_center=target,
+                    target_radius=task.target_radius, target_support_top=target_top)
+        return RunResult(task, m, r.record, judge(task, m), moved=False)
     if task.mode == "push":
         if abs(target_top - start_top) > 0.01:
             raise ConfigurationError(
