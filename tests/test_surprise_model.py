@@ -313,3 +313,84 @@ def test_duration_state_round_trips_and_older_state_loads():
     assert loaded.durations == {} and all(r.log_duration is None for r in loaded.recent["cup"])
     with pytest.raises(Exception, match="duration_correlation"):
         pred.SurpriseParams(duration_correlation=1.0)
+
+
+# ------------------------------------------------------- robust moments
+def _spreads(k: SceneKnowledge) -> tuple[float, float]:
+    """The scales the next trip's peak and duration are judged by (ln units)."""
+    h, p = k.hypotheses, k.preset.surprise
+    peak = pred.peak_predictive(h.robust_view(k.containers["cup"]), p, "lift", "constrained",
+                                h._scene(k.containers))
+    duration = h.duration_expectation("cup").predictive("lift", "constrained", False, p)
+    return peak.scale, duration.scale
+
+
+def test_one_strongly_unusual_trip_does_not_widen_the_spread_that_hides_the_next():
+    """A dawdle (2.4x the time: no surprise) is counted at most ``learn_clip`` scales out: the
+    duration spread the next trips are judged by grows by under a fifth, not by 40 % or more as
+    without the clip. The same for a knock's peak (x8, 6 of the predictive's scales, in the usual
+    time) with ``peak_learn_clip`` 3 (off by default); the container counts the peak as it was."""
+    def run(acc, duration, params=None):
+        rng = np.random.default_rng(36)
+        k = _scene(params=params)
+        for i in range(20):
+            k.learn(_timed(i, rng))
+        before = _spreads(k)
+        update = k.learn(_timed(20, rng, acc=acc, spread=0.0, duration=duration, duration_spread=0.0))
+        assert not update.surprises
+        return k, before, _spreads(k)
+
+    plain_params = replace(get_preset("default").surprise, learn_clip=1e9)
+    k, before, after = run(8.0, 5.0, replace(get_preset("default").surprise, peak_learn_clip=3.0))
+    plain, plain_before, plain_after = run(8.0, 5.0, plain_params)
+    assert before == pytest.approx(plain_before)
+    assert after[0] < 1.2 * before[0] and plain_after[0] > 1.5 * plain_before[0]
+    (mode, path, raw, counted), = k.hypotheses.clipped["cup"]
+    assert (mode, path) == ("lift", "constrained") and raw == pytest.approx(math.log(8.0)) and counted < raw
+    assert k.containers["cup"].log_acceleration == plain.containers["cup"].log_acceleration
+    assert k.hypotheses.recent["cup"][-1].counted_x == pytest.approx(counted)
+    assert "cup" not in run(8.0, 5.0)[0].hypotheses.clipped  # the peaks as they are, by default
+    k, before, after = run(1.0, 12.0)
+    _, plain_before, plain_after = run(1.0, 12.0, plain_params)
+    assert after[1] < 1.2 * before[1] and plain_after[1] > 1.4 * plain_before[1]
+    recent = k.hypotheses.recent["cup"][-1]
+    assert recent.counted_d < recent.log_duration and recent.counted_peak is None
+
+
+def test_ordinary_variation_still_learns_the_spread():
+    """Sixty trips of people's spread (x1.5 peaks, x1.3 times): the robust spreads are the plain
+    ones within a few per cent (a Normal sample rarely lies beyond three predictive scales)."""
+    def run(params=None):
+        rng = np.random.default_rng(37)
+        k = _scene(params=params)
+        for i in range(60):
+            k.learn(_timed(i, rng))
+        return k, _spreads(k)
+
+    k, robust = run()
+    _, plain = run(replace(get_preset("default").surprise, learn_clip=1e9))
+    assert len(k.hypotheses.clipped.get("cup", [])) <= 2
+    assert robust[0] == pytest.approx(plain[0], rel=0.05) and robust[1] == pytest.approx(plain[1], rel=0.05)
+    assert robust[0] == pytest.approx(0.4, rel=0.3) and robust[1] == pytest.approx(0.25, rel=0.3)
+
+
+def test_robust_state_round_trips_and_older_state_loads():
+    rng = np.random.default_rng(36)
+    k = _scene(params=replace(get_preset("default").surprise, peak_learn_clip=3.0))
+    for i in range(20):
+        k.learn(_timed(i, rng))
+    k.learn(_timed(20, rng, acc=8.0, spread=0.0, duration=5.0, duration_spread=0.0))
+    state = k.surprise_state()
+    assert len(state["clipped"]["cup"]) == 1 and "counted_x" in state["recent"]["cup"][-1]
+    again = type(k.hypotheses).from_dict(state, k.preset.surprise)
+    assert again.clipped == k.hypotheses.clipped and again.recent == k.hypotheses.recent
+    assert again.to_dict() == state
+    old = {key: v for key, v in state.items() if key != "clipped"}
+    old["recent"] = {o: [{f: x for f, x in r.items() if f not in ("counted_x", "counted_duration")} for r in rs]
+                     for o, rs in state["recent"].items()}
+    loaded = type(k.hypotheses).from_dict(old, k.preset.surprise)
+    assert loaded.clipped == {} and all(r.counted_peak is None for r in loaded.recent["cup"])
+    with pytest.raises(Exception, match="learn_clip"):
+        pred.SurpriseParams(learn_clip=0.0)
+    with pytest.raises(Exception, match="peak_learn_clip"):
+        pred.SurpriseParams(peak_learn_clip=-1.0)

@@ -53,6 +53,7 @@ handling change goes on with the same container, renamed after the change
 
 from __future__ import annotations
 
+import copy
 import logging
 import math
 from collections.abc import Callable, Mapping
@@ -60,7 +61,7 @@ from dataclasses import dataclass, field, replace
 from typing import Any
 
 from knowledge.maps.handling_prior import HandlingPrior
-from knowledge.maps.object_container import ObjectContainer, _welford
+from knowledge.maps.object_container import ObjectContainer, _welford, path_key
 from knowledge.records.action import ActionRecord
 from knowledge.statistics import student_t_sf
 from knowledge.surprise.events import PROPERTY_OF_KIND, Hypothesis, SurpriseEvent
@@ -71,6 +72,7 @@ from knowledge.surprise.predictive import (
     PropertyScore,
     RecentAction,
     SurpriseParams,
+    _unwelford,
     acceleration_score,
     combine_tails,
     duration_key,
@@ -178,7 +180,16 @@ class HypothesisTracker:
         actions in its current container, per mode, path shape and rotation
         (:func:`~knowledge.surprise.predictive.duration_key`): learned as the
         container learns (the actions a hypothesis holds once it is decided),
-        started again with the container at a switch of state.
+        started again with the container at a switch of state; each
+        ``ln(duration)`` winsorized as the peaks are (``clipped``).
+    clipped : dict of str to list of (str, str or None, float, float)
+        Per object, the actions of its current container whose ``ln`` peak
+        was more than ``peak_learn_clip`` predictive scales from what was expected
+        when it was learned: ``(mode, path, ln peak, ln peak winsorized)``.
+        The container counts the peak as it was; the expectation
+        (:meth:`robust_view`) counts it winsorized (robust moments: one
+        strongly unusual action does not widen the spread). Started again
+        with the container at a switch of state.
     """
 
     def __init__(self, params: SurpriseParams):
@@ -189,6 +200,7 @@ class HypothesisTracker:
         self.kept: dict[str, dict[str, ObjectContainer]] = {}
         self.recent: dict[str, list[RecentAction]] = {}
         self.durations: dict[str, dict[str, Moments]] = {}
+        self.clipped: dict[str, list[tuple[str, str | None, float, float]]] = {}
 
     # ------------------------------------------------------------- observing
     def duration_expectation(self, obj: str, *, held: bool = True) -> DurationExpectation:
@@ -201,12 +213,84 @@ class HypothesisTracker:
         scene = [own, *(m for o, m in self.durations.items() if o != obj)]
         return DurationExpectation(own, scene)
 
-    def _learn_durations(self, obj: str, records: list[ActionRecord]) -> None:
-        """Count the durations of the actions that go to the object's container now."""
+    def _learn_durations(self, obj: str, records: list[ActionRecord],
+                         clip: Mapping[int, float] | None = None) -> None:
+        """Count the durations of the actions that go to the object's container now.
+
+        ``clip``: the winsorized ``ln`` duration of a record (by its position in
+        ``records``) where it differs from its own.
+        """
         mine = self.durations.setdefault(obj, {})
-        for r in records:
+        for i, r in enumerate(records):
             key = duration_key(r.mode, r.path, bool(r.rotation))
-            mine[key] = _welford(mine.get(key, (0.0, 0.0, 0.0)), log_duration(r))
+            d = log_duration(r) if clip is None or i not in clip else clip[i]
+            mine[key] = _welford(mine.get(key, (0.0, 0.0, 0.0)), d)
+
+    def robust_view(self, container: ObjectContainer) -> ObjectContainer:
+        """The container with its peak moments robust: each clipped action counted winsorized.
+
+        Returns ``container`` itself when none of its actions was clipped; else
+        a shallow copy whose ``log_acceleration`` moments (overall, per mode,
+        per mode and path) count those actions' winsorized peaks.
+        """
+        fixes = self.clipped.get(container.object)
+        if not fixes:
+            return container
+        every = container.log_acceleration
+        by_mode = dict(container.log_acceleration_by_mode)
+        by_path = dict(container.log_acceleration_by_path)
+        for mode, path, raw, clipped in fixes:
+            every = _welford(_unwelford(every, raw), clipped)
+            if mode in by_mode:
+                by_mode[mode] = _welford(_unwelford(by_mode[mode], raw), clipped)
+            key = path_key(mode, path)
+            if key in by_path:
+                by_path[key] = _welford(_unwelford(by_path[key], raw), clipped)
+        view = copy.copy(container)
+        view.log_acceleration, view.log_acceleration_by_mode, view.log_acceleration_by_path = \
+            every, by_mode, by_path
+        return view
+
+    def _winsorize(self, records: list[ActionRecord], container: ObjectContainer | None,
+                   scene: list[ObjectContainer]) -> dict[int, float]:
+        """Clip the tempo of actions going to their object's container (``learn_clip``, ``peak_learn_clip``).
+
+        Each record's ``ln`` duration and ``ln`` peak are compared with the
+        object's expectation without them (the durations as learned, the
+        robust container); one more than ``learn_clip`` (the duration) or
+        ``peak_learn_clip`` (the peak) predictive scales away is counted at
+        that bound: its peak in ``clipped``, its duration in the returned mapping (position in ``records`` -> winsorized
+        ``ln`` duration) for :meth:`_learn_durations`.
+        """
+        k = self.params.learn_clip
+        out: dict[int, float] = {}
+        if container is None or not records:
+            return out
+        obj = records[0].object
+        view = self.robust_view(container)
+        scene = [view if c.object == obj and c.state == container.state else c for c in scene]
+        durations = self.duration_expectation(obj, held=False) if self.params.use_duration else None
+        for i, r in enumerate(records):
+            t = peak_predictive(view, self.params, r.mode, r.path, scene)
+            x = log_peak(r)
+            kp = self.params.peak_learn_clip
+            xc = min(max(x, t.loc - kp * t.scale), t.loc + kp * t.scale)
+            td = None if durations is None else durations.predictive(r.mode, r.path, bool(r.rotation),
+                                                                     self.params)
+            d = dc = log_duration(r)
+            if td is not None:
+                dc = min(max(d, td.loc - k * td.scale), td.loc + k * td.scale)
+            if xc != x:
+                self.clipped.setdefault(obj, []).append((r.mode, r.path, x, xc))
+            if dc != d:
+                out[i] = dc
+            if xc != x or dc != d:  # its runs leave it out as it is counted
+                mine = self.recent.get(obj, [])
+                for j, w in enumerate(mine):
+                    if w.log_acceleration == x and w.log_duration == d:
+                        mine[j] = replace(w, counted_peak=xc if xc != x else None,
+                                          counted_duration=dc if dc != d else None)
+        return out
 
     def expectation(self, container: ObjectContainer) -> ObjectContainer:
         """What the object's next action is judged against: its container plus the actions held.
@@ -255,7 +339,9 @@ class HypothesisTracker:
                 self.held[obj] = []
                 out.changed.append(h)
         else:
-            verdict = self._verdict(h, record, judgement, area_of, containers.get(obj), scene)
+            old = containers.get(obj)
+            verdict = self._verdict(h, record, judgement, area_of,
+                                    None if old is None else self.robust_view(old), scene)
             # the window counts the object's trips (not a move within the new place)
             h = replace(h, seen=h.seen + (verdict != WITHIN), support=h.support + (verdict == SUPPORTS),
                         against=h.against + (verdict == CONTRADICTS))
@@ -271,7 +357,8 @@ class HypothesisTracker:
         self._remember(record, judgement)
         if h is None:
             out.to_container = [record]
-            self._learn_durations(obj, out.to_container)
+            self._learn_durations(obj, out.to_container,
+                                  self._winsorize(out.to_container, containers.get(obj), scene))
             return out
         self.held[obj].append(record)
         if h.support >= p.confirm_support:
@@ -279,6 +366,7 @@ class HypothesisTracker:
             if out.switched and h.kind == "state_change":
                 self.recent.pop(obj, None)  # the runs are of the container they are in
                 self.durations.pop(obj, None)  # and so are the durations
+                self.clipped.pop(obj, None)  # and the robust moments
             h = replace(h, status="confirmed")
         elif h.support + (p.confirm_window - h.seen) < p.confirm_support:
             h = replace(h, status="refuted")
@@ -289,14 +377,17 @@ class HypothesisTracker:
         else:
             out.changed.append(h)
         out.to_container = self.held.pop(obj)
-        self._learn_durations(obj, out.to_container)
+        # a refuted one-off goes back to the old container robustly; a confirmed change as it is
+        clip = (self._winsorize(out.to_container, containers.get(obj), self._scene(containers))
+                if h.status == "refuted" else None)
+        self._learn_durations(obj, out.to_container, clip)
         del self.open[obj]
         logger.info("hypothesis %s on %r %s: %s %s -> %s", h.id, obj, h.status, h.kind, h.from_, h.to)
         return out
 
     def _scene(self, containers: Mapping[str, ObjectContainer]) -> list[ObjectContainer]:
-        """Every container of the scene: each object's current one and those of its other states."""
-        out = list(containers.values())
+        """Every container of the scene: each object's current one (robust: :meth:`robust_view`) and those of its other states."""
+        out = [self.robust_view(c) for c in containers.values()]
         for states in self.kept.values():
             out.extend(states.values())
         return out
@@ -314,8 +405,9 @@ class HypothesisTracker:
         obj = record.object
         if "mode_change" not in judgement.scores or obj not in containers:
             return self._scene(containers)
-        view = self.expectation(containers[obj])
-        scene = [view if c.object == obj and c is containers[obj] else c for c in self._scene(containers)]
+        mine = list(containers).index(obj)  # its current container's place in the scene
+        view = self.expectation(self.robust_view(containers[obj]))
+        scene = [view if i == mine else c for i, c in enumerate(self._scene(containers))]
         recent = self.recent.get(obj, [])
         connection = None
         if judgement.start_area is not None and judgement.end_area is not None:
@@ -492,7 +584,7 @@ class HypothesisTracker:
 
     # -------------------------------------------------------------- storage
     def to_dict(self) -> dict[str, Any]:
-        """JSON-safe state: ``next_id``, ``open``, ``held``, ``kept`` (container records), ``recent``, ``durations``."""
+        """JSON-safe state: ``next_id``, ``open``, ``held``, ``kept`` (container records), ``recent``, ``durations``, ``clipped``."""
         return {"next_id": self.next_id,
                 "open": {o: h.to_dict() for o, h in sorted(self.open.items())},
                 "held": {o: [_record_to_dict(r) for r in rs] for o, rs in sorted(self.held.items())},
@@ -500,7 +592,9 @@ class HypothesisTracker:
                          for o, cs in sorted(self.kept.items()) if cs},
                 "recent": {o: [r.to_dict() for r in rs] for o, rs in sorted(self.recent.items()) if rs},
                 "durations": {o: {k: [float(v) for v in m] for k, m in sorted(ms.items())}
-                              for o, ms in sorted(self.durations.items()) if ms}}
+                              for o, ms in sorted(self.durations.items()) if ms},
+                "clipped": {o: [[m, p, float(x), float(c)] for m, p, x, c in fs]
+                            for o, fs in sorted(self.clipped.items()) if fs}}
 
     @classmethod
     def from_dict(cls, d: Mapping[str, Any] | None, params: SurpriseParams) -> HypothesisTracker:
@@ -518,5 +612,7 @@ class HypothesisTracker:
                     for o, rs in dict(d.get("recent") or {}).items()}
         t.durations = {str(o): {str(k): (float(m[0]), float(m[1]), float(m[2])) for k, m in dict(ms).items()}
                        for o, ms in dict(d.get("durations") or {}).items()}  # none kept before: {}
+        t.clipped = {str(o): [(str(m), None if p is None else str(p), float(x), float(c)) for m, p, x, c in fs]
+                     for o, fs in dict(d.get("clipped") or {}).items()}  # none kept before: {}
         return t
 

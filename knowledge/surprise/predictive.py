@@ -65,10 +65,16 @@ evidence gives wide predictions and no surprise.
   ``duration_correlation``); the score is the surprisal of the upper tail of
   the most surprising of them, Bonferroni-bounded (a gentler action than
   expected scores at most 1 bit: no hazard, no surprise).
+  The durations they are predicted from are **robust** (``learn_clip``): an
+  action's duration is learned into the expectation at most ``learn_clip``
+  predictive scales from what was expected of it, so one strongly unusual
+  trip under the threshold does not widen the spread; the peaks can be too
+  (``peak_learn_clip``, off by default:
+  :meth:`~knowledge.surprise.hypotheses.HypothesisTracker.robust_view`).
 
 The thresholds were chosen on generated streams of seeds 100-104 (and one look
 at 200-209), the model's own parameters on seeds 100-104, 200-209 and 300-309;
-they are reported on held-out seeds (400-409, 500-509, 600-609 in turn:
+they are reported on held-out seeds (400-409, 500-509, 600-609, 700-709 in turn:
 ``bench/bench_surprise.py``).
 """
 
@@ -169,6 +175,18 @@ class SurpriseParams:
         Assumed correlation of an action's peak and duration evidence
         (``-1 < rho < 1``) when the two are combined (Stouffer,
         ``(z_peak + z_duration) / sqrt(2 + 2 rho)``): a hurried action is both.
+    learn_clip : float
+        Robust moments of the duration: an action learned into its object's
+        expectation counts its ``ln`` duration at most this many predictive
+        scales from what was expected of it (winsorized;
+        :class:`~knowledge.surprise.hypotheses.HypothesisTracker`): one
+        strongly unusual trip under the threshold (a first hurried one, a
+        dawdle) does not widen the spread that the next trips are judged
+        by. A large value (``1e9``) learns every duration as it is.
+    peak_learn_clip : float
+        The same for the ``ln`` peak (default ``1e9``: off; at 3 the tighter
+        spread let a run of ordinary peaks open an acceleration hypothesis at
+        a first tilt on the tuning streams, and the tilt was not seen).
     """
 
     enabled: bool = True
@@ -198,13 +216,15 @@ class SurpriseParams:
     use_duration: bool = True
     duration_prior_scale: float = 0.3
     duration_correlation: float = 0.5
+    learn_clip: float = 3.0
+    peak_learn_clip: float = 1e9
 
     def __post_init__(self):
         for name in ("unknown_area_bits", "target_bits", "mode_bits", "path_bits",
                      "rotation_bits", "acceleration_bits", "new_place_weight",
                      "known_place_weight", "edge_weight",
                      "acceleration_prior_scale", "acceleration_prior_dof", "scene_scale_dof",
-                     "run_clip", "peak_dof", "duration_prior_scale"):
+                     "run_clip", "peak_dof", "duration_prior_scale", "learn_clip", "peak_learn_clip"):
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) \
                     or v <= 0:
@@ -1015,6 +1035,11 @@ class RecentAction:
     log_duration : float or None
         ``ln`` of its grasp-to-release time (:func:`log_duration`; ``None``:
         kept before durations were, its run is judged by the peaks alone).
+    counted_peak, counted_duration : float or None
+        Its ``ln`` peak and ``ln`` duration as the object's expectation counts
+        them, where winsorized (``peak_learn_clip``, ``learn_clip``; ``None``: as they were): what
+        a run leaves out of the expectation to predict it from the actions
+        before it.
     """
 
     mode: str
@@ -1024,21 +1049,37 @@ class RecentAction:
     rotated: bool = False
     rotation_bits: float = 0.0
     log_duration: float | None = None
+    counted_peak: float | None = None
+    counted_duration: float | None = None
+
+    @property
+    def counted_x(self) -> float:
+        """``ln`` peak as the expectation counts it."""
+        return self.log_acceleration if self.counted_peak is None else self.counted_peak
+
+    @property
+    def counted_d(self) -> float | None:
+        """``ln`` duration as the expectation counts it."""
+        return self.log_duration if self.counted_duration is None else self.counted_duration
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-safe, exact."""
         return {"mode": self.mode, "x": float(self.log_acceleration), "mode_bits": float(self.mode_bits),
                 "path": self.path, "rotated": bool(self.rotated), "rotation_bits": float(self.rotation_bits),
-                "duration": None if self.log_duration is None else float(self.log_duration)}
+                "duration": None if self.log_duration is None else float(self.log_duration),
+                **({} if self.counted_peak is None else {"counted_x": float(self.counted_peak)}),
+                **({} if self.counted_duration is None else {"counted_duration": float(self.counted_duration)})}
 
     @classmethod
     def from_dict(cls, d: Mapping[str, Any]) -> RecentAction:
         """Inverse of :meth:`to_dict` (an older record without a duration loads with ``None``)."""
         path = d.get("path")
         duration = d.get("duration")
+        cx, cd = d.get("counted_x"), d.get("counted_duration")
         return cls(str(d["mode"]), float(d["x"]), float(d["mode_bits"]), None if path is None else str(path),
                    bool(d.get("rotated", False)), float(d.get("rotation_bits", 0.0)),
-                   None if duration is None else float(duration))
+                   None if duration is None else float(duration),
+                   None if cx is None else float(cx), None if cd is None else float(cd))
 
 
 #: Shortest grasp-to-release time a duration is counted with, s.
@@ -1212,9 +1253,9 @@ def acceleration_score(action: ActionRecord, container: ObjectContainer, params:
         earlier = list(recent)[-(params.sequence_actions - 1):] if params.sequence_actions > 1 else []
         for r in range(2, len(earlier) + 2):
             window = earlier[len(earlier) - (r - 1):]
-            removed = [(w.mode, w.path, w.log_acceleration) for w in window]
+            removed = [(w.mode, w.path, w.counted_x) for w in window]  # as the expectation counts them
             with_d = timed is not None and all(w.log_duration is not None for w in window)
-            removed_d = [(w.mode, w.path, w.rotated, float(w.log_duration)) for w in window] if with_d else []
+            removed_d = [(w.mode, w.path, w.rotated, float(w.counted_d)) for w in window] if with_d else []
             resid, noise, common, dof = 0.0, 0.0, 0.0, math.inf
             resid_d, noise_d, common_d, dof_d = 0.0, 0.0, 0.0, math.inf
             singles = []
