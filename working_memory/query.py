@@ -181,17 +181,18 @@ def _statement(dialect: str) -> CompoundSelect:
     def text(constant: str) -> Any:  # an SQL string literal: the statement's only bound
         return literal_column(f"'{constant}'")  # parameter stays ``name``
 
-    state: Any = cast(sc.state, Text)
-    area: Any = cast(ar.data, Text)
-    container: Any = cast(ob.container, Text)
-    edge: Any = cast(ed.data, Text)
-    if dialect == "sqlite":  # a JSON column is text there already
+    state: Any
+    area: Any
+    if dialect == "sqlite":  # a JSON column is text there already; the database cuts two
         state = func.json_object(
             text("params"), func.json_extract(sc.state, text("$.areas.params")),
             text("aliases"), func.json_extract(sc.state, text("$.aliases")),
             text("held"), func.json_extract(sc.state, text("$.surprise.held")))
         area = func.json_remove(ar.data, *(text(f"$.{k}") for k in _UNREAD_AREA_FIELDS))
         container, edge = ob.container, ed.data
+    else:
+        state, area, container, edge = (cast(c, Text) for c in (sc.state, ar.data, ob.container,
+                                                               ed.data))
     return union_all(
         select(literal_column("'s'").label("kind"), sc.id, sc.name, sc.preset.label("cls"),
                null().label("grasp"), state.label("data"), sc.revision.label("revision"))

@@ -631,7 +631,7 @@ def execute(world: SimWorld, task: Task, *,
     _, start_top = world.support_top(obj_pos)
     target_name, target_top = world.support_top(task.target_center + [0, 0, 0.02])
     target = np.array([task.target_center[0], task.target_center[1], target_top])
-    if in_target_area(obj_pos, float(tilt_deg(np.asarray(obj_q)[None, :])[0]), target,
+    if in_target_area(obj_pos, float(tilt_deg(obj_q)[0]), target,
                       task.target_radius, target_top):
         # Already there: a move within the area is no task (a tall vase nudged a few cm on the
         # box's small top was hit by the forearm reaching over it and fell, 5 of 8 seeds).
