@@ -24,9 +24,9 @@ Scored by :mod:`integration.demonstrations.change_scoring`:
 
 Seeds: ``--tune`` runs the tuning seeds 100-104, 200-209 and 300-309 (where
 the thresholds and the model's parameters were chosen; 200-209 and 300-309
-were held out in earlier rounds); by default the held-out seeds 700-709, where
-nothing was tuned (400-409, 500-509 and 600-609 were the held-out sets of the
-third to fifth rounds, looked at since: not held out any more). ``--set NAME=VALUE`` overrides a ``SurpriseParams`` field of the
+were held out in earlier rounds); by default the held-out seeds 800-809, where
+nothing was tuned (400-409, 500-509, 600-609 and 700-709 were the held-out sets of the
+third, fourth, fifth and seventh rounds, looked at since: not held out any more). ``--set NAME=VALUE`` overrides a ``SurpriseParams`` field of the
 preset; ``--sweep NAME=V1,V2,...`` learns every stream once per value (the
 streams are read once), for sweeping a threshold.
 
@@ -74,7 +74,7 @@ from integration.demonstrations.changes import (
 )
 
 TUNING_SEEDS = (100, 101, 102, 103, 104, *range(200, 210), *range(300, 310))
-HELD_OUT_SEEDS = tuple(range(700, 710))
+HELD_OUT_SEEDS = tuple(range(800, 810))
 #: False surprises per 100 actions, at most (tracking and vision are the issue's;
 #: the marker rig's other variants are held to the tracking goal).
 FALSE_GOAL = {"tracking": 1.0, "vision": 2.0, "offset-hands": 1.0, "no-grasp": 1.0}
@@ -359,10 +359,10 @@ def report(results: list[StreamResult], labels: list[str], variants: list[str], 
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--tune", action="store_true", help="the tuning seeds 100-104, 200-209, 300-309 (default: the held-out 700-709; "
-                         "400-409, 500-509 and 600-609 were earlier held-out sets)")
-    ap.add_argument("--seeds", help="comma-separated seeds (overrides --tune; 400-409, 500-509 and 600-609 "
-                    "were the third to fifth rounds' held-out sets)")
+    ap.add_argument("--tune", action="store_true", help="the tuning seeds 100-104, 200-209, 300-309 (default: the held-out 800-809; "
+                         "400-409, 500-509, 600-609 and 700-709 were earlier held-out sets)")
+    ap.add_argument("--seeds", help="comma-separated seeds (overrides --tune; 400-409, 500-509, 600-609 and "
+                    "700-709 were the third, fourth, fifth and seventh rounds' held-out sets)")
     ap.add_argument("--variants", default=",".join(VARIANTS), help=f"of {', '.join(VARIANTS)}")
     ap.add_argument("--kinds", default=",".join(CHANGE_KINDS), help=f"of {', '.join(CHANGE_KINDS)}")
     ap.add_argument("--preset", default="default")

@@ -394,3 +394,101 @@ def test_robust_state_round_trips_and_older_state_loads():
         pred.SurpriseParams(learn_clip=0.0)
     with pytest.raises(Exception, match="peak_learn_clip"):
         pred.SurpriseParams(peak_learn_clip=-1.0)
+
+
+# ------------------------------------------------------- runs: what a run's evidence is worth
+def _trip(i: int, path: str, peak: float, duration: float) -> ActionRecord:
+    """A lifted trip from the table to the high shelf of the given path shape, peak (m/s^2) and time (s)."""
+    return ActionRecord(object="cup", class_name="cup", t_start=20.0 * i, t_end=20.0 * i + duration, mode="lift",
+                        path=path, rotation=False, max_acceleration=peak, pickup_speed=0.2,
+                        start_position=tuple(map(float, TABLE)), end_position=tuple(map(float, HIGH_SHELF)),
+                        grasp="medium_wrap")
+
+
+def _hurried_pair(previous_path: str):
+    """Eight constrained and eight arbitrary trips alike (peaks x1.35 either way, times x0.84 or x1.2),
+    then a hurried trip of ``previous_path`` (2 m/s^2 in 3.5 s) and the action judged: a hurried
+    constrained one. Returns the container, the duration moments, the recent action and the action."""
+    from knowledge.maps.object_container import _welford
+
+    c = ObjectContainer("cup", "cup")
+    own: dict[str, pred.Moments] = {}
+
+    def add(r: ActionRecord) -> None:
+        c.add(r)
+        key = pred.duration_key(r.mode, r.path, bool(r.rotation))
+        own[key] = _welford(own.get(key, (0.0, 0.0, 0.0)), pred.log_duration(r))
+
+    i = 0
+    for path in ("constrained", "arbitrary"):
+        for j in range(8):
+            e = 0.3 if j % 2 else -0.3
+            add(_trip(i, path, math.exp(e), 5.0 * math.exp(-0.6 * e)))
+            i += 1
+    before = _trip(i, previous_path, 2.0, 3.5)
+    add(before)
+    recent = [pred.RecentAction("lift", pred.log_peak(before), 0.1, previous_path, False, 0.1,
+                                pred.log_duration(before))]
+    return c, own, recent, _trip(i + 1, "constrained", 2.0, 3.5)
+
+
+def _pair_score(previous_path: str, params: pred.SurpriseParams) -> pred.PropertyScore:
+    c, own, recent, now = _hurried_pair(previous_path)
+    return pred.acceleration_score(now, c, params, scene=[c], recent=recent,
+                                   durations=pred.DurationExpectation(own, [own]))
+
+
+def test_the_mean_errors_of_a_run_s_different_ways_of_moving_are_independent():
+    """A run of a hurried arbitrary trip and a hurried constrained one: their durations are
+    expected from two separate means (one per mode, path shape and rotation), whose errors are
+    independent, so the sum's uncertainty is the two errors' added in variance, not their sum
+    (which had counted them as one shared error: seed 703's faster cup, an arbitrary trip first,
+    reached 6.4 bits over its first four changed trips, 6.8 so). Within one way of moving the
+    error is shared, as before."""
+    params = get_preset("default").surprise
+    shared = replace(params, run_mean_by_key=False)
+    mixed, mixed_shared = _pair_score("arbitrary", params), _pair_score("arbitrary", shared)
+    assert mixed.expected.get("actions") == 2 and mixed.support == 2  # the pair is what is surprising
+    assert mixed.score > mixed_shared.score + 0.15
+    assert mixed.score >= params.acceleration_bits  # 7.2 bits, the shared error's 7.0
+    same = _pair_score("constrained", params)
+    assert same.score == pytest.approx(_pair_score("constrained", shared).score)
+
+
+def test_nested_runs_tail_is_the_chance_that_any_run_reaches_the_deviate():
+    """The runs of the last 1..R actions share their actions: under "nothing changed" the chance
+    that any reaches a deviate is well below R times one run's (Bonferroni), about 2.9 times at
+    7-9 bits for four runs (a seeded simulation of the partial sums agrees within a few per cent)."""
+    rng = np.random.default_rng(41)
+    sums = np.cumsum(rng.standard_normal((400_000, 4)), axis=1) / np.sqrt(np.arange(1, 5))
+    for runs in (2, 3, 4):
+        top = sums[:, :runs].max(axis=1)
+        for z in (1.0, 2.0, 2.7):
+            one = pred._normal_sf(z)
+            tail = pred.nested_run_tail(z, runs)
+            assert one < tail < runs * one
+            assert tail == pytest.approx(float((top >= z).mean()), rel=0.04)
+    p = 2.0 ** -8
+    assert pred.run_multiplicity(p, 1) == p
+    assert 2.8 < pred.run_multiplicity(p, 4) / p < 3.0
+    assert 1.7 < pred.run_multiplicity(p, 2) / p < 1.85
+    assert 0.4 < pred.run_multiplicity(0.4, 4) < 1.0 == pred.run_multiplicity(0.6, 4)  # at most certain
+
+
+def test_a_run_s_score_is_corrected_for_the_nested_runs_looked_at():
+    """With ``run_correction`` "nested" the score of the most surprising of R runs is ``-log2``
+    of the nested runs' tail (:func:`run_multiplicity`), not of R times it (the default, Bonferroni);
+    one action alone is as it is."""
+    bonferroni = get_preset("default").surprise
+    params = replace(bonferroni, run_correction="nested")
+    assert bonferroni.run_correction == "bonferroni"  # measured on the tuning streams, not kept
+    nested, bounded = _pair_score("arbitrary", params), _pair_score("arbitrary", bonferroni)
+    p = 2.0 ** -bounded.score / 2  # two runs looked at: the action alone and the pair
+    assert nested.score == pytest.approx(-math.log2(pred.run_multiplicity(p, 2)), abs=1e-9)
+    assert nested.score - bounded.score == pytest.approx(1.0 - math.log2(pred.run_multiplicity(p, 2) / p))
+    c, own, _, now = _hurried_pair("constrained")
+    alone = [pred.acceleration_score(now, c, q, scene=[c], durations=pred.DurationExpectation(own, [own])).score
+             for q in (params, bonferroni)]
+    assert alone[0] == pytest.approx(alone[1])
+    with pytest.raises(Exception, match="run_correction"):
+        pred.SurpriseParams(run_correction="holm")

@@ -62,7 +62,10 @@ evidence gives wide predictions and no surprise.
   ``sequence_actions`` actions by the predictive of their summed residual
   from the actions before them; the peak's and the duration's tails are
   combined into one (:func:`combine_tails`, Stouffer with the correlation
-  ``duration_correlation``); the score is the surprisal of the upper tail of
+  ``duration_correlation``); a run's sum is uncertain by each action's noise
+  and by the error of each mean it is expected from (one per mode for the
+  peaks, one per mode, path shape and rotation for the durations:
+  ``run_mean_by_key``); the score is the surprisal of the upper tail of
   the most surprising of them, Bonferroni-bounded (a gentler action than
   expected scores at most 1 bit: no hazard, no surprise).
   The durations they are predicted from are **robust** (``learn_clip``): an
@@ -74,8 +77,8 @@ evidence gives wide predictions and no surprise.
 
 The thresholds were chosen on generated streams of seeds 100-104 (and one look
 at 200-209), the model's own parameters on seeds 100-104, 200-209 and 300-309;
-they are reported on held-out seeds (400-409, 500-509, 600-609, 700-709 in turn:
-``bench/bench_surprise.py``).
+they are reported on held-out seeds (400-409, 500-509, 600-609, 700-709, 800-809 in
+turn: ``bench/bench_surprise.py``).
 """
 
 from __future__ import annotations
@@ -83,8 +86,11 @@ from __future__ import annotations
 import math
 from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
+from functools import cache
 from statistics import NormalDist
 from typing import TYPE_CHECKING, Any
+
+import numpy as np
 
 from knowledge.errors import ConfigurationError
 from knowledge.maps.handling_prior import HandlingPrior
@@ -187,6 +193,24 @@ class SurpriseParams:
         The same for the ``ln`` peak (default ``1e9``: off; at 3 the tighter
         spread let a run of ordinary peaks open an acceleration hypothesis at
         a first tilt on the tuning streams, and the tilt was not seen).
+    run_mean_by_key : bool
+        In a run of peaks and durations, the error of the expectation's mean
+        is shared by the run's actions of one mode (a peak's level) and of one
+        duration key (mode, path shape, rotation), and independent between
+        them (``True``): their contributions add in variance. ``False``: one
+        error shared by every action of the run (before the eighth round),
+        which overstates the sum's uncertainty when a run mixes ways of moving.
+    run_correction : {"bonferroni", "nested"}
+        How the most surprising of the ``R`` runs looked at is corrected for
+        looking: ``"bonferroni"`` by ``R`` times its tail (an upper bound),
+        ``"nested"`` by the chance that any of the nested runs of the last
+        ``1 .. R`` actions reaches its deviate when nothing changed
+        (:func:`run_multiplicity`: about 2.9 times the tail for four runs at
+        7-9 bits). Measured on the tuning streams and not kept: ``"nested"``
+        raised one more false acceleration surprise on the marker rig and
+        opened one camera "faster" hypothesis a trip earlier with one
+        support, which the next trips refuted (21 instead of 22 of 25
+        confirmed within 3).
     """
 
     enabled: bool = True
@@ -218,6 +242,8 @@ class SurpriseParams:
     duration_correlation: float = 0.5
     learn_clip: float = 3.0
     peak_learn_clip: float = 1e9
+    run_mean_by_key: bool = True
+    run_correction: str = "bonferroni"
 
     def __post_init__(self):
         for name in ("unknown_area_bits", "target_bits", "mode_bits", "path_bits",
@@ -247,6 +273,9 @@ class SurpriseParams:
         v = self.duration_correlation
         if isinstance(v, bool) or not isinstance(v, (int, float)) or not -1.0 < v < 1.0:
             raise ConfigurationError(f"surprise parameter duration_correlation must be in (-1, 1), got {v!r}")
+        if self.run_correction not in ("nested", "bonferroni"):
+            raise ConfigurationError(f"surprise parameter run_correction must be 'nested' or 'bonferroni', "
+                                     f"got {self.run_correction!r}")
         if self.rotation_run not in (1, 2) or isinstance(self.rotation_run, bool):
             raise ConfigurationError(f"surprise parameter rotation_run must be 1 or 2, got {self.rotation_run!r}")
         if isinstance(self.sequence_actions, bool) or not isinstance(self.sequence_actions, int) \
@@ -1154,6 +1183,94 @@ def _normal_sf(z: float) -> float:
     return 0.5 * math.erfc(z / math.sqrt(2.0))
 
 
+#: Grid step (standard deviations) of :func:`nested_run_tail`'s densities.
+_NESTED_STEP = 0.025
+#: Normal deviates at which :func:`run_multiplicity` tabulates its factor (interpolated between).
+_NESTED_Z = tuple(0.1 * i for i in range(91))  # 0 .. 9
+
+
+def nested_run_tail(z: float, runs: int) -> float:
+    """``P(max_{r=1..runs} S_r / sqrt(r) >= z)``, ``S_r`` the sum of ``r`` independent standard normals.
+
+    The probability that any of the nested runs of one action and its
+    ``r - 1`` predecessors reaches the standard deviate ``z``, when nothing
+    changed: the runs share their actions (a run of three is a run of two
+    and one more), so it is well below ``runs`` times the one run's tail
+    (Bonferroni). Deterministic: the density of the surviving partial sums
+    is propagated on a grid (step :data:`_NESTED_STEP`), and the first
+    crossing at each ``r`` summed (no difference of nearly equal numbers).
+
+    Parameters
+    ----------
+    z : float
+        The deviate (>= 0).
+    runs : int
+        Number of nested runs (>= 1).
+
+    Returns
+    -------
+    float
+        The tail probability, between ``P(Z >= z)`` and ``runs`` times it.
+    """
+    h = _NESTED_STEP
+    total = _normal_sf(z)
+    if runs <= 1:
+        return total
+    lo = -8.0 * math.sqrt(runs)
+    grid = np.arange(lo, z * math.sqrt(runs) + h, h)  # shape (n,)
+    kernel = np.exp(-0.5 * (np.arange(-8.0, 8.0 + h / 2, h)) ** 2) / math.sqrt(2 * math.pi)  # shape (k,)
+    dens = np.where(grid < z, np.exp(-0.5 * grid ** 2) / math.sqrt(2 * math.pi), 0.0)  # S_1, below z
+    erfc = np.frompyfunc(math.erfc, 1, 1)
+    for r in range(2, runs + 1):
+        bound = z * math.sqrt(r)
+        # crossing at r: the survivors' next step takes them to the bound or above
+        up = erfc((bound - grid) / math.sqrt(2.0)).astype(float) * 0.5  # shape (n,)
+        total += h * float(np.dot(dens, up))
+        if r < runs:
+            half = (len(kernel) - 1) // 2
+            dens = h * np.convolve(dens, kernel)[half:half + len(grid)]  # S_r on the grid
+            dens[grid >= bound] = 0.0
+    return min(total, runs * _normal_sf(z))
+
+
+@cache
+def _nested_table(runs: int) -> np.ndarray:
+    """``ln(nested_run_tail(z, runs) / P(Z >= z))`` at :data:`_NESTED_Z`, shape ``(91,)``."""
+    return np.array([math.log(nested_run_tail(z, runs) / _normal_sf(z)) for z in _NESTED_Z])
+
+
+def run_multiplicity(p: float, runs: int) -> float:
+    """The probability that the most surprising of ``runs`` nested runs is as surprising as ``p``.
+
+    ``p`` is the smallest upper-tail probability among the runs of the last
+    ``r = 1 .. runs`` actions; under "nothing changed" their deviates are
+    nested sums (:func:`nested_run_tail`), so the chance that the smallest is
+    at most ``p`` is ``nested_run_tail(z, runs)`` with ``P(Z >= z) = p``: at
+    7-9 bits about 2.9 times ``p`` for four runs, where the Bonferroni bound
+    says 4. The common uncertainty of the expectation only correlates the
+    runs more, so this is still an upper bound (Slepian; the grid's error
+    is under 1 %). Tabulated in ``z`` and interpolated. Used with
+    ``run_correction`` ``"nested"`` (not the default).
+
+    Parameters
+    ----------
+    p : float
+        In ``(0, 1]``.
+    runs : int
+
+    Returns
+    -------
+    float
+        ``p`` times a factor between 1 and ``runs`` (at most 1).
+    """
+    if runs <= 1 or p >= 0.5:
+        return min(1.0, runs * p) if runs > 1 else p
+    z = _normal_score(p)
+    table = _nested_table(int(runs))
+    factor = math.exp(float(np.interp(z, _NESTED_Z, table)))
+    return min(1.0, factor * p)
+
+
 def combine_tails(peak: float, duration: float | None, params: SurpriseParams) -> float:
     """One upper-tail probability of a faster transport from its peak's and its duration's (Stouffer).
 
@@ -1184,17 +1301,21 @@ def acceleration_score(action: ActionRecord, container: ObjectContainer, params:
     is predicted from the object's actions before the run: every action of it
     by the Student-t predictive of its mode and path shape (:func:`peak_predictive`:
     the path's offset and scale pooled over the scene's objects), and their summed
-    residual by the predictive of a sum (the noise of each plus the common
-    uncertainty of the mean). Where the object's durations are known
+    residual by the predictive of a sum (the noise of each plus the
+    uncertainty of the means it is expected from: shared by the run's actions
+    of one mode, independent between modes; ``run_mean_by_key``). Where the object's durations are known
     (``durations``, ``use_duration``), the run's durations are judged the same
     way (:meth:`DurationExpectation.predictive`; shorter is faster), and the
     two upper tails are combined into one (:func:`combine_tails`): the same
     distance in less time is a faster transport, and a measured peak alone is
-    noisy (a camera's more than a marker rig's). The score is the surprisal of
-    the upper tail of the most surprising run, times the number of runs looked
-    at (a Bonferroni bound: ``-log2(R min_r p_r)``): a moderate speed-up over
-    two or three actions is as much news as one extreme peak, and one peak is
-    not more news because runs were looked at too. Only a faster action than
+    noisy (a camera's more than a marker rig's); a duration's mean is one per
+    mode, path shape and rotation. The score is the surprisal of the chance
+    that the most surprising of the ``R`` runs looked at is as surprising as
+    it is when nothing changed, bounded by Bonferroni: ``-log2(R min_r p_r)``
+    (``run_correction`` ``"nested"``: the nested runs' tail ``F_R(min_r p_r)``,
+    :func:`run_multiplicity`): a moderate speed-up over two or three actions is as much
+    news as one extreme peak, and one peak is not more news because runs were
+    looked at too. Only a faster action than
     expected can be a surprise (a gentler one scores at most 1 bit).
 
     Parameters
@@ -1256,8 +1377,12 @@ def acceleration_score(action: ActionRecord, container: ObjectContainer, params:
             removed = [(w.mode, w.path, w.counted_x) for w in window]  # as the expectation counts them
             with_d = timed is not None and all(w.log_duration is not None for w in window)
             removed_d = [(w.mode, w.path, w.rotated, float(w.counted_d)) for w in window] if with_d else []
-            resid, noise, common, dof = 0.0, 0.0, 0.0, math.inf
-            resid_d, noise_d, common_d, dof_d = 0.0, 0.0, 0.0, math.inf
+            resid, noise, dof = 0.0, 0.0, math.inf
+            resid_d, noise_d, dof_d = 0.0, 0.0, math.inf
+            # the mean's error is common to the run's actions of one mode (a peak's level)
+            # and of one duration key; those of different ones are independent
+            common: dict[str, float] = {}
+            common_d: dict[str, float] = {}
             singles = []
             members = [(w.mode, w.path, w.rotated, w.log_acceleration, w.log_duration) for w in window]
             for m, path, rot, xi, di in [*members, (action.mode, action.path, rotated, x, d)]:
@@ -1266,7 +1391,8 @@ def acceleration_score(action: ActionRecord, container: ObjectContainer, params:
                 sigma = t.scale / math.sqrt(1.0 + 1.0 / kappa)  # the noise; the rest is the mean's
                 resid += min(xi - t.loc, params.run_clip * t.scale)  # one peak is no sustained shift
                 noise += sigma * sigma
-                common += sigma / math.sqrt(kappa)
+                g = m if params.run_mean_by_key else ""
+                common[g] = common.get(g, 0.0) + sigma / math.sqrt(kappa)
                 dof = min(dof, t.dof)
                 tail_d = None
                 if with_d:
@@ -1280,18 +1406,21 @@ def acceleration_score(action: ActionRecord, container: ObjectContainer, params:
                         sigma_d = td.scale / math.sqrt(1.0 + 1.0 / kappa_d)
                         resid_d += min(td.loc - float(di), params.run_clip * td.scale)  # shorter: faster
                         noise_d += sigma_d * sigma_d
-                        common_d += sigma_d / math.sqrt(kappa_d)
+                        g = key if params.run_mean_by_key else ""
+                        common_d[g] = common_d.get(g, 0.0) + sigma_d / math.sqrt(kappa_d)
                         dof_d = min(dof_d, td.dof)
                         tail_d = _upper(td, float(di), sign=-1.0)
                 singles.append(combine_tails(_upper(t, xi), tail_d, params))
             runs += 1
-            p_d = student_t_sf(resid_d / math.sqrt(noise_d + common_d * common_d), dof_d) if with_d else None
-            p = combine_tails(student_t_sf(resid / math.sqrt(noise + common * common), dof), p_d, params)
+            var_mean = sum(c * c for c in common.values())
+            var_mean_d = sum(c * c for c in common_d.values())
+            p_d = student_t_sf(resid_d / math.sqrt(noise_d + var_mean_d), dof_d) if with_d else None
+            p = combine_tails(student_t_sf(resid / math.sqrt(noise + var_mean), dof), p_d, params)
             if p < best:
                 best, best_r = p, r
                 support = 1 + sum(1 for tl in singles[:-1]
                                   if tl < 0.5 and _bits(tl) >= 0.5 * params.acceleration_bits)
-        best = min(1.0, runs * best)
+        best = min(1.0, run_multiplicity(best, runs) if params.run_correction == "nested" else runs * best)
         if best_r == 1:
             support = 1
     score = _bits(best)
