@@ -27,9 +27,11 @@ into a fresh SQLite Working Memory. Printed:
    Median, 90th percentile, maximum and the share within 1 s of each, beside
    the method's release horizon (:func:`~integration.monitor.release_horizon`,
    the wait after which the monitor takes an action as complete; for hands
-   the least wait of the proof from the hands' data,
-   :func:`~integration.monitor._early_hands_horizon`, the only rule for hands,
-   and for motion the shorter wait of an object seen still are given too);
+   the lesser of the waits after ``t_end`` of its two rules, an object put
+   down (``put_down_rest_s`` less ``max_idle_hold_s`` plus
+   :func:`~integration.monitor._put_down_wait`) and the proof from the hands'
+   data (:func:`~integration.monitor._early_hands_horizon`), and for motion
+   the shorter wait of an object seen still are given too);
    how many actions waited for the learning order (printed more than a round
    after they were complete) and the longest such wait; and the number of
    actions that differ from what ``replay`` learns (learned as complete and
@@ -42,7 +44,7 @@ into a fresh SQLite Working Memory. Printed:
    and the slowest batch (one segmentation round) beside the batch's stream
    duration.
 
-Run: ``python bench/bench_monitor.py [--seconds 120] [--seed 4] [--method hands]``.
+Run: ``python bench/bench_monitor.py [--seconds 120] [--seed 4] [--method hands] [--rig kitchen]``.
 """
 
 from __future__ import annotations
@@ -62,12 +64,14 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 from atlas import default_atlas  # noqa: E402
 from integration.demonstrations import continuous_log, continuous_log_scene  # noqa: E402
 from integration.demonstrations.continuous import GroundTruthAction  # noqa: E402
+from integration.demonstrations.rig import KITCHEN_RIG, RigProperties  # noqa: E402
 from integration.monitor import (  # noqa: E402
     Monitor,
     MonitorParams,
     StreamReader,
     _early_hands_horizon,
     _early_motion_horizon,
+    _put_down_wait,
     release_horizon,
 )
 from integration.readers.csv_log import write_csv_log  # noqa: E402
@@ -80,10 +84,10 @@ RUNS = (("grasped", "grasped", MonitorParams()), ("hands", "hands", MonitorParam
         ("motion", "motion", MonitorParams()))
 
 
-def _lines(seed: int, seconds: float, method: str, folder: Path):
-    """The log's lines, its scene and its true actions."""
+def _lines(seed: int, seconds: float, method: str, folder: Path, rig: RigProperties | None = None):
+    """The log's lines, its scene and its true actions (``rig``: a real rig's log, e.g. the kitchen's)."""
     rec, truth = continuous_log(seed, 3, seconds, with_grasp_flag=method == "grasped",
-                                with_hands=method == "hands")
+                                with_hands=method == "hands", rig=rig)
     path = folder / f"{method}.csv"
     write_csv_log(path, rec)
     return (path.read_bytes().splitlines(keepends=True), continuous_log_scene(3, method == "hands"),
@@ -194,12 +198,17 @@ def main(argv=None) -> int:
     ap.add_argument("--seed", type=int, default=4)
     ap.add_argument("--method", choices=[label for label, _, _ in RUNS], action="append",
                     help="only this method (repeatable; default: all)")
+    ap.add_argument("--rig", choices=["none", "kitchen"], default="none",
+                    help="the log's rig: none (the generator's defaults) or the kitchen's marker rig "
+                         "(hand markers 12-30 cm off, hand-overs, tool rests, dropouts, ...)")
     args = ap.parse_args(argv)
+    rig = KITCHEN_RIG if args.rig == "kitchen" else None
     logging.basicConfig(level=logging.ERROR)
     preset = get_preset("default")
     model = RotationClassifier.load_packaged("default")
     round_s = MonitorParams().round_s
-    print(f"continuous log, 3 objects, 50 Hz, {args.seconds:g} s, seed {args.seed}; "
+    print(f"continuous log{' (kitchen rig)' if rig else ''}, 3 objects, 50 Hz, {args.seconds:g} s, "
+          f"seed {args.seed}; "
           f"lines fed one by one; segmentation every {round_s:g} s of stream time\n")
     group = f"{'median':>7} {'p90':>6} {'max':>6} {'<=1 s':>5}"
     print(f"{'':8} {'':>7} {'':>8} {'from t_end: complete':>26}  {'printed':>26}  "
@@ -213,13 +222,15 @@ def main(argv=None) -> int:
             continue
         with tempfile.TemporaryDirectory() as tmp:
             folder = Path(tmp)
-            lines, scene, truth = _lines(args.seed, args.seconds, method, folder)
+            lines, scene, truth = _lines(args.seed, args.seconds, method, folder, rig)
             base = min(_baseline(lines, round_s) for _ in range(3))
             run = _monitor(lines, scene, folder, model, truth, params)
         lat = np.array(run["latencies"])
         horizon = f"{release_horizon(method, preset):.2f}"
-        if method == "hands":
-            horizon = f"{_early_hands_horizon(preset):.2f}-"  # proved: no upper wait
+        if method == "hands":  # put down, else proved: no upper wait
+            put_down = (preset.segmentation.put_down_rest_s - preset.segmentation.max_idle_hold_s
+                        + _put_down_wait(preset))
+            horizon = f"{min(put_down, _early_hands_horizon(preset)):.2f}-"
         if method == "motion":
             horizon = f"{_early_motion_horizon(preset):.1f}-{release_horizon(method, preset):.1f}"
         worst = max(run["rounds"], key=lambda r: r[0])

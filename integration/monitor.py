@@ -84,7 +84,7 @@ from knowledge.records.scene import Scene
 from knowledge.records.segment import Segment
 from knowledge.rotation.classifier import RotationClassifier
 from knowledge.segmentation import SegmentationParams, segment_recording
-from knowledge.segmentation.hands import RigidRuns, _held_rigidly, _window_ends
+from knowledge.segmentation.hands import RigidRuns, _held_rigidly, _window_ends, put_down_cuts
 from knowledge.segmentation.motion import _motion_bouts, standing_reference, stands_between
 from knowledge.segmentation.runs import bridge_runs, true_runs
 from knowledge.segmentation.smoothing import Smoothed, speeds
@@ -198,6 +198,20 @@ def _early_hands_horizon(preset: Preset) -> float:
     p = preset.segmentation
     return max(p.max_flag_gap_s + p.hold_window_s + 0.5 * p.smooth_window_s - p.hold_step_s,
                _after_rest_s(preset))
+
+
+def _put_down_wait(preset: Preset) -> float:
+    """Stream seconds after a put-down's cut until what lies before it is final (method ``"hands"``).
+
+    The last evaluation of the rigid test before the cut lies less than an
+    evaluation step after it; the far end of its hold window one more step
+    and half a hold window later, averaged over half a smoothing window:
+    ``2 hold_step_s + hold_window_s / 2 + smooth_window_s / 2`` (0.6 s by
+    default). The object's speeds there are final sooner (a smoothing
+    window).
+    """
+    p = preset.segmentation
+    return 2.0 * p.hold_step_s + 0.5 * p.hold_window_s + 0.5 * p.smooth_window_s
 
 
 def _every_rigid_run(p: SegmentationParams) -> SegmentationParams:
@@ -1036,6 +1050,7 @@ class Monitor:
         self._due: dict[str, float] = {}
         self._holds_seen: dict[str, tuple[tuple[int, int], _Holds | None]] = {}
         self._runs_seen: dict[str, tuple[tuple[int, int], tuple | None]] = {}
+        self._cuts_seen: dict[str, tuple[tuple[int, int], np.ndarray | None]] = {}
         self.transfer = open_scene(scene, preset, memory, transfer=transfer,
                                    on_transfer=on_transfer)
 
@@ -1242,6 +1257,8 @@ class Monitor:
         if s.stop >= len(body_t) or available < float(body_t[s.stop]) + _after_rest_s(self.preset):
             return False  # the rest after the release is not all there yet
         if method == "hands":
+            if self._put_down_final(s, available):
+                return True
             if available < s.t_end + _early_hands_horizon(self.preset):
                 return False
             if self._hands_settled(s):
@@ -1291,8 +1308,46 @@ class Monitor:
         :meth:`_holds` uses; None where it finds no hand near.
         """
         return self._per_window(self._runs_seen, name, lambda traj, hands: (
-            _held_rigidly(traj, hands, self.preset.segmentation, runs=True)
+            _held_rigidly(traj, hands, self.preset.segmentation, runs=True,
+                          surfaces=self.scene.surfaces)
             if len(traj) >= 2 and hands else None))
+
+    def _put_down_final(self, s: Segment, available: float) -> bool:
+        """Whether hands action ``s`` ended at a put-down that later samples can no longer change.
+
+        The segmentation ends a hold's action where the object was put down
+        (:func:`~knowledge.segmentation.hands.put_down_cuts`), whatever the
+        hands do after: the cut depends only on the object's samples up to a
+        smoothing window after it, and what lies before it (the runs of rigid
+        evaluations there, split at the cut, their evidence and the samples
+        they hold, the hand that held longest) only on the evaluations before
+        it, whose windows end by :func:`_put_down_wait` after the cut. So
+        once the samples of the object and of every hand that may still be
+        interpolated over (:meth:`_available`) reach that far past the first
+        cut after ``s``'s last motion, ``s`` is as it will be. A person who
+        puts an object down and keeps a hand at it is seen as done
+        ``put_down_rest_s`` plus about 0.6 s after the object's last motion,
+        not only once the hand leaves.
+        """
+        p = self.preset.segmentation
+        surfaces = self.scene.surfaces
+        if not surfaces or p.put_down_rest_s <= 0:
+            return False
+        found = self._rigid_runs(s.object)
+        t = s.body.t
+        if found is None or len(found[2]) != len(t):
+            return False
+        so = found[2]
+        cuts = self._per_window(self._cuts_seen, s.object, lambda traj, hands: put_down_cuts(
+            traj.t, traj.position, so, surfaces, p))
+        i = int(cuts.searchsorted(s.stop, side="left"))
+        if i == len(cuts):
+            return False
+        c = int(cuts[i])
+        moving = np.flatnonzero(so[s.start:c] > p.speed_off_mps)
+        if moving.size == 0 or s.start + int(moving[-1]) >= s.stop:
+            return False  # the cut does not follow the action's own last motion
+        return available >= float(t[c]) + _put_down_wait(self.preset)
 
     def _hands_settled(self, s: Segment) -> bool:
         """Whether later samples can no longer change hands action ``s`` (the early rule).
@@ -1334,8 +1389,11 @@ class Monitor:
         ``min_duration_s`` after ``max(q, done_end)`` (the duration test),
         and, where the rigid test's per-hand runs prove more, at or after
         :func:`_proved_release` (from ``q``; the last moving sample a run
-        such an action may hold holds). ``-inf`` when :func:`_holds_of` gives
-        nothing.
+        such an action may hold holds); and at or after the first moving
+        sample after ``done_end`` whose speed is final (an action holds a
+        moving sample and is released at or after its last one), or the time
+        the speeds are final up to when there is none. ``-inf`` when
+        :func:`_holds_of` gives nothing.
         """
         h = self._holds(name)
         if h is None:
@@ -1351,10 +1409,16 @@ class Monitor:
         if opened.size:
             q = min(q, float(t[opened[0]]))
         bound = max(q, done_end) + p.min_duration_s - 1e-6
-        if q < math.inf:
-            found = self._rigid_runs(name)
-            if found is not None and len(found[2]) == len(t):
+        found = self._rigid_runs(name)
+        if found is not None and len(found[2]) == len(t):
+            if q < math.inf:
                 bound = max(bound, _proved_release(h, found[5], found[2], q, p))
+            # an action holds a moving sample and ends at or after its last one; those of an
+            # action still to come lie after done_end: at or after the first such sample whose
+            # speed is final, or where the speeds are not final yet
+            so = found[2]
+            moved = np.flatnonzero((t > done_end) & (t <= h.speeds_until) & (so > p.speed_off_mps))
+            bound = max(bound, float(t[moved[0]]) if moved.size else h.speeds_until)
         for g in waiting:
             r = h.run_of(g.stop - 1) if len(t) == len(g.body.t) else None
             if r is None or not h.settled(r, p.max_flag_gap_s):
@@ -1393,6 +1457,12 @@ class Monitor:
                 early = self._hands_due(float(h.t[h.stops[r] - 1]), float(t[0]), period)
                 if early > now - 3.0 * period:
                     due = min(due, max(early, now + 0.5 * period))
+            if self.scene.surfaces and p.put_down_rest_s > 0:
+                # the put-down rule, if the action ends trimmed after its last motion
+                put_down = (s.t_end - p.max_idle_hold_s + p.put_down_rest_s
+                            + _put_down_wait(self.preset))
+                if put_down > now:
+                    due = min(due, put_down)
         elif method == "motion":
             i = int(t.searchsorted(s.t_end + p.min_rest_s, side="left"))
             due = min(due, (float(t[i]) if i < len(t) else s.t_end + p.min_rest_s)
@@ -1690,10 +1760,11 @@ class Monitor:
                 continue
             state = self._objects.get(name, _ObjectState())
             keep = max(state.done_start - prm.margin_s, buf.newest - prm.keep_s)
-            if (method == "motion" and self.scene.surfaces
+            if (method in ("motion", "hands") and self.scene.surfaces
                     and keep < state.done_end + prm.margin_s):
                 # never inside the last learned action: a part of it (from a rest in mid-air)
-                # would be segmented again and could be joined to the next one
+                # would be segmented again and could be joined to the next one; with hands
+                # its put-down is judged against the rest before its first motion
                 keep = state.done_start - prm.margin_s
             if name in pending:
                 keep = min(keep, pending[name] - prm.margin_s)

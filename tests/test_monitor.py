@@ -334,6 +334,34 @@ def test_motion_actions_held_still_in_mid_air_are_learned_whole_as_replay_learns
     assert summary.diverged == 0
 
 
+def test_hands_tool_rests_stay_whole_and_put_downs_end_actions_as_replay_has_them(tmp_path, model):
+    """The kitchen rig's hands log with many tool rests (held still in mid-air 2.2-3 s).
+
+    With the scene's surfaces a put-down ends a hands action whatever the hand
+    does; a tool held still above the table is no put-down, so each tool rest
+    stays one action, and the monitor learns exactly what replay learns (no
+    action learned as complete and then extended).
+    """
+    rig = replace(KITCHEN_RIG, tool_rest_fraction=0.6, tool_rest_s=(2.2, 3.0))
+    rec, truth = continuous_log(3, 3, 120.0, with_grasp_flag=False, with_hands=True, rig=rig)
+    path = tmp_path / "tool-rests-hands.csv"
+    write_csv_log(path, rec)
+    scene = continuous_log_scene(3, with_hands=True)
+    assert scene.surfaces
+    expected, G_replay = _replayed(path, scene, model, f"sqlite:///{tmp_path / 'r.db'}")
+    rests = [a for a in truth if "tool-rest" in a.events]
+    assert len(rests) >= 5
+    whole = [a for a in rests if sum(d["object"] == a.object and d["t_start"] < a.t_end
+                                     and d["t_end"] > a.t_start for d in expected) == 1]
+    assert len(whole) >= 0.8 * len(rests)
+    got, G_monitor, summary, *_ = _monitored(iter(path.read_bytes().splitlines(keepends=True)),
+                                             scene, model, f"sqlite:///{tmp_path / 'm.db'}",
+                                             source=str(path))
+    assert got == expected
+    _same_knowledge(G_replay, G_monitor)
+    assert summary.diverged == summary.out_of_order == 0
+
+
 @pytest.mark.parametrize("how", ["grasped", "hands", "motion"])
 def test_overlapping_and_nested_actions_are_learned_by_release(tmp_path, model, how):
     path, scene = _scripted_log(tmp_path / f"nested-{how}.csv", how)
@@ -383,14 +411,17 @@ def test_an_action_held_on_at_rest_holds_back_a_later_release_of_another_object(
     The hand keeps holding cup-1 at rest for 2.5 s after it stopped: the
     segmentation trims the action to ``max_idle_hold_s`` after the last
     motion, so it is released before milk-2, whose hand lets go at once and
-    which is complete first. milk-2 may be printed only once cup-1's action
-    is (the learning order by release): the monitor's bound, the last moving
-    sample the chain of rigid evaluations holds, stays before cup-1's
-    release. A bound that took the hold going on for the release (half a hold
-    window before the newest sample: too tight) prints milk-2 first.
+    which is complete first. In a scene without surfaces (no put-down is
+    seen: the hands' own data is all there is) milk-2 may be printed only
+    once cup-1's action is (the learning order by release): the monitor's
+    bound, the last moving sample the chain of rigid evaluations holds, stays
+    before cup-1's release. A bound that took the hold going on for the
+    release (half a hold window before the newest sample: too tight) prints
+    milk-2 first.
     """
     path, scene = _scripted_log(tmp_path / "held-on.csv", "hands", duration_s=12.0,
                                 script=HELD_ON, held_on_s={0: 2.5})
+    scene = replace(scene, surfaces=())
     expected, G_replay = _replayed(path, scene, model, f"sqlite:///{tmp_path / 'r.db'}")
     assert [d["object"] for d in expected] == ["cup-1", "milk-2"]
     cup, milk = expected
@@ -417,6 +448,39 @@ def test_an_action_held_on_at_rest_holds_back_a_later_release_of_another_object(
     monkeypatch.setattr(monitor_module, "_proved_release", too_tight)
     got, _, summary, *_ = monitored("wrong.db")
     assert [d["object"] for d in got] == ["milk-2", "cup-1"] and summary.out_of_order >= 1
+
+
+def test_an_object_put_down_with_the_hand_kept_at_it_is_complete_before_the_hand_leaves(
+        tmp_path, model):
+    """The put-down rule: a hand kept at an object standing where it was put is no release to wait for.
+
+    The log of the test above with its scene's surfaces: cup-1 stands on the
+    table after its last motion while the hand stays 2.5 s. The segmentation
+    ends the action at the put-down (``put_down_rest_s`` of rest, standing as
+    before), so the monitor knows it complete ``put_down_rest_s`` plus
+    :func:`_put_down_wait` after the last motion, long before the hand leaves,
+    and before milk-2; it still learns what replay learns.
+    """
+    path, scene = _scripted_log(tmp_path / "held-on.csv", "hands", duration_s=12.0,
+                                script=HELD_ON, held_on_s={0: 2.5})
+    assert scene.surfaces
+    expected, G_replay = _replayed(path, scene, model, f"sqlite:///{tmp_path / 'r.db'}")
+    assert [d["object"] for d in expected] == ["cup-1", "milk-2"]
+    complete: dict = {}
+    got, G_monitor, summary, _, stream_times = _monitored(
+        iter(path.read_bytes().splitlines(keepends=True)), scene, model,
+        f"sqlite:///{tmp_path / 'm.db'}", source=str(path), complete=complete)
+    assert got == expected
+    _same_knowledge(G_replay, G_monitor)
+    assert summary.diverged == summary.out_of_order == 0
+    cup = expected[0]
+    key = (cup["object"], round(cup["t_end"], 6))
+    p = PRESET.segmentation
+    # the release as trimmed is max_idle_hold_s after the last motion
+    soonest = cup["t_end"] - p.max_idle_hold_s + p.put_down_rest_s + monitor_module._put_down_wait(PRESET)
+    assert soonest - 0.05 <= complete[key] <= soonest + 0.15
+    hand_leaves = HELD_ON[0][3] + 2.5
+    assert stream_times[0] < hand_leaves - 0.5
 
 
 def test_a_hands_action_let_go_at_once_is_printed_within_1_s(tmp_path, model):
@@ -494,9 +558,12 @@ def test_hands_actions_held_on_past_the_release_are_learned_as_replay_learns_the
     replay learns one action; a monitor that took the horizon as a bound
     would learn the first part (the old default: ``diverged``). Proved
     complete only once the hand let go, the action is learned as replay
-    learns it.
+    learns it. The scene without surfaces: with them the object's rest at
+    the put-down ends the action (the release's nudge is no action of its
+    own), and the horizon happens to hold.
     """
     path, scene, truth = _log(tmp_path, "hands", seed=6, duration_s=120.0)
+    scene = replace(scene, surfaces=())
     expected, G_replay = _replayed(path, scene, model, f"sqlite:///{tmp_path / 'r.db'}")
     chunks = read_chunks(io.StringIO(path.read_text(encoding="utf-8")))
     got, G_monitor, summary, *_ = _monitored(chunks, scene, model, f"sqlite:///{tmp_path / 'm.db'}",

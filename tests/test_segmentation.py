@@ -615,3 +615,84 @@ def test_tiny_bodies_give_no_action():
         assert segment_by_motion(TrackedBody("cup", traj)) == []
         assert segment_by_grasp_flag(TrackedBody("cup", traj, np.ones(n, bool))) == []
         assert segment_by_hands(TrackedBody("cup", traj), [traj]) == []
+
+
+# ---------------------------------------------------------------------------
+# Put-downs: an object standing where it was put ends the hold's action
+
+TABLE = Surface("table", [0.5, 0.0, 0.75], [0, 0, 1], [1.6, 1.0])  # P0 stands on it (marker at its top)
+
+
+def _put_down_log(rest_z_m: float = 0.0):
+    """Carried 3 .. 5 s, rests 5 .. 7.5 s (``rest_z_m`` above where it stood), carried on 7.5 .. 9.5 s.
+
+    One hand grips it throughout (2.6 .. 9.9 s) and withdraws after.
+    """
+    t = np.arange(0.0, 14.0, 1 / RATE)
+    p = transports(t, [(3.0, 2.0, [0.3, 0.0, rest_z_m]), (7.5, 2.0, [0.2, 0.3, -rest_z_m])])
+    q = _rotations(t, [])
+    hand = _gripping_hand(t, p, q, [0.0, -0.1, 0.15], [(2.6, 9.9)], [0.3, -0.6, 0.9], "HandLeft")
+    return t, _object(t, p, q), hand
+
+
+def test_rigid_an_object_put_down_and_moved_on_in_the_same_grip_is_two_actions():
+    t, obj, hand = _put_down_log()
+    segs = segment_by_hands(obj, [hand], surfaces=[TABLE])
+    assert len(segs) == 2
+    p = SegmentationParams()
+    # the first ends max_idle_hold_s after its motion (about 5 s), though the hand stays
+    assert abs(segs[0].t_end - (5.0 + p.max_idle_hold_s)) < 0.25
+    assert abs(segs[1].t_start - (7.5 - p.max_idle_hold_s)) < 0.25 and abs(segs[1].t_end - 9.9) < 0.5
+    assert all(s.hand == "HandLeft" for s in segs)
+    # without surfaces, or with the rule off, the grip is one action (the paper's rule)
+    assert len(segment_by_hands(obj, [hand])) == 1
+    assert len(segment_by_hands(obj, [hand], SegmentationParams(put_down_rest_s=0.0),
+                                surfaces=[TABLE])) == 1
+    # the recording's segmentation passes the scene's surfaces on
+    scene = Scene("t", surfaces=(TABLE,), objects={"whisk": ObjectSpec("spoon")}, hands=("HandLeft",))
+    rec = Recording("r", {"whisk": obj, "HandLeft": TrackedBody("HandLeft", hand)})
+    assert spans(segment_recording(rec, scene)) == spans(segs)
+
+
+def test_rigid_a_tool_resting_held_above_the_table_is_still_one_action():
+    # the rest 5 cm above where it stood: in a bowl, not put down
+    t, obj, hand = _put_down_log(rest_z_m=0.05)
+    assert len(segment_by_hands(obj, [hand], surfaces=[TABLE])) == 1
+
+
+def test_rigid_a_put_down_is_decided_from_the_samples_up_to_it():
+    """What the segmentation says before a cut is the same with the samples up to shortly after it.
+
+    The live monitor relies on it: with the samples up to the cut plus the
+    evaluations' reach (two steps, half a hold window, half a smoothing
+    window) the first action is as the whole recording has it; earlier than
+    a smoothing window after the cut no cut is made.
+    """
+    from knowledge.segmentation.hands import put_down_cuts
+    from knowledge.segmentation.smoothing import Smoothed, speeds
+
+    t, obj, hand = _put_down_log()
+    p = SegmentationParams()
+    full = segment_by_hands(obj, [hand], surfaces=[TABLE])
+    traj = obj.trajectory
+    so = speeds(Smoothed(traj.t, traj.position, p.smooth_window_s, p.max_dropout_s).velocity)
+    c, after_second = put_down_cuts(traj.t, traj.position, so, [TABLE], p)
+    assert abs(traj.t[c] - (5.0 + p.put_down_rest_s)) < 0.3
+    assert abs(traj.t[after_second] - (9.5 + p.put_down_rest_s)) < 0.3
+    reach = 2 * p.hold_step_s + 0.5 * p.hold_window_s + 0.5 * p.smooth_window_s
+
+    def until(t_cut):
+        k = int(traj.t.searchsorted(t_cut, side="right"))
+        body = TrackedBody("whisk", Trajectory(traj.t[:k], traj.position[:k], traj.orientation[:k],
+                                               name="whisk"))
+        hk = int(hand.t.searchsorted(t_cut, side="right"))
+        return body, Trajectory(hand.t[:hk], hand.position[:hk], hand.orientation[:hk], name="HandLeft")
+
+    for t_cut in np.arange(traj.t[c] + reach, traj.t[c] + reach + 1.0, 0.07):
+        body, h = until(float(t_cut))
+        first = segment_by_hands(body, [h], surfaces=[TABLE])[0]
+        assert (first.start, first.stop, first.hand) == (full[0].start, full[0].stop, full[0].hand)
+    body, _ = until(float(traj.t[c]) + 0.5 * p.smooth_window_s)
+    bt = body.trajectory
+    so_early = speeds(Smoothed(bt.t, bt.position, p.smooth_window_s, p.max_dropout_s).velocity)
+    assert put_down_cuts(bt.t, bt.position, so_early, [TABLE], p).size == 0

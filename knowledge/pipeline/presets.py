@@ -182,7 +182,9 @@ class Preset:
 
 
 _PAPER_COMMON = dict(
-    segmentation=SegmentationParams(),
+    # "The end of the sequence is reached, when the hand and the object are not in
+    # contact any more": no put-down ends a hold (default: put_down_rest_s 0.8 s)
+    segmentation=SegmentationParams(put_down_rest_s=0.0),
     orientation=OrientationParams(feature="axis-angles", normalize_per_object=True),
     support=SupportParams(tolerance_m=0.005, smoothing_s=0.0, noise_factor=0.0, quantile=1.0,
                           rest_window_s=0.0),
@@ -242,6 +244,8 @@ PAPER_NOTES = {
     "arbitrary decision": "an action is arbitrary when any of its PCA windows is",
     "rotation window feature": "mean angle of each body axis to its initial direction per window",
     "location area clustering": "algorithm not stated; the same distance-threshold clustering as default",
+    "sequence end": "a hold ends when hand and object part, even after the object was put down "
+                    "(put_down_rest_s 0)",
 }
 
 

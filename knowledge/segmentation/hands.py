@@ -44,7 +44,11 @@ after it last moves, and tested as actions
 samples longer than ``max_dropout_s`` ends an action unless one hand holds the
 object on both sides of it at matching offsets (the hand's track shows it was
 carried through). An object put down and picked up again by the other hand
-after a rest is two actions.
+after a rest is two actions. With the scene's surfaces, so is an object put
+down and moved again in the same grip: standing where it was put for
+``put_down_rest_s`` ends the action, whatever the hand does
+(:func:`put_down_cuts`; a hand kept at a resting object cannot be told from
+a grip, and a person may keep one there for seconds).
 
 The radius test (``hold_test="radius"``)
 ----------------------------------------
@@ -63,7 +67,9 @@ from dataclasses import dataclass
 import numpy as np
 
 from knowledge.errors import ConfigurationError
+from knowledge.records.scene import Surface
 from knowledge.records.segment import Segment
+from knowledge.segmentation.motion import standing_reference, stands_between
 from knowledge.segmentation.params import SegmentationParams, resolve_params
 from knowledge.segmentation.runs import bridge_runs, is_action, split_runs, true_runs
 from knowledge.segmentation.smoothing import Smoothed, speeds, window_bounds
@@ -72,7 +78,7 @@ from knowledge.trajectories.trajectory import Trajectory
 
 logger = logging.getLogger(__name__)
 
-__all__ = ["segment_by_hands"]
+__all__ = ["put_down_cuts", "segment_by_hands"]
 
 
 def _interp_positions(t: np.ndarray, hand: Trajectory, max_gap_s: float) -> tuple[np.ndarray, np.ndarray]:
@@ -160,7 +166,8 @@ def _hand_name(hand: Trajectory | TrackedBody) -> tuple[str, Trajectory]:
 
 
 def segment_by_hands(body: TrackedBody, hands: Sequence[Trajectory],
-                     params: SegmentationParams | None = None) -> list[Segment]:
+                     params: SegmentationParams | None = None,
+                     surfaces: Sequence[Surface] = ()) -> list[Segment]:
     """Actions as the times a tracked hand holds the object.
 
     See the module docstring for the two hold tests (``params.hold_test``).
@@ -175,6 +182,11 @@ def segment_by_hands(body: TrackedBody, hands: Sequence[Trajectory],
         hand's ``name`` is recorded in :attr:`Segment.hand`. ``TrackedBody``
         items are accepted too.
     params : SegmentationParams, optional
+    surfaces : sequence of Surface
+        The scene's support surfaces: an object put down, standing at rest
+        for ``put_down_rest_s``, ends its action even while a hand stays at
+        it (:func:`put_down_cuts`); empty: actions end where the hands let
+        go.
 
     Returns
     -------
@@ -195,16 +207,16 @@ def segment_by_hands(body: TrackedBody, hands: Sequence[Trajectory],
     if p.hold_test == "radius":
         found = _held_by_radius(traj, [h for _, h in named], p)
     else:
-        found = _held_rigidly(traj, [h for _, h in named], p)
+        found = _held_rigidly(traj, [h for _, h in named], p, surfaces=surfaces)
     if found is None:
         return []
     held, po, so, tr, breaks = found
-    return _segments(body.name, traj, held, po, so, tr, breaks, [n for n, _ in named], p)
+    return _segments(body.name, traj, held, po, so, tr, breaks, [n for n, _ in named], p, surfaces)
 
 
 def _segments(name: str, traj: Trajectory, held: np.ndarray, po: np.ndarray, so: np.ndarray,
               tr: np.ndarray, breaks: np.ndarray, hand_names: list[str],
-              p: SegmentationParams) -> list[Segment]:
+              p: SegmentationParams, surfaces: Sequence[Surface] = ()) -> list[Segment]:
     """Actions from the per-hand held masks (both tests).
 
     Parameters
@@ -226,12 +238,23 @@ def _segments(name: str, traj: Trajectory, held: np.ndarray, po: np.ndarray, so:
     hand_names : list of str
         H names.
     p : SegmentationParams
+    surfaces : sequence of Surface
+        The scene's support surfaces (an object put down and standing ends
+        its action: :func:`put_down_cuts`).
     """
     starts, stops = true_runs(held.any(axis=0))
     if starts.size == 0:
         return []
+    any_held = held.any(axis=0)
     starts, stops = bridge_runs(starts, stops, traj.t, p.max_flag_gap_s)
     starts, stops = split_runs(starts, stops, breaks)
+    cuts = put_down_cuts(traj.t, traj.position, so, surfaces, p)
+    if cuts.size:  # no run across a put-down; each part as far as its own held samples
+        starts, stops = split_runs(starts, stops, cuts)
+        parts = [(s + int(np.argmax(any_held[s:e])), e - int(np.argmax(any_held[s:e][::-1])))
+                 for s, e in zip(starts.tolist(), stops.tolist(), strict=True) if any_held[s:e].any()]
+        starts = np.array([s for s, _ in parts], dtype=np.intp)
+        stops = np.array([e for _, e in parts], dtype=np.intp)
     moving = so > p.speed_off_mps
     segments = []
     for s, e in zip(starts.tolist(), stops.tolist(), strict=True):
@@ -246,6 +269,80 @@ def _segments(name: str, traj: Trajectory, held: np.ndarray, po: np.ndarray, so:
         k = int(np.argmax(held[:, s2:e2].sum(axis=1)))
         segments.append(Segment(name, traj, s2, e2, "hands", hand_names[k]))
     return segments
+
+
+def put_down_cuts(t: np.ndarray, position: np.ndarray, so: np.ndarray,
+                  surfaces: Sequence[Surface], p: SegmentationParams) -> np.ndarray:
+    """Where the object was put down: samples at which a hold's action ends whatever the hands do.
+
+    A hand at a resting object cannot be told from a hand gripping it (both
+    are still: the rigid test passes), so a person who puts an object down
+    and keeps a hand at it shows no release until the hand leaves. The
+    object's own rest shows one. After a moving sample (smoothed speed above
+    ``speed_off_mps``) with no moving sample for ``put_down_rest_s``, the
+    object was put down when at one sample of that rest it stood as it stood
+    before this motion (:func:`~knowledge.segmentation.motion.stands_between`
+    against the :func:`~knowledge.segmentation.motion.standing_reference` of
+    the rest ending a smoothing window before its first moving sample, the
+    first after the previous rest of ``put_down_rest_s``; over no known
+    surface -- the floor -- it stands somewhere new):
+    the cut is the first sample ``put_down_rest_s`` after that moving one.
+    Holds and actions do not reach across a cut: moving the object again,
+    even in the same grip, is a new action, as the motion method ends an
+    action at a rest of ``min_rest_s`` with the object standing. A tool
+    resting in a bowl while held stands at no standing height above a scene
+    surface and stays one action; so does every motion without
+    ``surfaces``, or whose rest before stands over none (no height to
+    compare with), or with ``put_down_rest_s`` 0.
+
+    Every cut depends only on the samples from a rest window before the
+    motion's first moving sample to a smoothing window after the cut (the
+    speeds there are final; none is made nearer the newest sample), so a
+    live monitor, whose window starts well before the action, sees a cut
+    exactly where the whole recording has it. A motion that starts from a
+    rest held in mid-air (a tool resting in a bowl) has that rest to compare
+    with: the object is not seen put down at its end, and the hands' release
+    ends the action.
+
+    Parameters
+    ----------
+    t : ndarray, shape (T,)
+        Sample times, seconds.
+    position : ndarray, shape (T, 3)
+        Raw positions, metres.
+    so : ndarray, shape (T,)
+        Smoothed speeds, m/s.
+    surfaces : sequence of Surface
+    p : SegmentationParams
+
+    Returns
+    -------
+    ndarray of int, shape (C,)
+        The cut samples, increasing: a cut ``c`` separates samples ``c - 1``
+        and ``c`` (as the object's gaps do).
+    """
+    if not surfaces or p.put_down_rest_s <= 0 or len(t) < 2:
+        return np.zeros(0, dtype=np.intp)
+    moving = np.flatnonzero(so > p.speed_off_mps)
+    if moving.size == 0:
+        return np.zeros(0, dtype=np.intp)
+    n = len(t)
+    final_until = float(t[-1]) - p.smooth_window_s
+    # the first sample put_down_rest_s after each moving sample, and the next moving sample
+    c_all = t.searchsorted(t[moving] + p.put_down_rest_s, side="left")
+    following = np.append(moving[1:], n)
+    rests = np.flatnonzero(following > c_all)  # rests of put_down_rest_s (or to the end)
+    c_at = np.minimum(c_all[rests], n - 1)
+    rests = rests[(c_all[rests] < n) & (t[c_at] <= final_until)]  # the rest is all seen
+    firsts = np.concatenate(([moving[0]], following[rests[:-1]])) if rests.size else rests
+    cuts: list[int] = []
+    for i, first in zip(rests.tolist(), firsts.tolist(), strict=True):
+        last, c = int(moving[i]), int(c_all[i])
+        ref = int(t.searchsorted(t[first] - p.smooth_window_s, side="left"))
+        reference = standing_reference(t, position, ref, surfaces, p)
+        if reference is not None and stands_between(position[last + 1:c + 1], reference, surfaces):
+            cuts.append(c)
+    return np.asarray(cuts, dtype=np.intp)
 
 
 def _carried_across(before: np.ndarray, after: np.ndarray, held: np.ndarray, offsets: np.ndarray,
@@ -522,7 +619,7 @@ class RigidRuns:
 
 
 def _held_rigidly(traj: Trajectory, hands: list[Trajectory], p: SegmentationParams, *,
-                  runs: bool = False):
+                  runs: bool = False, surfaces: Sequence[Surface] = ()):
     """The rigid test's held masks; ``(held (H, T), po, so, tr, breaks)`` or None.
 
     See the module docstring; the returned values as in :func:`_segments`
@@ -533,7 +630,11 @@ def _held_rigidly(traj: Trajectory, hands: list[Trajectory], p: SegmentationPara
     ``hold_step_s`` (each sample takes the answer of its nearest evaluation).
     ``runs``: also return, as a sixth value, the per-hand runs of rigid
     evaluations and their evidence (:class:`RigidRuns`; the other values are
-    the same either way).
+    the same either way). ``surfaces``: the scene's; a run of rigid
+    evaluations does not reach across a put-down (:func:`put_down_cuts`):
+    it is split at the first evaluation whose samples start at or after the
+    cut, each part tested for evidence on its own and holding only samples
+    on its side of it.
     """
     t = traj.t
     n = t.shape[0]
@@ -602,10 +703,15 @@ def _held_rigidly(traj: Trajectory, hands: list[Trajectory], p: SegmentationPara
     n_moving = np.concatenate(([0], np.cumsum(so[ev] > p.speed_off_mps)))
     t_d = t[ev]
     per_hand = []
+    # put-downs: evaluation j holds samples from j step - step // 2 on; the first at or after the cut
+    cut_d = -(-(put_down_cuts(t, po_raw, so, surfaces, p) + step // 2) // step)
+    cut_d = np.unique(cut_d[cut_d < nd])
+    bounds = np.concatenate(([0], cut_d, [nd]))
     for k in range(n_hands):
         starts, stops = true_runs(cand[k])
         # a noise spike shorter than max_flag_gap_s does not cut a hold from its evidence
         starts, stops = bridge_runs(starts, stops, t_d, p.max_flag_gap_s)
+        starts, stops = split_runs(starts, stops, cut_d)
         holds = np.zeros(starts.shape[0], dtype=bool)
         tried = np.flatnonzero(n_moving[stops] > n_moving[starts])
         if tried.size:  # runs _moved_with would turn down at once
@@ -615,8 +721,10 @@ def _held_rigidly(traj: Trajectory, hands: list[Trajectory], p: SegmentationPara
             if _moved_with(po_d[s:e], offsets[s:e, k], p):
                 holds[i] = True
                 # a rigid sample vouches for its whole window: the hold spans
-                # from the first sample's window start to the last one's end
-                held_d[k, a[s]:b[e - 1] + 1] = True
+                # from the first sample's window start to the last one's end,
+                # on its side of any put-down
+                side = int(bounds.searchsorted(s, side="right"))
+                held_d[k, max(a[s], bounds[side - 1]):min(b[e - 1] + 1, bounds[side])] = True
         per_hand.append((starts, stops, holds))
     if breaks.size:  # gaps of the object a hand carried it across do not end an action
         before = np.minimum((breaks - 1) // step, nd - 1)

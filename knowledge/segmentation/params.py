@@ -121,6 +121,13 @@ class SegmentationParams:
         A hold is trimmed to at most this long before the object first moves and
         after it last moves (a hand resting at an object long before picking it
         up does not start the action). Seconds. Default 0.5 s.
+    put_down_rest_s : float
+        ``hands`` with scene surfaces: an object held, then resting this long
+        and standing as it stood before (put down), ends its action even
+        while a hand stays at it; moving it again is a new action
+        (:func:`~knowledge.segmentation.hands.put_down_pieces`). The motion
+        method's ``min_rest_s``; 0: actions end only where the hands let go
+        (the paper's rule). Seconds. Default 0.8 s.
 
     Raises
     ------
@@ -162,6 +169,7 @@ class SegmentationParams:
     hand_comove_ratio: float = 0.6
     hand_comove_floor_mps: float = 0.05
     max_idle_hold_s: float = 0.5
+    put_down_rest_s: float = 0.8
 
     def __post_init__(self):
         if self.hold_test not in HOLD_TESTS:

@@ -62,7 +62,7 @@ def segment_body(body: TrackedBody, hands: Sequence[Trajectory] = (),
     if body.grasped is not None:
         found = segment_by_grasp_flag(body, params)
     elif hands:
-        found = segment_by_hands(body, hands, params)
+        found = segment_by_hands(body, hands, params, surfaces)
     else:
         found = segment_by_motion(body, params, surfaces)
     if body.grasp_type is not None:
