@@ -84,7 +84,7 @@ from knowledge.records.scene import Scene
 from knowledge.records.segment import Segment
 from knowledge.rotation.classifier import RotationClassifier
 from knowledge.segmentation import SegmentationParams, segment_recording
-from knowledge.segmentation.hands import RigidRuns, _held_rigidly, _window_ends, put_down_cuts
+from knowledge.segmentation.hands import RigidRuns, _held_rigidly, _window_ends
 from knowledge.segmentation.motion import _motion_bouts, standing_reference, stands_between
 from knowledge.segmentation.runs import bridge_runs, true_runs
 from knowledge.segmentation.smoothing import Smoothed, speeds
@@ -1050,7 +1050,6 @@ class Monitor:
         self._due: dict[str, float] = {}
         self._holds_seen: dict[str, tuple[tuple[int, int], _Holds | None]] = {}
         self._runs_seen: dict[str, tuple[tuple[int, int], tuple | None]] = {}
-        self._cuts_seen: dict[str, tuple[tuple[int, int], np.ndarray | None]] = {}
         self.transfer = open_scene(scene, preset, memory, transfer=transfer,
                                    on_transfer=on_transfer)
 
@@ -1337,9 +1336,7 @@ class Monitor:
         t = s.body.t
         if found is None or len(found[2]) != len(t):
             return False
-        so = found[2]
-        cuts = self._per_window(self._cuts_seen, s.object, lambda traj, hands: put_down_cuts(
-            traj.t, traj.position, so, surfaces, p))
+        so, cuts = found[2], found[5].cuts  # the segmentation's own put-downs on this window
         i = int(cuts.searchsorted(s.stop, side="left"))
         if i == len(cuts):
             return False

@@ -608,6 +608,9 @@ class RigidRuns:
         ``[start, stop)`` of rigid evaluations bridged over
         ``max_flag_gap_s``, in order; ``holds`` (bool, shape (R,)): whether
         the run holds evidence of a grip (and so holds the object).
+    cuts : ndarray of int, shape (C,)
+        The put-downs the runs were split at (:func:`put_down_cuts`),
+        samples.
     """
 
     step: int
@@ -616,6 +619,7 @@ class RigidRuns:
     b: np.ndarray
     rigid: np.ndarray
     runs: tuple[tuple[np.ndarray, np.ndarray, np.ndarray], ...]
+    cuts: np.ndarray
 
 
 def _held_rigidly(traj: Trajectory, hands: list[Trajectory], p: SegmentationParams, *,
@@ -704,7 +708,8 @@ def _held_rigidly(traj: Trajectory, hands: list[Trajectory], p: SegmentationPara
     t_d = t[ev]
     per_hand = []
     # put-downs: evaluation j holds samples from j step - step // 2 on; the first at or after the cut
-    cut_d = -(-(put_down_cuts(t, po_raw, so, surfaces, p) + step // 2) // step)
+    cuts = put_down_cuts(t, po_raw, so, surfaces, p)
+    cut_d = -(-(cuts + step // 2) // step)
     cut_d = np.unique(cut_d[cut_d < nd])
     bounds = np.concatenate(([0], cut_d, [nd]))
     for k in range(n_hands):
@@ -737,4 +742,4 @@ def _held_rigidly(traj: Trajectory, hands: list[Trajectory], p: SegmentationPara
     found = np.repeat(held_d, np.diff(first, append=n), axis=1), po, so, tr, breaks
     if not runs:
         return found
-    return found + (RigidRuns(step, t_d, a, b, cand, tuple(per_hand)),)
+    return found + (RigidRuns(step, t_d, a, b, cand, tuple(per_hand), cuts),)
